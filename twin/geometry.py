@@ -1,0 +1,99 @@
+"""The site map: corridor, soil rows, charging/maintenance zone, beacon and parking slots.
+
+This is what the site's designers know before the first robot moves (the paper's "known
+reference point at the tunnel entrance", the demarcated zone, the corridor axis). World and
+agents both use it; it holds no state of the run (where the soil face is now is ground truth and
+lives in ``twin.world``).
+
+Frame: x along the tunnel axis, 0 at the tunnel mouth, positive into the tunnel; y across it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from twin import params as P
+
+SLOTS_PER_COLUMN = 5
+SLOT_SPACING = 0.4
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Dimensions of one site. Build with :func:`layout`."""
+
+    corridor_width: float
+    x_soil: float  # soil starts here: the excavation zone start
+    x_end: float  # far end wall of the corridor
+    n_rows: int  # soil rows across the corridor
+    n_cols: int  # soil blocks along each row
+    zone_x_min: float  # zone spans [zone_x_min, 0] x [-zone_half_width, zone_half_width]
+    zone_half_width: float
+    n_robots: int
+
+    @property
+    def half_width(self) -> float:
+        return self.corridor_width / 2.0
+
+    def row_y(self, row: int) -> tuple[float, float]:
+        """(y_min, y_max) of soil row ``row``."""
+        y0 = -self.half_width + row * P.BLOCK_SIZE
+        return y0, y0 + P.BLOCK_SIZE
+
+    def row_centre(self, row: int) -> float:
+        y0, y1 = self.row_y(row)
+        return 0.5 * (y0 + y1)
+
+    def home_slot(self, robot: int) -> tuple[float, float]:
+        """Parking and charging slot of robot ``robot`` (1-based) inside the zone."""
+        k = robot - 1
+        col, row = divmod(k, SLOTS_PER_COLUMN)
+        y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
+        return (-0.4 - SLOT_SPACING * col, y)
+
+    def in_zone(self, x: float, y: float) -> bool:
+        return self.zone_x_min <= x <= 0.0 and abs(y) <= self.zone_half_width
+
+    def in_corridor(self, x: float, y: float) -> bool:
+        return 0.0 <= x <= self.x_end and abs(y) <= self.half_width
+
+    def in_excavation_zone(self, x: float) -> bool:
+        return x >= P.EXCAVATION_ZONE_START
+
+    def walls(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+        """Wall segments: the zone's boundary (open at the corridor mouth) and the corridor's."""
+        h, zx, zy, xe = self.half_width, self.zone_x_min, self.zone_half_width, self.x_end
+        return [
+            ((zx, -zy), (0.0, -zy)),  # zone, right side
+            ((zx, zy), (0.0, zy)),  # zone, left side
+            ((zx, -zy), (zx, zy)),  # zone, back
+            ((0.0, -zy), (0.0, -h)),  # zone front, right of the mouth
+            ((0.0, h), (0.0, zy)),  # zone front, left of the mouth
+            ((0.0, -h), (xe, -h)),  # corridor, right wall
+            ((0.0, h), (xe, h)),  # corridor, left wall
+            ((xe, -h), (xe, h)),  # corridor end
+        ]
+
+
+def layout(
+    n_robots: int = P.N_ROBOTS,
+    corridor_width: float = P.CORRIDOR_WIDTH,
+    soil_length: float = P.SOIL_LENGTH,
+) -> Layout:
+    """The site for ``n_robots`` robots: the zone grows backwards to give every robot a slot."""
+    n_rows = max(1, int(round(corridor_width / P.BLOCK_SIZE)))
+    n_cols = max(1, int(round(soil_length / P.BLOCK_SIZE)))
+    columns = math.ceil(n_robots / SLOTS_PER_COLUMN)
+    zone_depth = max(P.ZONE_DEPTH, 0.4 + SLOT_SPACING * columns)
+    zone_half_width = max(P.ZONE_WIDTH / 2.0, corridor_width / 2.0 + 0.2)
+    return Layout(
+        corridor_width=n_rows * P.BLOCK_SIZE,
+        x_soil=P.EXCAVATION_ZONE_START,
+        x_end=P.EXCAVATION_ZONE_START + n_cols * P.BLOCK_SIZE,
+        n_rows=n_rows,
+        n_cols=n_cols,
+        zone_x_min=-zone_depth,
+        zone_half_width=zone_half_width,
+        n_robots=n_robots,
+    )
