@@ -1,0 +1,240 @@
+"""The agent process shell: a pure :class:`robot_agent.agent.RobotAgent` wired to zenoh.
+
+The agent learns the run it joined from the world's ``world/config`` queryable, subscribes to its
+own SenseFrames and to every robot's Peer messages, publishes only under its own robot's keys, and
+declares its liveliness token last (so the world never sends a first frame it could miss).
+
+Lockstep determinism: at tick k the agent uses the peer messages of the last peer tick
+``pt = ((k-1) // PEER_EVERY) * PEER_EVERY``, frozen once the robots listed in
+``SenseFrame.peers_expected`` have all been heard; later arrivals never change that snapshot.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+
+import zenoh
+
+from robot_agent.agent import RobotAgent
+from twin import params as P
+from twin.config import RunConfig
+from twin.wire import Keys, Peer, RejectCounter, RunInfo, SenseFrame, WireError, decode
+
+log = logging.getLogger("robot_agent")
+
+PEER_WAIT_S = 5.0  # lockstep: how long to wait for an expected peer message before going on
+
+
+def fetch_run_info(session: zenoh.Session, keys: Keys, timeout_s: float | None = None) -> RunInfo:
+    """Ask the world for the run's configuration; retries until it answers (or ``timeout_s``)."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    note = 0.0
+    while True:
+        for reply in session.get(keys.world_config, timeout=1.0):
+            if reply.ok is None:
+                continue
+            try:
+                return decode(RunInfo, reply.ok.payload.to_bytes())
+            except WireError as e:
+                log.warning("ignoring invalid world config reply: %s", e)
+        now = time.monotonic()
+        if deadline is not None and now > deadline:
+            raise TimeoutError(f"no world answered on {keys.world_config}")
+        if now - note > 5.0:
+            log.info("waiting for the world on %s", keys.world_config)
+            note = now
+        time.sleep(0.2)
+
+
+class AgentNode:
+    """One robot's agent on a zenoh session.
+
+    Args:
+        session: an open zenoh session.
+        robot_id: this robot (1-based).
+        config: the run's configuration (fetched from the world if None).
+        prefix: key-expression prefix; ``run_id`` picks the run.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot_id: int,
+        config: RunConfig | None = None,
+        *,
+        run_id: str = "default",
+        prefix: str | None = None,
+        config_timeout_s: float | None = None,
+    ):
+        self.session = session
+        self.robot_id = robot_id
+        run = config.run_id if config is not None else run_id
+        self.keys = Keys(run, prefix) if prefix else Keys(run)
+        if config is None:
+            config = RunConfig.from_dict(fetch_run_info(session, self.keys, config_timeout_s).config)
+        self.config = config
+        self.agent = RobotAgent(robot_id, config)
+        self.rejects = RejectCounter(log)
+        self._cond = threading.Condition()
+        self._frames: deque[SenseFrame] = deque(maxlen=64)
+        self._peers: dict[int, dict[int, Peer]] = {}  # peer tick -> robot -> message
+        self._latest_peers: dict[int, Peer] = {}
+        self._ended = False
+        self._stop = threading.Event()
+        self._entities: list = []
+
+    # --- zenoh callbacks (decode and queue only) ---------------------------------------------
+
+    def _on_sense(self, sample: zenoh.Sample) -> None:
+        try:
+            frame = decode(SenseFrame, sample.payload.to_bytes(), robot=self.robot_id)
+        except WireError as e:
+            self.rejects.reject(str(sample.key_expr), "world", e)
+            return
+        with self._cond:
+            self._frames.append(frame)
+            self._cond.notify_all()
+
+    def _on_peer(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        sender = self.keys.robot_id(key)
+        if sender is None or sender == self.robot_id:
+            return
+        try:
+            peer = decode(Peer, sample.payload.to_bytes(), robot=sender)
+        except WireError as e:
+            self.rejects.reject(key, key, e)
+            return
+        with self._cond:
+            self._peers.setdefault(peer.tick, {})[sender] = peer
+            prev = self._latest_peers.get(sender)
+            if prev is None or peer.tick >= prev.tick:
+                self._latest_peers[sender] = peer
+            self._cond.notify_all()
+
+    def _on_run(self, sample: zenoh.Sample) -> None:
+        try:
+            info = decode(RunInfo, sample.payload.to_bytes())
+        except WireError as e:
+            self.rejects.reject(str(sample.key_expr), "world", e)
+            return
+        if info.status == "ended":
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+
+    # --- run -------------------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        s, k, r = self.session, self.keys, self.robot_id
+        block = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        self._pub_act = s.declare_publisher(k.act(r), **block)
+        self._pub_peer = s.declare_publisher(k.peer(r), **block)
+        self._pub_state = s.declare_publisher(
+            k.state(r), congestion_control=zenoh.CongestionControl.DROP
+        )
+        self._entities += [
+            s.declare_subscriber(k.sense(r), self._on_sense),
+            s.declare_subscriber(k.all_robots("peer"), self._on_peer),
+            s.declare_subscriber(k.world_run, self._on_run),
+        ]
+        self._token = s.liveliness().declare_token(k.alive_robot(r))
+
+    def _publish(self, out) -> None:
+        if out.peer is not None:
+            self._pub_peer.put(out.peer.to_msgpack())
+        if out.state is not None:
+            self._pub_state.put(out.state.to_msgpack())
+        self._pub_act.put(out.act.to_msgpack())
+
+    def _next_frame(self) -> SenseFrame | None:
+        with self._cond:
+            while not self._frames and not self._ended and not self._stop.is_set():
+                self._cond.wait(0.5)
+            return self._frames.popleft() if self._frames else None
+
+    def _peer_snapshot(self, frame: SenseFrame, frozen: dict[int, Peer]) -> dict[int, Peer]:
+        """The peer messages this tick may use (lockstep): those of the last peer tick."""
+        if frame.tick == 0:
+            return {}
+        pt = ((frame.tick - 1) // P.PEER_EVERY) * P.PEER_EVERY
+        if not frame.peers_expected:
+            return frozen
+        expected = [r for r in frame.peers_expected if r != self.robot_id]
+        deadline = time.monotonic() + PEER_WAIT_S
+        with self._cond:
+            while True:
+                got = self._peers.get(pt, {})
+                missing = [r for r in expected if r not in got]
+                if not missing or self._ended or self._stop.is_set():
+                    break
+                if time.monotonic() > deadline:
+                    log.warning("tick %d: peers %s never arrived; going on", frame.tick, missing)
+                    break
+                self._cond.wait(0.05)
+            snap = {r: got[r] for r in expected if r in got}
+            for old in [t for t in self._peers if t < pt]:
+                del self._peers[old]
+        return snap
+
+    def run(self) -> None:
+        """Serve the run until the world says it ended (or :meth:`stop`)."""
+        self._declare()
+        if self.config.clock == "lockstep":
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    def _run_lockstep(self) -> None:
+        frozen: dict[int, Peer] = {}
+        while not self._stop.is_set():
+            frame = self._next_frame()
+            if frame is None:
+                if self._ended:
+                    return
+                continue
+            if frame.peers_expected or frame.tick == 0:
+                frozen = self._peer_snapshot(frame, frozen)
+            self._publish(self.agent.step(frame, frozen))
+
+    def _run_realtime(self) -> None:
+        period = P.DT / self.config.speed
+        next_t = time.monotonic()
+        last_tick = -1
+        while not self._stop.is_set():
+            with self._cond:
+                if self._ended:
+                    return
+                frame = self._frames[-1] if self._frames else None
+                self._frames.clear()
+                peers = dict(self._latest_peers)
+            if frame is not None and frame.tick > last_tick:
+                last_tick = frame.tick
+                self._publish(self.agent.step(frame, peers))
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_t = time.monotonic()
+
+    def stop(self) -> None:
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        self.stop()
+        for e in self._entities:
+            try:
+                e.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
+        try:
+            self._token.undeclare()
+        except Exception:
+            pass

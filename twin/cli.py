@@ -1,0 +1,281 @@
+"""``swarm-twin``: the command line of the twin.
+
+    swarm-twin run --scenario motor --faulty 5 --no-pfddr --seed 3 --out result.json
+    swarm-twin world --scenario combined ...        # the world alone (router on 127.0.0.1:7447)
+    swarm-twin agent --id 3                          # one agent, connecting to that world
+    swarm-twin maintain --robot 3                    # operator: service robot 3's flagged parts
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import time
+from typing import Any
+
+from twin import __version__
+from twin.config import _RULES, ConfigError, RunConfig, allowed
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: run options that are not RunConfig fields
+_NOT_CONFIG = {"out", "in_process", "transport"}
+
+
+def _typed(name: str):
+    """argparse type for config field ``name``: validates with the config's own rule."""
+    kind, _ = _RULES[name]
+
+    def parse(text: str) -> Any:
+        try:
+            value: Any = int(text) if kind == "int" else float(text) if kind == "float" else text
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {kind} in {allowed(name)}, got {text!r}")
+        from twin.config import _check
+
+        try:
+            _check(name, value)
+        except ConfigError as e:
+            raise argparse.ArgumentTypeError(str(e).split(": ", 1)[1]) from None
+        return value
+
+    parse.__name__ = kind
+    return parse
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """One flag per RunConfig field (``--tunnel-width-m``...), defaults from RunConfig."""
+    d = RunConfig()
+    g = p.add_argument_group("experiment")
+    for name, (kind, choices) in _RULES.items():
+        flag = "--" + name.replace("_", "-")
+        default = getattr(d, name)
+        if kind == "bool":
+            g.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                           help=f"(default: {default})")
+        elif kind == "choice":
+            g.add_argument(flag, choices=choices, default=default, help=f"(default: {default})")
+        else:
+            g.add_argument(flag, type=_typed(name), default=default, metavar=kind.upper(),
+                           help=f"{allowed(name)} (default: {default})")
+
+
+def config_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> RunConfig:
+    values = {name: getattr(args, name) for name in _RULES}
+    try:
+        return RunConfig(**values)
+    except ConfigError as e:
+        field, _, why = str(e).partition(": ")
+        p.error(f"argument --{field.replace('_', '-')}: {why}")
+
+
+def _zenoh(p: argparse.ArgumentParser, default_mode: str) -> None:
+    from twin.transport import add_zenoh_args
+
+    add_zenoh_args(p, default_mode)
+    p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
+
+
+def _progress_printer(quiet: bool):
+    if quiet:
+        return None
+    start = time.monotonic()
+    tty = sys.stderr.isatty()
+    last = [-1]
+
+    def show(t: float, duration: float) -> None:
+        pct = int(100 * t / duration)
+        if not tty and pct // 10 == last[0] // 10:
+            return
+        last[0] = pct
+        wall = time.monotonic() - start
+        rate = t / wall if wall > 0 else 0.0
+        eta = (duration - t) / rate if rate > 0 else 0.0
+        end = "\r" if tty and t < duration else "\n"
+        sys.stderr.write(f"  t = {t:7.1f} / {duration:.0f} s  {pct:3d}%  "
+                         f"{rate:6.1f}x real time  ETA {eta:5.0f} s{end}")
+        sys.stderr.flush()
+
+    return show
+
+
+def _summary(result: dict) -> str:
+    return (f"blocks_excavated={result['blocks_excavated']} "
+            f"power_consumed_pct={result['power_consumed_pct']:.1f} "
+            f"robots_depleted={result['robots_depleted']} "
+            f"detections={len(result['detections'])} "
+            f"tunnel_depth_m={result['tunnel_depth_m']:.2f}")
+
+
+def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from twin import runner
+    from twin.results import write_result
+
+    config = config_from_args(p, args)
+    progress = _progress_printer(args.quiet)
+    if args.in_process and args.transport == "direct":
+        result = runner.run_direct(config, progress=progress)
+    elif args.in_process:
+        result = runner.run_in_process(config, progress=progress)
+    else:
+        if args.mode not in (None, "router"):
+            p.error("argument --mode: run hosts the agents' router; allowed: router")
+        result = runner.run_multiprocess(
+            config, listen=args.listen, connect=args.connect, config_file=args.config,
+            prefix=args.prefix, progress=progress, log_level=args.log_level,
+        )
+    if args.out:
+        write_result(args.out, result)
+    print(_summary(result))
+    return 0
+
+
+def cmd_world(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import zenoh
+
+    from twin.results import write_result
+    from twin.transport import config_from_args as zconf
+    from twin.world_node import WorldNode
+
+    config = config_from_args(p, args)
+    if not args.listen and not args.connect and not args.config:
+        args.listen = [DEFAULT_ENDPOINT]
+    with zenoh.open(zconf(args)) as session:
+        node = WorldNode(session, config, prefix=args.prefix,
+                         operator_token=args.operator_token or "",
+                         progress=_progress_printer(args.quiet))
+        try:
+            result = node.run()
+        finally:
+            node.close()
+    if args.out:
+        write_result(args.out, result)
+    print(_summary(result))
+    return 0
+
+
+def cmd_agent(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import zenoh
+
+    from robot_agent.node import AgentNode
+    from twin.transport import config_from_args as zconf
+
+    if not args.connect and not args.listen and not args.config:
+        args.connect = [DEFAULT_ENDPOINT]
+    with zenoh.open(zconf(args)) as session:
+        node = AgentNode(session, args.id, run_id=args.run_id, prefix=args.prefix)
+        try:
+            node.run()
+        finally:
+            node.close()
+    return 0
+
+
+def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    import zenoh
+
+    from twin.transport import config_from_args as zconf
+    from twin.wire import CommandReply, Keys, MaintainCommand, WireError, decode
+
+    if not args.connect and not args.listen and not args.config:
+        args.connect = [DEFAULT_ENDPOINT]
+    keys = Keys(args.run_id, args.prefix) if args.prefix else Keys(args.run_id)
+    cmd = MaintainCommand(robot=args.robot, subsystems=args.subsystem or [],
+                          token=args.token or os.environ.get("SWARM_TWIN_TOKEN", ""))
+    with zenoh.open(zconf(args)) as session:
+        for reply in session.get(keys.cmd_maintain, payload=cmd.to_msgpack(), timeout=args.timeout):
+            if reply.ok is None:
+                continue
+            try:
+                answer = decode(CommandReply, reply.ok.payload.to_bytes())
+            except WireError as e:
+                print(f"invalid reply from the world: {e}", file=sys.stderr)
+                return 2
+            print(("ok: " if answer.ok else "refused: ") + answer.reason)
+            return 0 if answer.ok else 1
+    print(f"no world answered on {keys.cmd_maintain} within {args.timeout} s", file=sys.stderr)
+    return 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from twin import params as P
+
+    p = argparse.ArgumentParser(prog="swarm-twin", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"swarm-twin {__version__}")
+    p.add_argument("--log-level", default=os.environ.get("SWARM_TWIN_LOG", "WARNING"),
+                   choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run one experiment: world + one agent process per robot")
+    add_config_args(run)
+    run.add_argument("--out", metavar="result.json", help="write the results file (atomically)")
+    run.add_argument("--in-process", action="store_true",
+                     help="world and agents in this process (same code, results identical)")
+    run.add_argument("--transport", choices=["zenoh", "direct"], default="zenoh",
+                     help="with --in-process: one in-memory zenoh session, or direct hand-over "
+                          "(fastest, for campaigns)")
+    run.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    _zenoh(run, "router")
+    run.set_defaults(func=cmd_run)
+
+    world = sub.add_parser("world", help="run the world process alone")
+    add_config_args(world)
+    world.add_argument("--out", metavar="result.json")
+    world.add_argument("--operator-token", default=os.environ.get("SWARM_TWIN_TOKEN"),
+                       help="require this token on maintenance commands")
+    world.add_argument("--quiet", "-q", action="store_true")
+    _zenoh(world, "router")
+    world.set_defaults(func=cmd_world)
+
+    agent = sub.add_parser("agent", help="run one robot's agent process")
+    agent.add_argument("--id", type=_robot_id, required=True, help="robot id, 1..N")
+    agent.add_argument("--run-id", default="default", type=_typed("run_id"))
+    _zenoh(agent, "client")
+    agent.set_defaults(func=cmd_agent)
+
+    maintain = sub.add_parser("maintain", help="operator: service a robot's flagged subsystems")
+    maintain.add_argument("--robot", type=_robot_id, required=True)
+    maintain.add_argument("--subsystem", action="append", choices=P.SUBSYSTEMS,
+                          help="only this subsystem (repeatable; default: all flagged)")
+    maintain.add_argument("--token", help="operator token (or $SWARM_TWIN_TOKEN)")
+    maintain.add_argument("--run-id", default="default", type=_typed("run_id"))
+    maintain.add_argument("--timeout", type=float, default=5.0)
+    _zenoh(maintain, "client")
+    maintain.set_defaults(func=cmd_maintain)
+    return p
+
+
+def _robot_id(text: str) -> int:
+    from twin.wire import MAX_ROBOT_ID
+
+    if not text.isdigit() or not 1 <= int(text) <= MAX_ROBOT_ID:
+        raise argparse.ArgumentTypeError(f"must be an integer in [1, {MAX_ROBOT_ID}], got {text!r}")
+    return int(text)
+
+
+def _terminate(signum, frame):  # SIGTERM -> the same clean path as Ctrl-C
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    signal.signal(signal.SIGTERM, _terminate)
+    sub = parser._subparsers._group_actions[0].choices[args.command]
+    try:
+        return args.func(sub, args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except ValueError as e:  # e.g. a bad --config path or endpoint
+        print(f"swarm-twin {args.command}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

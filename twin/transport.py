@@ -1,0 +1,113 @@
+"""Zenoh session plumbing shared by every process: the zenoh-style CLI flags and the Config.
+
+Every swarm-twin process takes the same flags as zenoh's own examples: ``--mode``,
+``--connect/-e``, ``--listen/-l``, ``--config/-c FILE.json5`` and ``--multicast-scouting``.
+Secure by default: multicast scouting is off and nothing listens beyond loopback unless a flag or
+a config file says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import tempfile
+from pathlib import Path
+
+import zenoh
+
+MODES = ("peer", "client", "router")
+#: Liveliness lease for robotics: a dead process is noticed within about a second, not zenoh's 10 s.
+LEASE_MS = 1000
+
+
+def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "peer") -> None:
+    """Add the zenoh flags every swarm-twin process understands."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument(
+        "--mode", "-m", choices=MODES, default=None,
+        help=f"zenoh session mode (default: {default_mode}, or the config file's)",
+    )
+    g.add_argument(
+        "--connect", "-e", action="append", default=[], metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--listen", "-l", action="append", default=[], metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument("--config", "-c", metavar="FILE.json5", help="zenoh JSON5 config file")
+    g.add_argument(
+        "--multicast-scouting", action="store_true",
+        help="enable multicast scouting (off by default: explicit endpoints only)",
+    )
+    parser.set_defaults(_default_mode=default_mode)
+
+
+def zenoh_config(
+    mode: str | None = None,
+    connect: list[str] | tuple[str, ...] = (),
+    listen: list[str] | tuple[str, ...] = (),
+    config_file: str | os.PathLike | None = None,
+    multicast_scouting: bool = False,
+    default_mode: str = "peer",
+) -> zenoh.Config:
+    """A zenoh Config from the flags; a config file is the base, flags override it."""
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ValueError(f"--config: no such file {str(path)!r}")
+        conf = zenoh.Config.from_file(str(path))
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode or default_mode))
+        conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
+        # A client started before its router keeps retrying instead of failing at once.
+        conf.insert_json5("connect/timeout_ms", "-1")
+    if mode is not None:
+        if mode not in MODES:
+            raise ValueError(f"--mode: must be one of {', '.join(MODES)}, got {mode!r}")
+        conf.insert_json5("mode", json.dumps(mode))
+    if config_file is None or multicast_scouting:
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    elif config_file is None:
+        # Never listen on zenoh's default 0.0.0.0 port unless asked to.
+        conf.insert_json5("listen/endpoints", "[]")
+    return conf
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    return zenoh_config(
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        config_file=args.config,
+        multicast_scouting=args.multicast_scouting,
+        default_mode=getattr(args, "_default_mode", "peer"),
+    )
+
+
+def in_memory_config() -> zenoh.Config:
+    """A session that talks to nobody but itself: one session shared by all components of a
+    process routes their messages in memory, with no sockets."""
+    return zenoh_config(mode="peer", listen=(), connect=())
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A loopback TCP endpoint on a port that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port = s.getsockname()[1]
+    return f"tcp/{host}:{port}"
+
+
+def unix_endpoint(directory: str | None = None) -> str:
+    """A unix-socket endpoint in a fresh private directory (loopback by construction)."""
+    d = directory or tempfile.mkdtemp(prefix="swarm-twin-")
+    return f"unixsock-stream/{os.path.join(d, 'z.sock')}"

@@ -1,0 +1,314 @@
+"""The world process shell: a pure :class:`twin.world.World` wired to zenoh and a clock.
+
+Lockstep: the world publishes tick k's SenseFrame to every live agent, waits until each of them
+has answered with its Act for tick k (or its liveliness token is gone), then steps. Realtime: the
+world steps on the wall clock x speed with the latest Act of each agent; an agent silent for
+more than ``STALE_TICKS`` steps leaves its robot holding still. Nothing here touches the model:
+zenoh callbacks only decode, validate and queue; the world is stepped from one thread.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from twin import __version__
+from twin import params as P
+from twin.config import RunConfig
+from twin.wire import (
+    Act,
+    CommandReply,
+    Event,
+    Keys,
+    MaintainCommand,
+    RejectCounter,
+    RunInfo,
+    WireError,
+    decode,
+)
+from twin.world import World
+
+log = logging.getLogger("twin.world")
+
+STALE_TICKS = 50  # realtime: 0.5 s without an Act and the robot holds still
+TELEMETRY_EVERY = 10  # world state at 10 Hz
+RUNINFO_EVERY = 100  # run info at 1 Hz
+
+
+class WorldNode:
+    """Runs one experiment on a zenoh session.
+
+    Args:
+        session: an open zenoh session (in-memory, peer or router).
+        config: the run's configuration; its ``clock`` picks lockstep or realtime.
+        prefix: key-expression prefix (see ``twin.wire``).
+        operator_token: if non-empty, maintenance commands must carry it.
+        agent_wait_s: how long to wait for every agent to join before starting anyway.
+        progress: optional callback ``progress(t, duration)`` called about once a simulated second.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        config: RunConfig,
+        *,
+        prefix: str | None = None,
+        operator_token: str = "",
+        agent_wait_s: float = 120.0,
+        progress: Callable[[float, float], None] | None = None,
+    ):
+        self.session = session
+        self.config = config
+        self.keys = Keys(config.run_id, prefix) if prefix else Keys(config.run_id)
+        self.world = World(config)
+        self.rejects = RejectCounter(log)
+        self.operator_token = operator_token
+        self.agent_wait_s = agent_wait_s
+        self.progress = progress
+        self.robot_ids = list(range(1, config.robots + 1))
+        self._cond = threading.Condition()
+        self._acts: dict[int, Act] = {}  # lockstep: acts for the tick being collected
+        self._latest: dict[int, Act] = {}  # realtime: newest act of each robot
+        self._waiting_tick = -1
+        self._live: set[int] = set()
+        self._responsive = {r: True for r in self.robot_ids}
+        self._status = "waiting"
+        self._stop = threading.Event()
+        self._entities: list[Any] = []
+
+    # --- zenoh callbacks (decode and queue only; never call zenoh or the world here) ---------
+
+    def _on_act(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        robot = self.keys.robot_id(key)
+        try:
+            if robot is None or robot not in self._responsive:
+                raise WireError(f"no robot {robot} in this run")
+            act = decode(Act, sample.payload.to_bytes(), robot=robot)
+        except WireError as e:
+            self.rejects.reject(key, key, e)
+            return
+        with self._cond:
+            if self.config.clock == "lockstep":
+                if act.tick != self._waiting_tick:
+                    return  # late or early answer: not part of this step
+                self._acts[robot] = act
+            else:
+                prev = self._latest.get(robot)
+                if prev is None or act.tick >= prev.tick:
+                    self._latest[robot] = act
+            self._cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        robot = self.keys.robot_id(str(sample.key_expr))
+        if robot is None:
+            return
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._live.add(robot)
+            else:
+                self._live.discard(robot)
+            self._cond.notify_all()
+
+    def _serve_config(self, queryable: zenoh.Queryable) -> None:
+        # Our own thread, not a zenoh callback: replying here cannot deadlock zenoh.
+        while not self._stop.is_set():
+            try:
+                query = queryable.recv()
+            except Exception:
+                return
+            try:
+                query.reply(self.keys.world_config, self._run_info().to_msgpack())
+            except Exception as e:  # a query from a vanished client
+                log.debug("config reply failed: %s", e)
+
+    # --- helpers -------------------------------------------------------------------------------
+
+    def _run_info(self) -> RunInfo:
+        return RunInfo(
+            status=self._status,
+            tick=self.world.tick,
+            t=self.world.t,
+            config=self.config.to_dict(),
+            version=__version__,
+        )
+
+    def _publish_run(self) -> None:
+        self._pub_run.put(self._run_info().to_msgpack())
+
+    def _event(self, kind: str, robot: int, detail: str) -> None:
+        ev = Event(tick=self.world.tick, t=self.world.t, kind=kind, robot=robot, detail=detail)
+        self._pub_events.put(ev.to_msgpack())
+
+    def _sync_liveliness(self) -> None:
+        """Apply liveliness changes to the world (from the stepping thread only)."""
+        with self._cond:
+            live = set(self._live)
+        for r in self.robot_ids:
+            up = r in live
+            if up != self._responsive[r]:
+                self._responsive[r] = up
+                self.world.set_responsive(r, up)
+                self._event("agent_rejoined" if up else "agent_lost", r, "liveliness")
+                log.warning("robot %d agent %s", r, "rejoined" if up else "lost")
+
+    def _serve_commands(self) -> None:
+        while True:
+            query = self._q_maintain.try_recv()
+            if query is None:
+                return
+            reply = self._maintain(query)
+            try:
+                query.reply(self.keys.cmd_maintain, reply.to_msgpack())
+            except Exception as e:
+                log.debug("maintain reply failed: %s", e)
+
+    def _maintain(self, query: zenoh.Query) -> CommandReply:
+        payload = query.payload
+        try:
+            if payload is None:
+                raise WireError("MaintainCommand: empty query payload")
+            cmd = decode(MaintainCommand, payload.to_bytes())
+        except WireError as e:
+            self.rejects.reject(self.keys.cmd_maintain, "operator", e)
+            return CommandReply(ok=False, reason=str(e))
+        if self.operator_token and not hmac.compare_digest(
+            cmd.token.encode(), self.operator_token.encode()
+        ):
+            self._event("command_refused", cmd.robot, "bad operator token")
+            return CommandReply(ok=False, reason="not authorised: bad operator token")
+        ok, reason = self.world.service(cmd.robot, cmd.subsystems)
+        if not ok:
+            self._event("command_refused", cmd.robot, reason)
+        return CommandReply(ok=ok, reason=reason)
+
+    def _publish_frames(self, frames: dict, peers_expected: list[int]) -> None:
+        for r, frame in frames.items():
+            if not self._responsive[r]:
+                continue
+            frame.peers_expected = peers_expected
+            self._pub_sense[r].put(frame.to_msgpack())
+
+    def _after_step(self) -> None:
+        tick = self.world.tick
+        for ev in self.world.drain_events():
+            self._pub_events.put(ev.to_msgpack())
+        if tick % TELEMETRY_EVERY == 0:
+            self._pub_state.put(self.world.world_state().to_msgpack())
+        if tick % RUNINFO_EVERY == 0:
+            self._publish_run()
+            if self.progress is not None:
+                self.progress(self.world.t, self.config.duration)
+        self._serve_commands()
+
+    # --- the run -------------------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        s, k = self.session, self.keys
+        block = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        drop = dict(congestion_control=zenoh.CongestionControl.DROP)
+        self._pub_sense = {r: s.declare_publisher(k.sense(r), **block) for r in self.robot_ids}
+        self._pub_state = s.declare_publisher(k.world_state, **drop)
+        self._pub_events = s.declare_publisher(k.world_events, **drop)
+        self._pub_run = s.declare_publisher(k.world_run, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._entities += [
+            s.declare_subscriber(k.all_robots("act"), self._on_act),
+            s.liveliness().declare_subscriber(k.alive_robots, self._on_alive, history=True),
+        ]
+        q_config = s.declare_queryable(k.world_config)
+        self._q_maintain = s.declare_queryable(k.cmd_maintain)
+        self._entities += [q_config, self._q_maintain]
+        threading.Thread(target=self._serve_config, args=(q_config,), daemon=True).start()
+        self._token = s.liveliness().declare_token(k.alive_world)
+
+    def _wait_for_agents(self) -> None:
+        deadline = time.monotonic() + self.agent_wait_s
+        last_note = 0.0
+        with self._cond:
+            while len(self._live) < len(self.robot_ids) and not self._stop.is_set():
+                now = time.monotonic()
+                if now >= deadline:
+                    break
+                if now - last_note > 5.0:
+                    log.info("waiting for agents: %d of %d", len(self._live), len(self.robot_ids))
+                    last_note = now
+                self._cond.wait(0.05)
+        missing = sorted(set(self.robot_ids) - self._live)
+        if missing:
+            log.warning("starting without agents %s", missing)
+        self._sync_liveliness()
+
+    def _collect(self, tick: int) -> dict[int, Act]:
+        """Lockstep: wait for tick's Act from every live agent."""
+        stall_note = time.monotonic() + 5.0
+        while True:
+            with self._cond:
+                waiting = [r for r in self.robot_ids if r in self._live and r not in self._acts]
+                if not waiting or self._stop.is_set():
+                    acts, self._acts = self._acts, {}
+                    self._waiting_tick = tick + 1
+                    return acts
+                self._cond.wait(0.05)
+                changed = any(self._responsive[r] != (r in self._live) for r in self.robot_ids)
+            if changed:
+                self._sync_liveliness()
+            self._serve_commands()
+            if time.monotonic() > stall_note:
+                log.warning("tick %d: still waiting for robots %s", tick, waiting)
+                stall_note = time.monotonic() + 5.0
+
+    def stop(self) -> None:
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+
+    def run(self) -> dict[str, Any]:
+        """Run the experiment to its end; returns the results body."""
+        self._declare()
+        frames = self.world.reset(self.config.seed)
+        self._publish_run()
+        self._wait_for_agents()
+        self._status = "running"
+        self._publish_run()
+        self._event("run_started", 0, f"{self.config.scenario} seed {self.config.seed}")
+        lockstep = self.config.clock == "lockstep"
+        with self._cond:
+            self._waiting_tick = 0
+        peers_expected: list[int] = []
+        t_wall0 = time.monotonic()
+        while not self.world.done and not self._stop.is_set():
+            tick = self.world.tick
+            self._publish_frames(frames, peers_expected)
+            if lockstep:
+                acts = self._collect(tick)
+                peers_expected = sorted(acts) if tick % P.PEER_EVERY == 0 else []
+            else:
+                delay = t_wall0 + (tick + 1) * P.DT / self.config.speed - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                self._sync_liveliness()
+                with self._cond:
+                    acts = {r: a for r, a in self._latest.items() if a.tick >= tick - STALE_TICKS}
+            frames = self.world.step(acts)
+            self._after_step()
+        self._status = "ended"
+        self._publish_run()
+        self._event("run_ended", 0, f"t={self.world.t:.2f}")
+        result = self.world.results()
+        result["rejected_messages"] = self.rejects.snapshot()["total"]
+        return result
+
+    def close(self) -> None:
+        self.stop()
+        for e in self._entities:
+            try:
+                e.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
