@@ -200,12 +200,6 @@ def test_from_dict_rejects_non_maps(value):
         RunConfig.from_dict(value)  # type: ignore[arg-type]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="from_dict sorts the unknown keys to name the first, and sorting a mix of str and "
-    "non-str keys raises TypeError instead of ConfigError",
-)
 def test_from_dict_with_mixed_key_types():
     with pytest.raises(ConfigError):
         RunConfig.from_dict({1: 5, "bogus": 2})  # type: ignore[dict-item]

@@ -182,12 +182,6 @@ def test_sensing_range_stays_within_physical_interval(dc, z):
     assert P.D_MIN <= d <= P.D_MAX
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="sensing_degradation evaluates exp(-2 (dc + n)) before the range is clipped, so a "
-    "large negative noise draw raises OverflowError instead of returning d_max",
-)
 def test_sensing_range_stays_within_physical_interval_for_any_z():
     # Each pair makes dc + n < -355, so exp(-2 (dc + n)) exceeds the float range.
     for dc, z in ((0.1, -1e6), (1.0, -1e4), (10.0, -1e3)):

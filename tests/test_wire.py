@@ -299,32 +299,16 @@ def test_robot_id_inverts_keys(run, robot, leaf):
     assert k.robot_id(k.alive_robot(robot)) == robot
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="robot_id checks str.isdigit(), which is true for '²', then int('²') raises "
-    "ValueError: a key from the bus crashes the subscriber callback",
-)
 def test_robot_id_never_raises_on_unicode_digits():
     k = W.Keys("run7")
     assert k.robot_id("swarm/@v1/run7/robot/²/act") is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="robot_id accepts non-ASCII decimal digits: 'robot/٣/act' (Arabic-Indic three) "
-    "is a different key expression from 'robot/3/act' but parses as robot 3",
-)
 def test_robot_id_rejects_non_ascii_digits():
     k = W.Keys("run7")
     assert k.robot_id("swarm/@v1/run7/robot/\u0663/act") is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="robot_id stops at the first chunk equal to 'robot', so a run id (or prefix chunk) "
-    "named 'robot' (RunConfig allows it) makes every per-robot key parse as None",
-)
 def test_robot_id_with_run_named_robot():
     k = W.Keys("robot")
     assert k.robot_id(k.act(3)) == 3
@@ -661,11 +645,6 @@ def test_missing_schema_version(cls):
         W.decode(cls, msgpack.packb(d))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="from_dict compares v != SCHEMA_VERSION, and True == 1 == 1.0 in Python, so a "
-    "boolean or float schema version is accepted as version 1",
-)
 @pytest.mark.parametrize("v", [True, 1.0])
 def test_schema_version_must_be_the_integer_one(v):
     with pytest.raises(W.WireError, match=r"\.v: unknown schema version"):
@@ -701,12 +680,6 @@ def test_bytes_map_keys_do_not_count_as_field_names():
         W.decode(W.Act, msgpack.packb(d, use_bin_type=True))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="from_dict treats every SCHEMA field as required, ignoring the dataclass defaults of "
-    "MaintainCommand (subsystems=[], token=''): a minimal command {v, robot} is rejected, and "
-    "no field can ever be added with a default without breaking older senders",
-)
 def test_fields_with_defaults_may_be_omitted():
     cmd = W.decode(W.MaintainCommand, msgpack.packb({"v": 1, "robot": 3}))
     assert cmd == W.MaintainCommand(robot=3)
@@ -861,12 +834,6 @@ def test_huge_declared_length(payload):
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(
-    strict=True,
-    reason="unpack allows arrays of up to 1<<14 items and msgpack preallocates each declared "
-    "array (PyList_New(n)) before reading its items, so ~1000 nested headers of 16384 items "
-    "(3 kB of payload) allocate ~80 MB before the payload is found to be truncated",
-)
 def test_nested_max_length_arrays_do_not_amplify_memory():
     guarded(b"\xdc\x40\x00" * 1100)
 
@@ -905,11 +872,6 @@ def test_ext_inside_a_message_is_rejected(cls, name, ext):
         W.decode(cls, payload_of(cls, **{name: value}))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="max_ext_len=0 still admits zero-length ext types (b'\\xc7\\x00\\x05'), and Any_ "
-    "fields (WorldState.metrics/robots, RunInfo.config) pass them through as msgpack.ExtType",
-)
 def test_zero_length_ext_inside_a_free_form_field_is_rejected():
     with pytest.raises(W.WireError):
         W.decode(W.WorldState, payload_of(W.WorldState, metrics={"k": msgpack.ExtType(5, b"")}))

@@ -107,7 +107,7 @@ class RunConfig:
         """Build from a map; unknown fields are an error that names them."""
         if not isinstance(d, dict):
             raise ConfigError("config must be a map of field names to values")
-        unknown = sorted(set(d) - set(_RULES))
+        unknown = sorted(set(d) - set(_RULES), key=str)
         if unknown:
             raise ConfigError(f"{unknown[0]}: unknown config field (known: {', '.join(_RULES)})")
         return cls(**d)

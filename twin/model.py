@@ -49,7 +49,8 @@ def sensing_range(dc: float, z: float = 0.0) -> float:
     The noise can push the argument of D_s slightly below zero at tiny dc; the range is clipped
     to the physical interval [d_min, d_max].
     """
-    d = P.D_MAX - sensing_degradation(dc, z)
+    x = max(0.0, dc + dc_noise(dc, z))  # clip first: exp() of a huge negative draw overflows
+    d = P.D_MAX - (2.0 - 2.0 * math.exp(-2.0 * x))
     return min(P.D_MAX, max(P.D_MIN, d))
 
 

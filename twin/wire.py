@@ -24,27 +24,34 @@ Key space, under a configurable prefix (default ``swarm/@v1``) and a run id::
 
 from __future__ import annotations
 
-import logging
-import math
-import threading
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar
 
 import msgpack
 
 from twin import params as P
+from twin.wire_fields import (
+    MAX_PAYLOAD_BYTES,
+    Any_,
+    Bool,
+    Float,
+    Int,
+    ListOf,
+    MapOf,
+    Optional,
+    RejectCounter,
+    Str,
+    Tuple,
+    WireError,
+    unpack,
+    wrap_angle,
+)
+
+__all__ = ["MAX_PAYLOAD_BYTES", "RejectCounter", "WireError", "unpack", "wrap_angle"]
 
 SCHEMA_VERSION = 1
 DEFAULT_PREFIX = "swarm/@v1"
 MAX_ROBOT_ID = 1000
-MAX_PAYLOAD_BYTES = 1 << 20  # also enforced by zenoh's low_pass_filter in deploy/ configs
-
-log = logging.getLogger(__name__)
-
-
-class WireError(ValueError):
-    """A payload that is not a valid message; the text names the offending field."""
-
 
 # --- key expressions -------------------------------------------------------------------------
 
@@ -119,109 +126,27 @@ class Keys:
         return f"{self.root}/alive/dashboard/{name}"
 
     def robot_id(self, key: str) -> int | None:
-        """The robot id in ``.../robot/<id>/...`` or ``.../alive/robot/<id>``, else None."""
-        parts = str(key).split("/")
-        for i, part in enumerate(parts[:-1]):
-            if part == "robot":
-                token = parts[i + 1]
-                if token.isdigit() and len(token) <= 6:
-                    n = int(token)
-                    if 1 <= n <= MAX_ROBOT_ID:
-                        return n
-                return None
-        return None
+        """The robot id of ``<root>/robot/<id>/<leaf>`` or ``<root>/alive/robot/<id>``, else None.
 
-
-# --- field validators ------------------------------------------------------------------------
-# Each validator takes the decoded value and returns the normalised value or raises WireError.
-
-
-def _fail(what: str) -> None:
-    raise WireError(what)
-
-
-def Int(lo: int, hi: int):
-    def check(v: Any) -> int:
-        if type(v) is not int or not lo <= v <= hi:
-            _fail(f"must be an integer in [{lo}, {hi}]")
-        return v
-
-    return check
-
-
-def Float(lo: float, hi: float):
-    def check(v: Any) -> float:
-        if type(v) is int:
-            v = float(v)
-        if type(v) is not float or not (lo <= v <= hi):  # NaN fails the comparison
-            _fail(f"must be a finite number in [{lo}, {hi}]")
-        return v
-
-    return check
-
-
-def Bool(v: Any) -> bool:
-    if type(v) is not bool:
-        _fail("must be a boolean")
-    return v
-
-
-def Str(max_len: int = 64, choices: tuple[str, ...] | None = None):
-    def check(v: Any) -> str:
-        if type(v) is not str or len(v) > max_len:
-            _fail(f"must be a string of at most {max_len} characters")
-        if choices is not None and v not in choices:
-            _fail(f"must be one of {', '.join(choices)}")
-        return v
-
-    return check
-
-
-def ListOf(item, max_len: int, exact: int | None = None):
-    def check(v: Any) -> list:
-        if type(v) is not list:
-            _fail("must be a list")
-        if exact is not None and len(v) != exact:
-            _fail(f"must have exactly {exact} items")
-        if len(v) > max_len:
-            _fail(f"must have at most {max_len} items")
-        return [item(x) for x in v]
-
-    return check
-
-
-def Tuple(*items):
-    def check(v: Any) -> list:
-        if type(v) is not list or len(v) != len(items):
-            _fail(f"must be a list of {len(items)} items")
-        return [f(x) for f, x in zip(items, v, strict=True)]
-
-    return check
-
-
-def MapOf(value, max_len: int = 64):
-    def check(v: Any) -> dict:
-        if type(v) is not dict or len(v) > max_len:
-            _fail(f"must be a map of at most {max_len} entries")
-        out = {}
-        for k, x in v.items():
-            if type(k) is not str or len(k) > 64:
-                _fail("keys must be short strings")
-            out[k] = value(x)
-        return out
-
-    return check
-
-
-def Optional(inner):
-    def check(v: Any):
-        return None if v is None else inner(v)
-
-    return check
-
-
-def Any_(v: Any) -> Any:
-    return v
+        Only keys of this run count, and only ASCII decimal ids in [1, MAX_ROBOT_ID].
+        """
+        key = str(key)
+        head = self.root + "/"
+        if not key.startswith(head):
+            return None
+        parts = key[len(head):].split("/")
+        if len(parts) != 3:
+            return None
+        if parts[0] == "robot":
+            token = parts[1]
+        elif parts[0] == "alive" and parts[1] == "robot":
+            token = parts[2]
+        else:
+            return None
+        if not (token.isascii() and token.isdigit() and len(token) <= 6):
+            return None
+        n = int(token)
+        return n if 1 <= n <= MAX_ROBOT_ID else None
 
 
 SUBSYSTEM = Str(16, P.SUBSYSTEMS)
@@ -259,11 +184,13 @@ class Message:
         if type(d) is not dict:
             raise WireError(f"{cls.__name__}: payload must be a msgpack map")
         v = d.get("v")
-        if v != SCHEMA_VERSION:
+        if type(v) is not int or v != SCHEMA_VERSION:
             raise WireError(f"{cls.__name__}.v: unknown schema version {v!r}, want {SCHEMA_VERSION}")
         kwargs = {}
         for name, check in cls.SCHEMA.items():
             if name not in d:
+                if name in _optional_fields(cls):
+                    continue  # the dataclass default applies
                 raise WireError(f"{cls.__name__}.{name}: missing")
             try:
                 kwargs[name] = check(d[name])
@@ -276,23 +203,20 @@ class Message:
         return cls.from_dict(unpack(payload))
 
 
-def unpack(payload: bytes | bytearray | memoryview) -> Any:
-    """msgpack -> Python with hard limits, so huge declared lengths cannot allocate memory."""
-    if len(payload) > MAX_PAYLOAD_BYTES:
-        raise WireError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD_BYTES}")
-    try:
-        return msgpack.unpackb(
-            payload,
-            raw=False,
-            strict_map_key=True,
-            max_str_len=1 << 16,
-            max_bin_len=1 << 16,
-            max_array_len=1 << 14,
-            max_map_len=1 << 12,
-            max_ext_len=0,
+_OPTIONAL_CACHE: dict[type, frozenset[str]] = {}
+
+
+def _optional_fields(cls: type) -> frozenset[str]:
+    """Fields with a dataclass default: a sender may omit them (additive schema changes)."""
+    got = _OPTIONAL_CACHE.get(cls)
+    if got is None:
+        got = frozenset(
+            f.name
+            for f in fields(cls)
+            if f.default is not MISSING or f.default_factory is not MISSING
         )
-    except Exception as e:  # msgpack raises several types, incl. ValueError and RecursionError
-        raise WireError(f"not valid msgpack: {type(e).__name__}") from None
+        _OPTIONAL_CACHE[cls] = got
+    return got
 
 
 @dataclass(slots=True)
@@ -576,35 +500,3 @@ def decode(cls, payload: bytes, *, robot: int | None = None):
     if robot is not None and getattr(msg, "robot", robot) != robot:
         raise WireError(f"{cls.__name__}.robot: {msg.robot} does not match key's robot {robot}")
     return msg
-
-
-class RejectCounter:
-    """Counts rejected messages per (key, sender) and logs the first rejection of each sender.
-
-    Thread-safe: zenoh callbacks run on zenoh's threads.
-    """
-
-    def __init__(self, logger: logging.Logger | None = None):
-        self._log = logger or log
-        self._lock = threading.Lock()
-        self.total = 0
-        self.by_key: dict[str, int] = {}
-        self._seen: set[str] = set()
-
-    def reject(self, key: str, sender: str, error: Exception) -> None:
-        with self._lock:
-            self.total += 1
-            self.by_key[key] = self.by_key.get(key, 0) + 1
-            first = sender not in self._seen
-            self._seen.add(sender)
-        if first:
-            self._log.warning("dropped invalid message on %s from %s: %s", key, sender, error)
-
-    def snapshot(self) -> dict[str, Any]:
-        with self._lock:
-            return {"total": self.total, "by_key": dict(self.by_key)}
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap to [-pi, pi]."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi

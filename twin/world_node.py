@@ -216,7 +216,9 @@ class WorldNode:
         self._pub_sense = {r: s.declare_publisher(k.sense(r), **block) for r in self.robot_ids}
         self._pub_state = s.declare_publisher(k.world_state, **drop)
         self._pub_events = s.declare_publisher(k.world_events, **drop)
-        self._pub_run = s.declare_publisher(k.world_run, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._pub_run = s.declare_publisher(
+            k.world_run, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._entities += [
             s.declare_subscriber(k.all_robots("act"), self._on_act),
             s.liveliness().declare_subscriber(k.alive_robots, self._on_alive, history=True),

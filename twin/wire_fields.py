@@ -1,0 +1,172 @@
+"""Field validators and the bounded msgpack decoder behind ``twin.wire``'s schemas.
+
+Each validator takes a decoded value and returns it normalised, or raises :class:`WireError`
+saying what was expected; ``twin.wire`` prefixes the message and field name.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from typing import Any
+
+import msgpack
+
+log = logging.getLogger("twin.wire")
+
+MAX_PAYLOAD_BYTES = 1 << 20  # also enforced by zenoh's low_pass_filter in deploy/ configs
+
+
+class WireError(ValueError):
+    """A payload that is not a valid message; the text names the offending field."""
+
+
+def _no_ext(code: int, data: bytes) -> Any:
+    raise ValueError(f"msgpack ext type {code} is not part of the protocol")
+
+
+# --- field validators ------------------------------------------------------------------------
+# Each validator takes the decoded value and returns the normalised value or raises WireError.
+
+
+def _fail(what: str) -> None:
+    raise WireError(what)
+
+
+def Int(lo: int, hi: int):
+    def check(v: Any) -> int:
+        if type(v) is not int or not lo <= v <= hi:
+            _fail(f"must be an integer in [{lo}, {hi}]")
+        return v
+
+    return check
+
+
+def Float(lo: float, hi: float):
+    def check(v: Any) -> float:
+        if type(v) is int:
+            v = float(v)
+        if type(v) is not float or not (lo <= v <= hi):  # NaN fails the comparison
+            _fail(f"must be a finite number in [{lo}, {hi}]")
+        return v
+
+    return check
+
+
+def Bool(v: Any) -> bool:
+    if type(v) is not bool:
+        _fail("must be a boolean")
+    return v
+
+
+def Str(max_len: int = 64, choices: tuple[str, ...] | None = None):
+    def check(v: Any) -> str:
+        if type(v) is not str or len(v) > max_len:
+            _fail(f"must be a string of at most {max_len} characters")
+        if choices is not None and v not in choices:
+            _fail(f"must be one of {', '.join(choices)}")
+        return v
+
+    return check
+
+
+def ListOf(item, max_len: int, exact: int | None = None):
+    def check(v: Any) -> list:
+        if type(v) is not list:
+            _fail("must be a list")
+        if exact is not None and len(v) != exact:
+            _fail(f"must have exactly {exact} items")
+        if len(v) > max_len:
+            _fail(f"must have at most {max_len} items")
+        return [item(x) for x in v]
+
+    return check
+
+
+def Tuple(*items):
+    def check(v: Any) -> list:
+        if type(v) is not list or len(v) != len(items):
+            _fail(f"must be a list of {len(items)} items")
+        return [f(x) for f, x in zip(items, v, strict=True)]
+
+    return check
+
+
+def MapOf(value, max_len: int = 64):
+    def check(v: Any) -> dict:
+        if type(v) is not dict or len(v) > max_len:
+            _fail(f"must be a map of at most {max_len} entries")
+        out = {}
+        for k, x in v.items():
+            if type(k) is not str or len(k) > 64:
+                _fail("keys must be short strings")
+            out[k] = value(x)
+        return out
+
+    return check
+
+
+def Optional(inner):
+    def check(v: Any):
+        return None if v is None else inner(v)
+
+    return check
+
+
+def Any_(v: Any) -> Any:
+    return v
+
+
+def unpack(payload: bytes | bytearray | memoryview) -> Any:
+    """msgpack -> Python with hard limits, so huge declared lengths cannot allocate memory."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise WireError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD_BYTES}")
+    try:
+        return msgpack.unpackb(
+            payload,
+            raw=False,
+            strict_map_key=True,
+            max_str_len=1 << 16,
+            max_bin_len=1 << 16,
+            # msgpack preallocates each declared array: keep the cap near the largest real list
+            # (MAX_ROBOT_ID rb entries) so nested headers cannot amplify memory.
+            max_array_len=1024,
+            max_map_len=1 << 12,
+            max_ext_len=0,
+            ext_hook=_no_ext,
+        )
+    except Exception as e:  # msgpack raises several types, incl. ValueError and RecursionError
+        raise WireError(f"not valid msgpack: {type(e).__name__}") from None
+
+
+class RejectCounter:
+    """Counts rejected messages per (key, sender) and logs the first rejection of each sender.
+
+    Thread-safe: zenoh callbacks run on zenoh's threads.
+    """
+
+    def __init__(self, logger: logging.Logger | None = None):
+        self._log = logger or log
+        self._lock = threading.Lock()
+        self.total = 0
+        self.by_key: dict[str, int] = {}
+        self._seen: set[str] = set()
+
+    def reject(self, key: str, sender: str, error: Exception) -> None:
+        with self._lock:
+            self.total += 1
+            self.by_key[key] = self.by_key.get(key, 0) + 1
+            first = sender not in self._seen
+            self._seen.add(sender)
+        if first:
+            self._log.warning("dropped invalid message on %s from %s: %s", key, sender, error)
+
+    def snapshot(self) -> dict[str, Any]:
+        with self._lock:
+            return {"total": self.total, "by_key": dict(self.by_key)}
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap to [-pi, pi]."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
