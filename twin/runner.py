@@ -28,7 +28,7 @@ from robot_agent.agent import RobotAgent
 from robot_agent.node import AgentNode
 from twin import params as P
 from twin.config import RunConfig
-from twin.transport import in_memory_config, unix_endpoint, zenoh_config
+from twin.transport import free_tcp_endpoint, in_memory_config, zenoh_config
 from twin.world import World
 from twin.world_node import WorldNode
 
@@ -156,7 +156,7 @@ def run_multiprocess(
     log_level: str = "WARNING",
 ) -> dict[str, Any]:
     """World here, one agent OS process per robot, over zenoh on loopback."""
-    endpoints = list(listen) or [unix_endpoint()]
+    endpoints = list(listen) or [free_tcp_endpoint()]
     agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
     procs = spawn_agents(config, agent_endpoint, prefix, log_level)
     try:

@@ -141,10 +141,15 @@ def unpack(payload: bytes | bytearray | memoryview) -> Any:
 
 
 class RejectCounter:
-    """Counts rejected messages per (key, sender) and logs the first rejection of each sender.
+    """Counts rejected messages per key and logs the first rejection of each sender.
 
+    A sender is what the receiver can name (the key it published on, or "world"/"operator").
+    At most ``MAX_TRACKED`` distinct keys and senders are remembered, so a flood of junk on
+    ever-new keys cannot grow memory; beyond that, counts go to ``"<other>"`` and logging stops.
     Thread-safe: zenoh callbacks run on zenoh's threads.
     """
+
+    MAX_TRACKED = 1024
 
     def __init__(self, logger: logging.Logger | None = None):
         self._log = logger or log
@@ -156,9 +161,12 @@ class RejectCounter:
     def reject(self, key: str, sender: str, error: Exception) -> None:
         with self._lock:
             self.total += 1
+            if key not in self.by_key and len(self.by_key) >= self.MAX_TRACKED:
+                key = "<other>"
             self.by_key[key] = self.by_key.get(key, 0) + 1
-            first = sender not in self._seen
-            self._seen.add(sender)
+            first = sender not in self._seen and len(self._seen) < self.MAX_TRACKED
+            if first:
+                self._seen.add(sender)
         if first:
             self._log.warning("dropped invalid message on %s from %s: %s", key, sender, error)
 
