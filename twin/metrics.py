@@ -1,0 +1,145 @@
+"""Running totals of one run and the results body built from them.
+
+"We assess tunneling performance simply by the amount of material excavated and the power
+expended in doing so" (blocks, power as % of one battery), plus what the paper's figures report:
+robots depleted ("the total number of robots that deplete their entire power supply"), and the
+dc at each detection ("the values of each type of degradation severity coefficient at the moment
+our PFDDR system detects a fault").
+
+Everything here is plain Python numbers so the results are JSON as they are.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import twin
+from twin import model
+from twin import params as P
+from twin.config import RunConfig
+from twin.degradation import SENSOR
+from twin.wire import WorldState, wrap_angle
+
+if TYPE_CHECKING:
+    from twin.world import World
+
+
+class Metrics:
+    """Counters the world updates in place (lists indexed by robot index 0..n-1)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.blocks = [0] * n
+        self.energy = [0.0] * n  # P0 drawn (battery fractions)
+        self.maintenance_visits = [0] * n
+        self.recharges = [0] * n
+        self.time_unlocalised = [0] * n  # in ticks; converted to seconds by the results
+        self.depleted = [False] * n
+        self.detections: list[dict[str, Any]] = []
+        self.mass_deposited = 0.0
+
+    @property
+    def blocks_excavated(self) -> int:
+        return sum(self.blocks)
+
+    @property
+    def robots_depleted(self) -> int:
+        return sum(self.depleted)
+
+    @property
+    def power_consumed_pct(self) -> float:
+        return 100.0 * sum(self.energy)
+
+    def detection(self, robot: int, subsystem: str, t: float, dc: float) -> dict[str, Any]:
+        """Record that ``robot`` newly flagged ``subsystem`` at ``t``, its true dc then ``dc``."""
+        rec = {
+            "robot": robot,
+            "subsystem": subsystem,
+            "t": round(t, 6),
+            "dc": round(dc, 12),
+            "false_alarm": dc < P.FALSE_ALARM_DC,
+        }
+        self.detections.append(rec)
+        return rec
+
+    def running(self, tunnel_depth_m: float) -> dict[str, Any]:
+        """Totals so far, for ``WorldState.metrics``."""
+        return {
+            "blocks_excavated": self.blocks_excavated,
+            "power_consumed_pct": self.power_consumed_pct,
+            "robots_depleted": self.robots_depleted,
+            "detections": len(self.detections),
+            "tunnel_depth_m": tunnel_depth_m,
+            "mass_deposited": self.mass_deposited,
+        }
+
+    def results(
+        self,
+        config: RunConfig,
+        seed: int,
+        ticks: int,
+        final_dc: list[dict[str, float]],
+        tunnel_depth_m: float,
+    ) -> dict[str, Any]:
+        """The results body of a run (see the README's results section)."""
+        robots = []
+        for i in range(self.n):
+            robots.append(
+                {
+                    "id": i + 1,
+                    "blocks": self.blocks[i],
+                    "energy_pct": 100.0 * self.energy[i],
+                    "maintenance_visits": self.maintenance_visits[i],
+                    "depleted": self.depleted[i],
+                    "final_dc": {k: float(v) for k, v in final_dc[i].items()},
+                    "time_unlocalised_s": round(self.time_unlocalised[i] * P.DT, 9),
+                    "recharges": self.recharges[i],
+                }
+            )
+        return {
+            "version": twin.__version__,
+            "config": config.to_dict(),
+            "seed": int(seed),
+            "sim_time_s": round(ticks * P.DT, 9),
+            "ticks": int(ticks),
+            "blocks_excavated": self.blocks_excavated,
+            "power_consumed_pct": self.power_consumed_pct,
+            "robots_depleted": self.robots_depleted,
+            "detections": [dict(d) for d in self.detections],
+            "robots": robots,
+            "tunnel_depth_m": float(tunnel_depth_m),
+            "mass_deposited": float(self.mass_deposited),
+        }
+
+
+def snapshot(world: World) -> WorldState:
+    """Ground truth of ``world`` now: robots, soil faces and running totals (``WorldState``)."""
+    w, lay, robots = world, world.layout, []
+    for i in range(w.n):
+        x, y = w._x[i], w._y[i]
+        robots.append(
+            {
+                "id": i + 1,
+                "x": x,
+                "y": y,
+                "heading_rad": wrap_angle(w._th[i]),
+                "battery": w.battery[i],
+                "payload": w.payload[i],
+                "alive": w.alive[i],
+                "responsive": w.responsive[i],
+                "range_m": model.sensing_range(w.degradation.dc[i][SENSOR]),  # noiseless
+                "in_zone": lay.in_zone(x, y),
+                "dc": w.degradation.as_dict(i),
+                "maintenance": list(w.maintenance.queue[i]),
+                "waiting_operator": w._waiting[i],
+            }
+        )
+    faces = w.soil_faces()
+    return WorldState(
+        tick=w.tick,
+        t=w.t,
+        robots=robots,
+        soil_face_x=[min(fx, lay.x_end) for fx, _ in faces],
+        soil_face_mass=[min(1.0, max(0.0, m)) for _, m in faces],
+        metrics=w.metrics.running(w.tunnel_depth_m()),
+    )

@@ -1,0 +1,439 @@
+"""The world: ground truth of one run, stepped like a gymnasium ``Env``.
+
+``World(config).reset(seed)`` returns the tick-0 sensor frames; ``step(acts)`` applies every
+robot's commands for one control step (``DT``), advances physics, soil, power, wear and
+maintenance, and returns the frames of the new tick. Pure: no transport, no clock, no rendering.
+All randomness comes from one numpy generator seeded in :meth:`World.reset`, drawn in fixed-size
+blocks in a fixed order, so the same config and seed give bit-identical runs.
+
+Model readings are MODEL_NOTES.md's; where this module decides something the paper leaves open,
+the comment says so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pymunk
+
+from twin import geometry, model
+from twin import params as P
+from twin.config import RunConfig
+from twin.degradation import (
+    EXCAVATION,
+    MOTOR_LEFT,
+    MOTOR_RIGHT,
+    SENSOR,
+    Degradation,
+    Maintenance,
+    scenario_rates,
+)
+from twin.metrics import Metrics, snapshot
+from twin.sensing import FAR_BOX, N_RAYS, Sensors, segments_to_boxes, tool_contact
+from twin.wire import Act, Event, SenseFrame, WorldState
+
+#: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
+STOPPED_MPS = 1e-3
+#: The drive's force and torque limits. Wheel speeds act through velocity constraints solved
+#: together with the contacts (setting body.velocity before space.step would integrate the
+#: position before contacts are solved and drive robots into walls); these limits let a robot
+#: reach any commanded speed within one step while contacts always win.
+DRIVE_FORCE_N, DRIVE_TORQUE_NM = 100.0, 10.0
+#: Normal draws per robot and step, robot-major: wheel speed l, r; wheel power l, r; sensing
+#: power; excavation power; excavation rate. Then per robot heading and emitter range, then the
+#: range and bearing noise of every (receiver, emitter) pair.
+_Z_ACT, _Z_SENSE = 7, 2
+_NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
+_TAU = 2.0 * math.pi
+_set_velocity = pymunk.Body.velocity.fset  # skips pymunk's per-attribute __setattr__ hook
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
+
+
+def _dead_frame(tick: int, t: float, robot: int, payload: float) -> SenseFrame:
+    return SenseFrame(
+        tick, t, robot, False, list(_NOTHING), 0.0, [0.0, 0.0], 0.0, payload, False, False,
+        [0.0, 0.0, 0.0, 0.0], [], False, [], [], False, False, [],
+    )  # fmt: skip
+
+
+class World:
+    """The excavation site, its soil and its robots. Call :meth:`reset` before :meth:`step`.
+
+    Args:
+        config: the run.
+    """
+
+    def __init__(self, config: RunConfig):
+        self.config = config
+        self.n = config.robots
+        self.layout = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self._end_tick = round(config.duration / P.DT)
+        self._nz = self.n * (_Z_ACT + _Z_SENSE) + 2 * self.n * (self.n + 1)
+        self._wall_boxes = segments_to_boxes(self.layout.walls())
+        self._auto = config.maintenance == "auto"
+        self.tick, self.done, self.seed = 0, False, None
+
+    @property
+    def t(self) -> float:
+        return self.tick * P.DT
+
+    # --- lifecycle -------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None) -> dict[int, SenseFrame]:
+        """Start the run afresh; returns the frames of tick 0, keyed by robot id 1..n."""
+        n, lay, cfg = self.n, self.layout, self.config
+        self.seed = cfg.seed if seed is None else int(seed)
+        self._rng = np.random.default_rng(self.seed)
+        # Drawn in every scenario so that all scenarios of one seed share one noise stream.
+        combined = self._rng.uniform(cfg.combined_rate_min, cfg.combined_rate_max, (n, 3))
+        self.degradation = Degradation(scenario_rates(cfg, combined.tolist()), cfg.dc_step)
+        self.maintenance = Maintenance(n, round(P.MAINTENANCE_S / P.DT))
+        self.metrics = Metrics(n)
+        self.tick, self.done, self._events = 0, False, []
+
+        self._space = space = pymunk.Space()
+        space.collision_slop = 5e-4  # pymunk's default (0.1) is meant for pixels; we are in metres
+        for a, b in lay.walls():  # shapes are added in a fixed order: determinism
+            seg = pymunk.Segment(space.static_body, a, b, 0.0)
+            seg.elasticity = seg.friction = 0.0
+            space.add(seg)
+        # Soil is dug only at each row's face, so a row is its face index and the face block's
+        # remaining mass; pymunk and the ray caster hold one static box per row, face to end.
+        self._face = [0] * lay.n_rows
+        self._face_mass = [P.BLOCK_MASS] * lay.n_rows
+        self._soil_shapes: list[pymunk.Shape | None] = [None] * lay.n_rows
+        self.sensors = Sensors(n, np.vstack([self._wall_boxes, np.zeros((lay.n_rows, 4))]))
+        for row in range(lay.n_rows):
+            self._place_soil(row)
+        self._bodies, self._drives, self._joints = [], [], []
+        moment = pymunk.moment_for_circle(P.ROBOT_MASS_KG, 0.0, P.ROBOT_RADIUS)
+        for rid in range(1, n + 1):
+            body = pymunk.Body(P.ROBOT_MASS_KG, moment)
+            body.position, body.angle = lay.home_slot(rid), 0.0
+            shape = pymunk.Circle(body, P.ROBOT_RADIUS)
+            shape.elasticity = shape.friction = 0.0
+            drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)  # carries the commanded motion
+            pivot = pymunk.PivotJoint(drive, body, (0.0, 0.0), (0.0, 0.0))
+            gear = pymunk.GearJoint(drive, body, 0.0, 1.0)
+            pivot.max_bias = gear.max_bias = 0.0  # velocity constraints only
+            pivot.max_force, gear.max_force = DRIVE_FORCE_N, DRIVE_TORQUE_NM
+            space.add(body, shape, drive, pivot, gear)
+            self._bodies.append(body)
+            self._drives.append(drive)
+            self._joints.append((drive, pivot, gear))
+
+        self.battery, self.payload = [1.0] * n, [0.0] * n
+        self.alive, self.responsive = [True] * n, [True] * n
+        self._request: list[tuple[str, ...]] = [()] * n  # flagged subsystems, agent's order
+        self._localised = [True] * n
+        self._charging, self._waiting = [False] * n, [False] * n
+        self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
+        self._out = [([0.0, 0.0], [0.0, 0.0, 0.0, 0.0], False, []) for _ in range(n)]
+        return self._frames(self._rng.standard_normal(self._nz))
+
+    def step(self, acts: Mapping[int, Act]) -> dict[int, SenseFrame]:
+        """Apply each robot's act for this tick, advance ``DT``, return the new tick's frames.
+
+        A robot without an act (or whose agent is unresponsive) holds still: wheels 0, no
+        digging, depositing or charging, and keeps its previous maintenance request. Motion goes
+        through pymunk's solver, so it takes effect over the next step (one tick of latency).
+        """
+        assert hasattr(self, "_rng"), "Call reset before using step method."
+        if self.done:
+            raise RuntimeError(f"the run is over at tick {self.tick}; call reset to start again")
+        z = self._rng.standard_normal(self._nz)
+        za = z[: self.n * _Z_ACT].tolist()
+        for i in range(self.n):
+            if self.alive[i]:
+                self._step_robot(i, acts.get(i + 1), za, i * _Z_ACT)
+        self._space.step(P.DT)
+        self.tick += 1
+        if self.tick % P.DEGRADE_EVERY == 0:
+            u = self._rng.random(self.degradation.draws_per_second()).tolist()
+            self.degradation.second(u, self.alive)
+        self.done = self.tick >= self._end_tick
+        return self._frames(z)
+
+    # --- one robot's control step --------------------------------------------------------------
+
+    def _step_robot(self, i: int, act: Act | None, z: list[float], k: int) -> None:
+        dc, maint = self.degradation.dc[i], self.maintenance
+        if act is None or not self.responsive[i]:
+            vl = vr = 0.0
+            dig = deposit = charge = False
+        else:
+            vl, vr = act.wheel_mps
+            vl = P.V_MAX if vl > P.V_MAX else -P.V_MAX if vl < -P.V_MAX else vl
+            vr = P.V_MAX if vr > P.V_MAX else -P.V_MAX if vr < -P.V_MAX else vr
+            dig, deposit, charge = act.excavate, act.deposit, act.charge
+            if act.maintenance_request or self._request[i]:
+                self._new_request(i, act.maintenance_request)
+            self._localised[i] = act.localised
+        if not self._localised[i]:
+            self.metrics.time_unlocalised[i] += 1
+        x, y = self._x[i], self._y[i]
+        in_zone = self.layout.in_zone(x, y)
+        if maint.queue[i]:  # under maintenance: the robot cannot move or dig
+            vl = vr = 0.0
+            dig = False
+        stopped = -STOPPED_MPS < vl < STOPPED_MPS and -STOPPED_MPS < vr < STOPPED_MPS
+        waiting = False
+        if self._request[i] and not maint.queue[i] and in_zone and stopped:
+            if self._auto:
+                self._start_service(i, self._request[i])
+            else:
+                waiting = True
+        self._waiting[i] = waiting
+
+        load = self.payload[i]
+        dl = vl * model.wheel_speed_factor(dc[MOTOR_LEFT], load, z[k]) if vl else 0.0
+        dr = vr * model.wheel_speed_factor(dc[MOTOR_RIGHT], load, z[k + 1]) if vr else 0.0
+        pl = model.wheel_power(abs(vl) / P.V_MAX, load, dc[MOTOR_LEFT], z[k + 2]) if vl else 0.0
+        pr = model.wheel_power(abs(vr) / P.V_MAX, load, dc[MOTOR_RIGHT], z[k + 3]) if vr else 0.0
+        ps = model.sensing_power(z[k + 4])
+        pe = model.excavation_power(dc[EXCAVATION], z[k + 5]) if dig else 0.0
+        energy = (pl + pr + ps + pe) * P.DT
+        self.metrics.energy[i] += energy
+        battery = self.battery[i] - energy
+
+        excavating = False
+        if dig and load < 1.0:
+            row, face = self._contact[i]
+            if row >= 0 and self._face[row] == face:
+                excavating = True
+                rate = model.excavation_rate(dc[EXCAVATION], z[k + 6]) * P.DT
+                amount = min(rate, 1.0 - load, self._face_mass[row])
+                self.payload[i] = min(1.0, load + amount)
+                self._face_mass[row] -= amount
+                if self._face_mass[row] <= 1e-9:
+                    self._excavated(i, row)
+        if deposit and in_zone and self.payload[i] > 0.0:
+            self.metrics.mass_deposited += self.payload[i]
+            self.payload[i] = 0.0
+        charging = charge and in_zone and stopped
+        if charging:
+            battery = min(1.0, battery + P.RECHARGE_RATE * P.DT)
+            if not self._charging[i]:
+                self.metrics.recharges[i] += 1  # one recharge per charging session
+        self._charging[i] = charging
+
+        if battery <= 0.0:  # depleted: a fixed obstacle for the rest of the run
+            self.battery[i] = 0.0
+            self._die(i)
+            dl = dr = 0.0
+        else:
+            self.battery[i] = battery
+            v, th = 0.5 * (dl + dr), self._th[i]
+            drive = self._drives[i]
+            _set_velocity(drive, (v * math.cos(th), v * math.sin(th)))
+            _set_angular_velocity(drive, (dr - dl) / P.WHEEL_BASE)
+        serviced = []
+        if maint.queue[i]:
+            done = maint.advance(i, self.degradation)
+            if done is not None:
+                serviced.append(done)  # reported in this step's frame, once
+                self._event("maintenance_done", i + 1, done)
+        self._out[i] = ([dl, dr], [pl, pr, ps, pe], excavating, serviced)
+
+    def _new_request(self, i: int, request: Sequence[str]) -> None:
+        """Record subsystems newly flagged by robot ``i``: each is one detection."""
+        req = tuple(dict.fromkeys(request))  # de-duplicated, in the agent's order
+        old = self._request[i]
+        if req != old:
+            for s in req:
+                if s not in old:
+                    dc = self.degradation.value(i, s)  # true dc; motor: the worse wheel
+                    rec = self.metrics.detection(i + 1, s, self.t, dc)
+                    note = " (false alarm)" if rec["false_alarm"] else ""
+                    self._event("fault_raised", i + 1, f"{s} at dc {dc:.2f}{note}")
+            self._request[i] = req
+
+    def _start_service(self, i: int, subsystems: Sequence[str]) -> None:
+        """One maintenance visit: MAINTENANCE_S per subsystem, one after another."""
+        self.maintenance.start(i, subsystems)
+        self._waiting[i] = False
+        self.metrics.maintenance_visits[i] += 1
+        self._event("maintenance_started", i + 1, ", ".join(subsystems))
+
+    def _die(self, i: int) -> None:
+        self._space.remove(*self._joints[i])
+        body = self._bodies[i]
+        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+        body.body_type = pymunk.Body.KINEMATIC  # zero velocity, infinite mass: nothing moves it
+        self.alive[i] = False
+        self.metrics.depleted[i] = True
+        self.maintenance.cancel(i)
+        self._waiting[i] = self._charging[i] = False
+        self._event("robot_depleted", i + 1, f"at x={self._x[i]:.2f} y={self._y[i]:.2f}")
+
+    # --- soil ---------------------------------------------------------------------------------
+
+    def _face_x(self, row: int) -> float:
+        return self.layout.x_soil + self._face[row] * P.BLOCK_SIZE
+
+    def _place_soil(self, row: int) -> None:
+        """(Re)build row ``row``'s static box from its face to the end of the corridor."""
+        lay, k = self.layout, len(self._wall_boxes) + row
+        if self._soil_shapes[row] is not None:
+            self._space.remove(self._soil_shapes[row])
+            self._soil_shapes[row] = None
+        if self._face[row] < lay.n_cols:
+            (y0, y1), x0 = lay.row_y(row), self._face_x(row)
+            bb = pymunk.BB(x0, y0, lay.x_end, y1)
+            shape = pymunk.Poly.create_box_bb(self._space.static_body, bb)
+            shape.elasticity = shape.friction = 0.0
+            self._space.add(shape)
+            self._soil_shapes[row] = shape
+            self.sensors.set_box(k, (x0, y0, lay.x_end, y1))
+        else:
+            self.sensors.set_box(k, FAR_BOX)
+        self._faces = [
+            (r, self._face[r], self._face_x(r), *lay.row_y(r))
+            for r in range(lay.n_rows)
+            if self._face[r] < lay.n_cols
+        ]
+        self._min_face_x = min((f[2] for f in self._faces), default=math.inf)
+
+    def _excavated(self, i: int, row: int) -> None:
+        self._face[row] += 1
+        self._face_mass[row] = P.BLOCK_MASS if self._face[row] < self.layout.n_cols else 0.0
+        self._place_soil(row)
+        self.metrics.blocks[i] += 1  # credited to the robot that took the last of it
+        self._event("block_excavated", i + 1, f"row {row} block {self._face[row] - 1}")
+
+    def _tool_contact(self, x: float, y: float, c: float, s: float) -> tuple[int, int]:
+        if x + P.ROBOT_RADIUS * c + P.TOOL_REACH < self._min_face_x:
+            return (-1, -1)  # nowhere near the soil: the common case, kept cheap
+        return tool_contact(x, y, c, s, self._faces)
+
+    # --- frames -------------------------------------------------------------------------------
+
+    def _frames(self, z: np.ndarray) -> dict[int, SenseFrame]:
+        n, alive = self.n, self.alive
+        xs, ys, ths = [], [], []
+        for b in self._bodies:
+            p = b.position
+            xs.append(p.x)
+            ys.append(p.y)
+            ths.append(b.angle)
+        self._x, self._y, self._th = xs, ys, ths
+        zs = z[n * _Z_ACT : n * (_Z_ACT + _Z_SENSE)].tolist()
+        th = np.array(ths)
+        emit, dcs = [P.D_MAX], self.degradation.dc  # the beacon always emits at full range
+        for i in range(n):
+            ok = alive[i] and self.responsive[i]
+            emit.append(model.sensing_range(dcs[i][SENSOR], zs[2 * i + 1]) if ok else -1.0)
+        zrb = z[n * (_Z_ACT + _Z_SENSE) :].reshape(2, n, n + 1)
+        rb = self.sensors.range_and_bearing(xs, ys, th, emit, zrb, alive)
+        prox = self.sensors.proximity(xs, ys, th)
+        tick, t, frames, queue = self.tick, self.t, {}, self.maintenance.queue
+        for i in range(n):
+            if not alive[i]:  # the dead sense and emit nothing; their frame still goes out
+                frames[i + 1] = _dead_frame(tick, t, i + 1, self.payload[i])
+                continue
+            a = ths[i]
+            contact = self._tool_contact(xs[i], ys[i], math.cos(a), math.sin(a))
+            self._contact[i] = contact
+            wheels, power, excavating, serviced = self._out[i]
+            frames[i + 1] = SenseFrame(
+                tick=tick,
+                t=t,
+                robot=i + 1,
+                alive=True,
+                proximity_m=prox[i],
+                heading_rad=(a + P.HEADING_NOISE_RAD * zs[2 * i] + math.pi) % _TAU - math.pi,
+                wheel_mps=wheels,
+                battery=self.battery[i],
+                payload=self.payload[i],
+                tool_contact=contact[0] >= 0,
+                excavating=excavating,
+                power=power,
+                rb=rb[i],
+                charging=self._charging[i],
+                maintenance=list(queue[i]),
+                serviced=serviced,
+                waiting_operator=self._waiting[i],
+                recall=False,  # operator recall is a later feature
+                peers_expected=[],  # filled by the transport shell
+            )
+        return frames
+
+    # --- operator and transport hooks ---------------------------------------------------------
+
+    def set_responsive(self, robot: int, responsive: bool) -> None:
+        """An agent died or froze (False): its body stops and it emits no ultrasound."""
+        self._check_robot(robot)
+        self.responsive[robot - 1] = bool(responsive)
+
+    def service(self, robot: int, subsystems: Sequence[str] = ()) -> tuple[bool, str]:
+        """Operator maintenance: service ``subsystems`` (empty: all flagged) of ``robot``.
+
+        Accepted in either maintenance mode. Returns ``(True, "servicing motor, sensor")`` when
+        service starts, else ``(False, reason)``.
+        """
+        if not isinstance(robot, int) or not 1 <= robot <= self.n:
+            return False, f"unknown robot {robot} (robots are 1..{self.n})"
+        i = robot - 1
+        if not self.alive[i]:
+            return False, f"robot {robot} is depleted"
+        if self.maintenance.queue[i]:
+            return False, f"robot {robot} is already being serviced"
+        if not self.layout.in_zone(self._x[i], self._y[i]):
+            return False, f"robot {robot} is not in the maintenance zone"
+        flagged = self._request[i]
+        if not flagged:
+            return False, f"robot {robot} has flagged nothing"
+        asked = tuple(dict.fromkeys(subsystems)) or flagged
+        missing = [s for s in asked if s not in flagged]
+        if missing:
+            have = ", ".join(flagged)
+            return False, f"robot {robot} has not flagged {', '.join(missing)} (flagged: {have})"
+        self._start_service(i, asked)
+        return True, f"servicing {', '.join(asked)}"
+
+    def place(self, robot: int, x: float, y: float, heading_rad: float = 0.0) -> None:
+        """Put a robot's body at a pose (scenario set-up, tests); the next frame shows it there."""
+        self._check_robot(robot)
+        i, body = robot - 1, self._bodies[robot - 1]
+        body.position, body.angle = (x, y), heading_rad
+        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+        self._drives[i].velocity, self._drives[i].angular_velocity = (0.0, 0.0), 0.0
+        self._space.reindex_shapes_for_body(body)
+        self._x[i], self._y[i], self._th[i] = float(x), float(y), float(heading_rad)
+        if self.alive[i]:
+            c, s = math.cos(heading_rad), math.sin(heading_rad)
+            self._contact[i] = self._tool_contact(x, y, c, s)
+
+    def _check_robot(self, robot: int) -> None:
+        if not 1 <= robot <= self.n:
+            raise ValueError(f"unknown robot {robot} (robots are 1..{self.n})")
+
+    def _event(self, kind: str, robot: int, detail: str) -> None:
+        self._events.append(Event(self.tick, self.t, kind, robot, detail))
+
+    def drain_events(self) -> list[Event]:
+        """Events since the last call, oldest first."""
+        out, self._events = self._events, []
+        return out
+
+    # --- ground truth and results -------------------------------------------------------------
+
+    def soil_faces(self) -> list[tuple[float, float]]:
+        """Per row: x of its face (x_end once dug through) and the face block's remaining mass."""
+        return [(self._face_x(r), self._face_mass[r]) for r in range(self.layout.n_rows)]
+
+    def tunnel_depth_m(self) -> float:
+        return max(self._face_x(r) - self.layout.x_soil for r in range(self.layout.n_rows))
+
+    def world_state(self) -> WorldState:
+        """Ground-truth snapshot (robots, soil faces, running totals); see :mod:`twin.metrics`."""
+        return snapshot(self)
+
+    def results(self) -> dict:
+        """The results body of the run so far (JSON-serialisable, host-independent)."""
+        final_dc = [self.degradation.as_dict(i) for i in range(self.n)]
+        return self.metrics.results(
+            self.config, self.seed, self.tick, final_dc, self.tunnel_depth_m()
+        )
