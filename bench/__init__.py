@@ -1,0 +1,1 @@
+"""Benchmarks: ratios (simulated seconds per wall second, variant against variant), never limits."""

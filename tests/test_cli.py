@@ -1,0 +1,104 @@
+"""The command line: argument errors name the flag and the allowed values; runs end cleanly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+CLI = [sys.executable, "-m", "twin.cli"]
+
+
+def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize(
+    "args, flag, allowed",
+    [
+        (["--robots", "0"], "--robots", "[1, 50]"),
+        (["--robots", "many"], "--robots", "[1, 50]"),
+        (["--scenario", "meteor"], "--scenario", "ideal"),
+        (["--duration", "-5"], "--duration", "[0.01"),
+        (["--faulty", "6"], "--faulty", "robots (5)"),
+        (["--clock", "sundial"], "--clock", "lockstep"),
+        (["--seed", "-1"], "--seed", "[0,"),
+        (["--run-id", "a/b"], "--run-id", "letters"),
+    ],
+)
+def test_bad_arguments_name_the_flag(args, flag, allowed):
+    r = _run("run", *args)
+    assert r.returncode == 2
+    assert flag in r.stderr and allowed in r.stderr, r.stderr
+
+
+def test_agent_id_is_checked():
+    r = _run("agent", "--id", "0")
+    assert r.returncode == 2 and "--id" in r.stderr
+
+
+def test_missing_zenoh_config_file_is_a_clear_error(tmp_path):
+    r = _run("agent", "--id", "1", "--config", str(tmp_path / "nope.json5"))
+    assert r.returncode == 2 and "--config" in r.stderr
+
+
+def test_in_process_run_writes_results(tmp_path, run_id):
+    out = tmp_path / "result.json"
+    r = _run("run", "--in-process", "--transport", "direct", "--duration", "5", "--seed", "1",
+             "--run-id", run_id, "--out", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    result = json.loads(out.read_text())
+    for key in ("config", "seed", "blocks_excavated", "power_consumed_pct", "robots_depleted",
+                "detections", "robots", "tunnel_depth_m", "version"):
+        assert key in result
+    assert result["config"]["duration"] == 5.0 and result["seed"] == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["result.json"]  # no temp file left
+
+
+def _agents_of(run_id: str) -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"robot_agent" in cmd and run_id.encode() in cmd:
+                pids.append(int(d.name))
+    return pids
+
+
+@pytest.mark.slow
+def test_multiprocess_run_leaves_no_process_behind(tmp_path, run_id):
+    out = tmp_path / "r.json"
+    r = _run("run", "--duration", "3", "--run-id", run_id, "--out", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["config"]["run_id"] == run_id
+    assert _agents_of(run_id) == []
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_everything(tmp_path, run_id):
+    out = tmp_path / "r.json"
+    p = subprocess.Popen([*CLI, "run", "--duration", "900", "--run-id", run_id, "--out", str(out),
+                          "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(_agents_of(run_id)) < 5 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(_agents_of(run_id)) == 5
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    p.wait(timeout=30)
+    assert p.returncode == 130
+    deadline = time.monotonic() + 10
+    while _agents_of(run_id) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _agents_of(run_id) == []
+    assert not out.exists()  # an interrupted run writes no (partial) result

@@ -1,0 +1,207 @@
+"""World + 5 agents over real zenoh: one in-memory session, loopback sessions, separate processes.
+
+Every transport must give the very same results file as the direct hand-over, bit for bit: the
+transport may change, the model never.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import threading
+import time
+
+import msgpack
+import pytest
+import zenoh
+
+from robot_agent.node import AgentNode
+from twin.config import RunConfig
+from twin.results import dumps_result
+from twin.runner import run_direct, run_in_process, run_multiprocess
+from twin.transport import in_memory_config
+from twin.wire import Act, Keys, MaintainCommand, Peer, SenseFrame
+from twin.world_node import WorldNode
+
+
+def test_direct_runs_are_deterministic(short_config):
+    assert dumps_result(run_direct(short_config)) == dumps_result(run_direct(short_config))
+
+
+def test_different_seeds_differ(short_config):
+    a = run_direct(short_config)
+    b = run_direct(short_config.replace(seed=short_config.seed + 1))
+    assert dumps_result(a) != dumps_result(b)
+
+
+def test_in_memory_session_matches_direct(short_config):
+    assert dumps_result(run_in_process(short_config)) == dumps_result(run_direct(short_config))
+
+
+def test_loopback_sessions_match_direct(short_config, loopback_pair):
+    """World on a router session, each agent on its own client session over tcp/127.0.0.1."""
+    router, client, _ = loopback_pair
+    node = WorldNode(router, short_config)
+    agents: list[AgentNode] = []
+    errors: list[BaseException] = []
+
+    def agent_main(robot: int, session: zenoh.Session) -> None:
+        try:
+            a = AgentNode(session, robot, run_id=short_config.run_id, config_timeout_s=30)
+            agents.append(a)
+            a.run()
+        except BaseException as e:  # surfaced below
+            errors.append(e)
+
+    threads = [
+        threading.Thread(target=agent_main, args=(r, client()), daemon=True)
+        for r in range(1, short_config.robots + 1)
+    ]
+    for t in threads:
+        t.start()
+    try:
+        result = node.run()
+    finally:
+        node.close()
+        for t in threads:
+            t.join(timeout=10)
+        for a in agents:
+            a.close()
+    assert not errors
+    assert dumps_result(result) == dumps_result(run_direct(short_config))
+
+
+@pytest.mark.slow
+def test_separate_processes_match_direct_and_each_other(short_config):
+    first = run_multiprocess(short_config)
+    second = run_multiprocess(short_config)
+    direct = run_direct(short_config)
+    assert dumps_result(first) == dumps_result(second) == dumps_result(direct)
+
+
+def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
+    """Malformed messages for every key the world and the agents listen to."""
+    good_act = Act(tick=1, robot=2, wheel_mps=[0.1, 0.1], excavate=False, deposit=False,
+                   charge=False, maintenance_request=[], localised=True, state="to_face")
+    act = good_act.to_dict()
+    bad_acts = [
+        {**act, "wheel_mps": [math.nan, 0.0]},
+        {**act, "wheel_mps": [1e9, -1e9]},
+        {**act, "wheel_mps": [math.inf, 0.0]},
+        {**act, "robot": 3},  # another robot's id on robot 2's key
+        {**act, "tick": "1"},
+        {**act, "v": 99},
+        {**act, "maintenance_request": ["everything"]},
+        {k: v for k, v in act.items() if k != "excavate"},
+    ]
+    peer = Peer(tick=0, robot=2, x=0.0, y=0.0, heading_rad=0.0, localised=True, hops=1,
+                heard=[1], state="to_face", flags=[], battery=1.0).to_dict()
+    bad_peers = [{**peer, "x": math.nan}, {**peer, "robot": 4}, {**peer, "hops": -1}]
+    out: list[tuple[str, bytes]] = []
+    for _ in range(20):
+        out.append((keys.act(rng.randint(1, 5)), rng.randbytes(rng.randint(0, 200))))
+        out.append((keys.sense(rng.randint(1, 5)), rng.randbytes(rng.randint(0, 200))))
+        out.append((keys.peer(rng.randint(1, 5)), rng.randbytes(rng.randint(0, 200))))
+        out.append((keys.world_run, rng.randbytes(rng.randint(0, 50))))
+    for d in bad_acts:
+        out.append((keys.act(2), msgpack.packb(d)))
+    for d in bad_peers:
+        out.append((keys.peer(2), msgpack.packb(d)))
+    valid = good_act.to_msgpack()
+    out += [(keys.act(2), valid[:cut]) for cut in range(0, len(valid), 7)]
+    out += [(keys.sense(1), msgpack.packb({"v": 1, "robot": 1})),
+            (keys.sense(1), b"\x91" * 5000 + b"\xc0"),
+            (keys.act(1), b"\xdd\xff\xff\xff\xff"),
+            (keys.world_run, msgpack.packb({"v": 1, "status": "ended"}))]
+    return out
+
+
+def test_garbage_on_every_key_changes_nothing(short_config):
+    """Malformed payloads on every key the world and agents listen to: no crash, no change."""
+    keys = Keys(short_config.run_id)
+    messages = _garbage(keys, random.Random(1))
+    stop = threading.Event()
+    sent = [0]
+    with zenoh.open(in_memory_config()) as session:
+
+        def attack() -> None:
+            rng = random.Random(2)
+            while not stop.is_set():
+                key, payload = rng.choice(messages)
+                session.put(key, payload)
+                sent[0] += 1
+                if sent[0] % 50 == 0:
+                    for bad in (b"", b"\xc1", MaintainCommand(robot=9).to_msgpack()):
+                        session.get(keys.cmd_maintain, payload=bad, timeout=0.5)
+                time.sleep(0.0005)
+
+        attacker = threading.Thread(target=attack, daemon=True)
+        attacker.start()
+        try:
+            result = run_in_process(short_config, session=session)
+        finally:
+            stop.set()
+            attacker.join(timeout=5)
+    assert sent[0] > 100
+    assert result.pop("rejected_messages") > 0
+    clean = run_direct(short_config)
+    clean.pop("rejected_messages")
+    assert dumps_result(result) == dumps_result(clean)
+
+
+def test_sense_frames_survive_the_wire(short_config):
+    """What the world emits is valid on the wire and round-trips exactly."""
+    from twin.world import World
+
+    world = World(short_config)
+    frames = world.reset(short_config.seed)
+    for _ in range(300):
+        frames = world.step({})
+    for frame in frames.values():
+        again = SenseFrame.from_msgpack(frame.to_msgpack())
+        assert again == frame
+
+
+def test_operator_maintenance_over_the_bus(run_id):
+    """Operator mode: a flagged robot waits in the zone until `maintain` services it."""
+    config = RunConfig(scenario="motor", faulty=1, fault_rate=1.0, duration=120.0,
+                       maintenance="operator", seed=3, run_id=run_id, robots=2)
+    keys = Keys(run_id)
+    replies: list[str] = []
+    events: list[str] = []
+    with zenoh.open(in_memory_config()) as session:
+        stop = threading.Event()
+
+        def on_event(sample):
+            from twin.wire import Event, decode
+
+            ev = decode(Event, sample.payload.to_bytes())
+            events.append(f"{ev.kind}:{ev.robot}")
+
+        sub = session.declare_subscriber(keys.world_events, on_event)
+
+        def operator() -> None:
+            from twin.wire import CommandReply, decode
+
+            while not stop.is_set():
+                time.sleep(0.05)
+                cmd = MaintainCommand(robot=1).to_msgpack()
+                for reply in session.get(keys.cmd_maintain, payload=cmd, timeout=1.0):
+                    if reply.ok is not None:
+                        r = decode(CommandReply, reply.ok.payload.to_bytes())
+                        replies.append(("ok" if r.ok else "refused") + ":" + r.reason)
+                        if r.ok:
+                            return
+
+        t = threading.Thread(target=operator, daemon=True)
+        t.start()
+        try:
+            result = run_in_process(config, session=session)
+        finally:
+            stop.set()
+            t.join(timeout=5)
+            sub.undeclare()
+    assert any(r.startswith("refused:") for r in replies), replies
+    assert any(r.startswith("ok:") for r in replies), replies
+    assert "maintenance_done:1" in events
+    assert result["robots"][0]["maintenance_visits"] >= 1
