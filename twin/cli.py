@@ -4,6 +4,7 @@
     swarm-twin world --scenario combined ...        # the world alone (router on 127.0.0.1:7447)
     swarm-twin agent --id 3                          # one agent, connecting to that world
     swarm-twin maintain --robot 3                    # operator: service robot 3's flagged parts
+    swarm-twin outcomes --seeds 10                   # the paper's experiments vs its outcomes
 """
 
 from __future__ import annotations
@@ -199,6 +200,12 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 2
 
 
+def cmd_outcomes(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from twin import outcomes
+
+    return outcomes.main(args.seeds, args.duration, args.workers, args.out, args.runs_dir)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from twin import params as P
 
@@ -245,7 +252,21 @@ def build_parser() -> argparse.ArgumentParser:
     maintain.add_argument("--timeout", type=float, default=5.0)
     _zenoh(maintain, "client")
     maintain.set_defaults(func=cmd_maintain)
+    out = sub.add_parser("outcomes", help="the paper's experiments, checked against its outcomes")
+    out.add_argument("--seeds", type=_positive_int, default=10)
+    out.add_argument("--duration", type=_typed("duration"), default=P.RUN_DURATION)
+    out.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1)
+    out.add_argument("--out", metavar="REPORT.md", help="also write the report here")
+    out.add_argument("--runs-dir", default="results/outcomes",
+                     help="one results file per run (a rerun resumes from them)")
+    out.set_defaults(func=cmd_outcomes)
     return p
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return int(text)
 
 
 def _robot_id(text: str) -> int:
