@@ -15,6 +15,7 @@ from twin.sensing import (
     ray_boxes,
     ray_circles,
     segments_to_boxes,
+    tool_contact,
 )
 
 R = P.ROBOT_RADIUS
@@ -148,6 +149,32 @@ def test_proximity_matches_reference_on_random_scenes():
         got = s.proximity(xs, ys, th)
         want = reference_proximity(xs, ys, th, boxes)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+
+
+def test_proximity_matches_reference_when_robots_are_far_apart():
+    # no two bodies within a ray's reach: the fast path skips the circles entirely
+    rng = np.random.default_rng(8)
+    walls = segments_to_boxes([((0, -0.4), (20, -0.4)), ((0, 0.4), (20, 0.4))])
+    s = Sensors(4, walls)
+    for _ in range(20):
+        xs = [1.0 + 1.5 * k + rng.uniform(0, 0.2) for k in range(4)]
+        ys = rng.uniform(-0.28, 0.28, 4).tolist()
+        th = rng.uniform(-math.pi, math.pi, 4)
+        got = s.proximity(xs, ys, th)
+        np.testing.assert_allclose(got, reference_proximity(xs, ys, th, walls), atol=1e-9)
+
+
+def test_tool_contact_picks_the_nearest_face_block_ahead():
+    # rows of 0.2 m: row 0 y in [-0.2, 0], face at x = 1.5; row 1 y in [0, 0.2], face at 1.7
+    faces = [(0, 0, 1.5, -0.2, 0.0), (1, 1, 1.7, 0.0, 0.2)]
+    front = 1.5 - 0.01  # the front point 1 cm short of row 0's face
+    assert tool_contact(front - R, -0.1, 1.0, 0.0, faces) == (0, 0)
+    assert tool_contact(front - R, -0.1, -1.0, 0.0, faces) == (-1, -1)  # facing away
+    assert tool_contact(1.0, -0.1, 1.0, 0.0, faces) == (-1, -1)  # out of reach
+    # on row 1's centre line, level with row 0's face: row 0's corner is 0.1 m off, row 1's face
+    # 0.2 - R - 0.01 ahead: the nearer one wins
+    assert tool_contact(1.5 + 0.06 - R, 0.1, 1.0, 0.0, faces) == (0, 0)
+    assert tool_contact(1.7 - 0.01 - R, 0.1, 1.0, 0.0, faces) == (1, 1)
 
 
 def test_set_box_moves_a_soil_face():

@@ -83,6 +83,33 @@ def test_reset_and_step_shapes_and_wire_validation():
     json.dumps(w.results(), allow_nan=False)
 
 
+def test_frames_stay_on_the_wire_under_random_commands():
+    w = world(scenario="combined", seed=5, duration=30.0)
+    rng = np.random.default_rng(0)
+    subsystems = ["sensor", "motor", "excavation"]
+    k = 0
+    while not w.done:
+        acts = {}
+        for r in range(1, 6):
+            wl, wr = rng.uniform(-0.3, 0.3, 2)  # beyond V_MAX too: the world clips
+            acts[r] = act(
+                r,
+                wl,
+                wr,
+                excavate=bool(rng.random() < 0.3),
+                deposit=bool(rng.random() < 0.1),
+                charge=bool(rng.random() < 0.3),
+                request=subsystems[: rng.integers(0, 4)] if k % 97 == 0 else (),
+            )
+        frames = w.step(acts)
+        k += 1
+        if k % 10 == 0:
+            for f in frames.values():
+                assert SenseFrame.from_msgpack(f.to_msgpack()) == f
+            WorldState.from_msgpack(w.world_state().to_msgpack())
+    json.dumps(w.results(), allow_nan=False)
+
+
 def test_step_before_reset_is_refused():
     with pytest.raises(AssertionError, match="reset"):
         World(RunConfig()).step({})

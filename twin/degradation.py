@@ -118,6 +118,29 @@ class Maintenance:
         self.queue: list[list[str]] = [[] for _ in range(n)]  # subsystems left, current first
         self.left = [0] * n  # steps left on the current subsystem
 
+    def check(
+        self, i: int, alive: bool, in_zone: bool, flagged: Sequence[str], asked: Sequence[str]
+    ) -> tuple[tuple[str, ...], str]:
+        """Whether an operator may service robot ``i`` now.
+
+        Returns:
+            ``(subsystems to service, "")``, or ``((), reason)`` with the reason it may not
+            (worded to follow "robot <id> ").
+        """
+        if not alive:
+            return (), "is depleted"
+        if self.queue[i]:
+            return (), "is already being serviced"
+        if not in_zone:
+            return (), "is not in the maintenance zone"
+        if not flagged:
+            return (), "has flagged nothing"
+        chosen = tuple(dict.fromkeys(asked)) or tuple(flagged)
+        missing = [s for s in chosen if s not in flagged]
+        if missing:
+            return (), f"has not flagged {', '.join(missing)} (flagged: {', '.join(flagged)})"
+        return chosen, ""
+
     def start(self, i: int, subsystems: Sequence[str]) -> None:
         self.queue[i] = list(subsystems)
         self.left[i] = self.ticks

@@ -19,18 +19,38 @@ The generic functions :func:`ray_boxes` and :func:`ray_circles` are the referenc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from twin import params as P
+from twin.wire import SenseFrame
 
 N_RAYS = len(P.PROXIMITY_ANGLES)
 _TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN
 _TAU = 2.0 * math.pi
 _PI = math.pi
 FAR_BOX = (1e6, 1e6, 1e6, 1e6)  # where an obstacle that no longer exists is parked
+_NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
+
+#: SenseFrame's fields in the order the world passes them positionally (checked at import).
+FRAME_FIELDS = (
+    "tick", "t", "robot", "alive", "proximity_m", "heading_rad", "wheel_mps", "battery",
+    "payload", "tool_contact", "excavating", "power", "rb", "charging", "maintenance", "serviced",
+    "waiting_operator", "recall", "peers_expected",
+)  # fmt: skip
+if tuple(f.name for f in dataclasses.fields(SenseFrame)) != FRAME_FIELDS:
+    raise ImportError("twin.wire.SenseFrame changed its fields: update twin.sensing.FRAME_FIELDS")
+
+
+def dead_frame(tick: int, t: float, robot: int, payload: float) -> SenseFrame:
+    """The frame of a depleted robot: it senses and emits nothing, but its frame still goes out."""
+    return SenseFrame(
+        tick, t, robot, False, list(_NOTHING), 0.0, [0.0, 0.0], 0.0, payload, False, False,
+        [0.0, 0.0, 0.0, 0.0], [], False, [], [], False, False, [],
+    )  # fmt: skip
 
 
 def segments_to_boxes(
@@ -123,6 +143,18 @@ def tool_contact(
     return best
 
 
+def _any_pair_within(xs: Sequence[float], ys: Sequence[float], reach: float) -> bool:
+    """Whether any two of the points are closer than ``reach`` (cheap early exit, pure Python)."""
+    r2, n = reach * reach, len(xs)
+    for i in range(n - 1):
+        xi, yi = xs[i], ys[i]
+        for j in range(i + 1, n):
+            dx, dy = xs[j] - xi, ys[j] - yi
+            if dx * dx + dy * dy < r2:
+                return True
+    return False
+
+
 class Sensors:
     """Proximity and range-and-bearing readings of ``n`` robots, with preallocated constants.
 
@@ -142,6 +174,9 @@ class Sensors:
         n_rays = n * N_RAYS
         self._robot_of_ray = np.repeat(np.arange(n), N_RAYS)  # ray k: robot k // 7, angle k % 7
         self._ray_angle = np.tile(np.asarray(P.PROXIMITY_ANGLES), n)
+        # One np.sin gives both direction components: sin(a + pi/2) = cos(a).
+        self._robot_of_ray2 = np.tile(self._robot_of_ray, (2, 1))
+        self._ray_angle2 = np.array([self._ray_angle + 0.5 * math.pi, self._ray_angle])
         # Arrays are (obstacle, ray): per-ray vectors broadcast along contiguous rows and the
         # closest obstacle is a reduction over axis 0, both the cheap directions for numpy.
         self._b = np.empty((2, 2 * self.m, n_rays))  # (axis x/y, lo boxes + hi boxes, ray)
@@ -170,13 +205,13 @@ class Sensors:
         other than the ray's own is an obstacle.
         """
         n, r, m = self.n, self.r, self.m
-        rows = self._robot_of_ray
         c = np.array([xs, ys])  # (2, n)
-        ang = th.take(rows) + self._ray_angle
-        u = np.array([np.cos(ang), np.sin(ang)])  # (2, rays)
-        cr = c.take(rows, axis=1)  # centre of each ray's robot
-        o = cr + r * u  # ray origins on the body surface
-        inv = 1.0 / (u + _TINY)
+        u = np.sin(th.take(self._robot_of_ray2) + self._ray_angle2)  # (2, rays): cos, sin
+        cr = c.take(self._robot_of_ray, axis=1)  # centre of each ray's robot
+        o = r * u
+        o += cr  # ray origins on the body surface
+        inv = u + _TINY
+        np.divide(1.0, inv, out=inv)
         tt = self._b - o[:, None, :]
         tt *= inv[:, None, :]  # slab parameters (axis, side and box, ray)
         tx0, tx1, ty0, ty1 = tt[0, :m], tt[0, m:], tt[1, :m], tt[1, m:]
@@ -184,21 +219,28 @@ class Sensors:
         t_far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
         np.maximum(t_box, 0.0, out=t_box)
         np.putmask(t_box, t_far < t_box, np.inf)
+        if not _any_pair_within(xs, ys, P.PROXIMITY_RANGE + 2.0 * r):
+            res = t_box.min(axis=0)  # no body is within any ray's reach: walls and soil only
+            np.minimum(res, P.PROXIMITY_RANGE, out=res)
+            return res.reshape(n, N_RAYS).tolist()
         # Robot circles. A ray leaves its robot's centre radially, so with D = c_j - c_ray and
         # p = D.u the ray-circle quadratic reduces to disc = p^2 - (|D|^2 - r^2), t = p - r - sqrt.
         d = c[:, :, None] - cr[:, None, :]  # (2, n, rays)
-        p = d[0] * u[0]
-        p += d[1] * u[1]
-        k = d[0] * d[0]
-        k += d[1] * d[1]
+        du = d * u[:, None, :]
+        p = du[0] + du[1]
+        d *= d
+        k = d[0] + d[1]
         k += self._k_add
         disc = p * np.abs(p)
         disc -= k  # negative when the centre is behind the ray or the ray passes it by
-        t_bot = p - np.sqrt(np.abs(disc))
+        t_bot = np.abs(disc)
+        np.sqrt(t_bot, out=t_bot)
+        np.subtract(p, t_bot, out=t_bot)
         t_bot -= r
         np.maximum(t_bot, 0.0, out=t_bot)
         np.putmask(t_bot, disc < 0.0, np.inf)
-        res = np.minimum(t_box.min(axis=0), t_bot.min(axis=0))
+        res = t_box.min(axis=0)
+        np.minimum(res, t_bot.min(axis=0), out=res)
         np.minimum(res, P.PROXIMITY_RANGE, out=res)
         return res.reshape(n, N_RAYS).tolist()
 
@@ -232,19 +274,15 @@ class Sensors:
         rng_m = P.RB_RANGE_ERROR * z[0]
         rng_m += 1.0
         rng_m *= dist
+        np.maximum(rng_m, 0.0, out=rng_m)  # a range is never negative, whatever the draw
         bearing = P.RB_BEARING_ERROR_RAD * z[1]
         bearing += np.arctan2(dy, dx)
         bearing -= th[:, None]
-        out: list[list[list]] = []
-        ne = self.n + 1
-        for i, (h, rr, bb) in enumerate(
-            zip(heard.tolist(), rng_m.tolist(), bearing.tolist(), strict=True)
-        ):
-            entries: list[list] = []
-            if receiving[i]:
-                for j in range(ne):
-                    if h[j]:
-                        d = rr[j]
-                        entries.append([j, d if d > 0.0 else 0.0, (bb[j] + _PI) % _TAU - _PI])
-            out.append(entries)
+        js = range(self.n + 1)
+        out = [
+            [[j, rr[j], (bb[j] + _PI) % _TAU - _PI] for j in js if h[j]] if receiving[i] else []
+            for i, (h, rr, bb) in enumerate(
+                zip(heard.tolist(), rng_m.tolist(), bearing.tolist(), strict=True)
+            )
+        ]
         return out

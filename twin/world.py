@@ -31,7 +31,7 @@ from twin.degradation import (
     scenario_rates,
 )
 from twin.metrics import Metrics, snapshot
-from twin.sensing import FAR_BOX, N_RAYS, Sensors, segments_to_boxes, tool_contact
+from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
 from twin.wire import Act, Event, SenseFrame, WorldState
 
 #: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
@@ -45,17 +45,13 @@ DRIVE_FORCE_N, DRIVE_TORQUE_NM = 100.0, 10.0
 #: power; excavation power; excavation rate. Then per robot heading and emitter range, then the
 #: range and bearing noise of every (receiver, emitter) pair.
 _Z_ACT, _Z_SENSE = 7, 2
-_NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
 _TAU = 2.0 * math.pi
+_REACH = P.ROBOT_RADIUS + P.TOOL_REACH
+_V_MAX, _DT = P.V_MAX, P.DT
+_speed_factor, _wheel_power = model.wheel_speed_factor, model.wheel_power
+_sensing_power, _excavation_power = model.sensing_power, model.excavation_power
 _set_velocity = pymunk.Body.velocity.fset  # skips pymunk's per-attribute __setattr__ hook
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
-
-
-def _dead_frame(tick: int, t: float, robot: int, payload: float) -> SenseFrame:
-    return SenseFrame(
-        tick, t, robot, False, list(_NOTHING), 0.0, [0.0, 0.0], 0.0, payload, False, False,
-        [0.0, 0.0, 0.0, 0.0], [], False, [], [], False, False, [],
-    )  # fmt: skip
 
 
 class World:
@@ -73,6 +69,7 @@ class World:
         self._nz = self.n * (_Z_ACT + _Z_SENSE) + 2 * self.n * (self.n + 1)
         self._wall_boxes = segments_to_boxes(self.layout.walls())
         self._auto = config.maintenance == "auto"
+        self._zone_x_min, self._zone_half = self.layout.zone_x_min, self.layout.zone_half_width
         self.tick, self.done, self.seed = 0, False, None
 
     @property
@@ -95,6 +92,8 @@ class World:
 
         self._space = space = pymunk.Space()
         space.collision_slop = 5e-4  # pymunk's default (0.1) is meant for pixels; we are in metres
+        # The accelerated solvers (AVX2, ...) order contacts differently: host-dependent results.
+        space.solver_mode = pymunk.SolverMode.BASELINE
         for a, b in lay.walls():  # shapes are added in a fixed order: determinism
             seg = pymunk.Segment(space.static_body, a, b, 0.0)
             seg.elasticity = seg.friction = 0.0
@@ -128,7 +127,7 @@ class World:
         self.alive, self.responsive = [True] * n, [True] * n
         self._request: list[tuple[str, ...]] = [()] * n  # flagged subsystems, agent's order
         self._localised = [True] * n
-        self._charging, self._waiting = [False] * n, [False] * n
+        self._charging, self._waiting, self._moving = [False] * n, [False] * n, [False] * n
         self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
         self._out = [([0.0, 0.0], [0.0, 0.0, 0.0, 0.0], False, []) for _ in range(n)]
         return self._frames(self._rng.standard_normal(self._nz))
@@ -165,8 +164,8 @@ class World:
             dig = deposit = charge = False
         else:
             vl, vr = act.wheel_mps
-            vl = P.V_MAX if vl > P.V_MAX else -P.V_MAX if vl < -P.V_MAX else vl
-            vr = P.V_MAX if vr > P.V_MAX else -P.V_MAX if vr < -P.V_MAX else vr
+            vl = _V_MAX if vl > _V_MAX else -_V_MAX if vl < -_V_MAX else vl
+            vr = _V_MAX if vr > _V_MAX else -_V_MAX if vr < -_V_MAX else vr
             dig, deposit, charge = act.excavate, act.deposit, act.charge
             if act.maintenance_request or self._request[i]:
                 self._new_request(i, act.maintenance_request)
@@ -174,7 +173,7 @@ class World:
         if not self._localised[i]:
             self.metrics.time_unlocalised[i] += 1
         x, y = self._x[i], self._y[i]
-        in_zone = self.layout.in_zone(x, y)
+        in_zone = self._zone_x_min <= x <= 0.0 and -self._zone_half <= y <= self._zone_half
         if maint.queue[i]:  # under maintenance: the robot cannot move or dig
             vl = vr = 0.0
             dig = False
@@ -188,13 +187,13 @@ class World:
         self._waiting[i] = waiting
 
         load = self.payload[i]
-        dl = vl * model.wheel_speed_factor(dc[MOTOR_LEFT], load, z[k]) if vl else 0.0
-        dr = vr * model.wheel_speed_factor(dc[MOTOR_RIGHT], load, z[k + 1]) if vr else 0.0
-        pl = model.wheel_power(abs(vl) / P.V_MAX, load, dc[MOTOR_LEFT], z[k + 2]) if vl else 0.0
-        pr = model.wheel_power(abs(vr) / P.V_MAX, load, dc[MOTOR_RIGHT], z[k + 3]) if vr else 0.0
-        ps = model.sensing_power(z[k + 4])
-        pe = model.excavation_power(dc[EXCAVATION], z[k + 5]) if dig else 0.0
-        energy = (pl + pr + ps + pe) * P.DT
+        dl = vl * _speed_factor(dc[MOTOR_LEFT], load, z[k]) if vl else 0.0
+        dr = vr * _speed_factor(dc[MOTOR_RIGHT], load, z[k + 1]) if vr else 0.0
+        pl = _wheel_power(abs(vl) / _V_MAX, load, dc[MOTOR_LEFT], z[k + 2]) if vl else 0.0
+        pr = _wheel_power(abs(vr) / _V_MAX, load, dc[MOTOR_RIGHT], z[k + 3]) if vr else 0.0
+        ps = _sensing_power(z[k + 4])
+        pe = _excavation_power(dc[EXCAVATION], z[k + 5]) if dig else 0.0
+        energy = (pl + pr + ps + pe) * _DT
         self.metrics.energy[i] += energy
         battery = self.battery[i] - energy
 
@@ -203,7 +202,7 @@ class World:
             row, face = self._contact[i]
             if row >= 0 and self._face[row] == face:
                 excavating = True
-                rate = model.excavation_rate(dc[EXCAVATION], z[k + 6]) * P.DT
+                rate = model.excavation_rate(dc[EXCAVATION], z[k + 6]) * _DT
                 amount = min(rate, 1.0 - load, self._face_mass[row])
                 self.payload[i] = min(1.0, load + amount)
                 self._face_mass[row] -= amount
@@ -214,7 +213,7 @@ class World:
             self.payload[i] = 0.0
         charging = charge and in_zone and stopped
         if charging:
-            battery = min(1.0, battery + P.RECHARGE_RATE * P.DT)
+            battery = min(1.0, battery + P.RECHARGE_RATE * _DT)
             if not self._charging[i]:
                 self.metrics.recharges[i] += 1  # one recharge per charging session
         self._charging[i] = charging
@@ -225,10 +224,11 @@ class World:
             dl = dr = 0.0
         else:
             self.battery[i] = battery
-            v, th = 0.5 * (dl + dr), self._th[i]
-            drive = self._drives[i]
-            _set_velocity(drive, (v * math.cos(th), v * math.sin(th)))
-            _set_angular_velocity(drive, (dr - dl) / P.WHEEL_BASE)
+            if dl or dr or self._moving[i]:  # a parked robot's drive is already at rest
+                v, th, drive = 0.5 * (dl + dr), self._th[i], self._drives[i]
+                _set_velocity(drive, (v * math.cos(th), v * math.sin(th)))
+                _set_angular_velocity(drive, (dr - dl) / P.WHEEL_BASE)
+                self._moving[i] = bool(dl or dr)
         serviced = []
         if maint.queue[i]:
             done = maint.advance(i, self.degradation)
@@ -331,33 +331,24 @@ class World:
         tick, t, frames, queue = self.tick, self.t, {}, self.maintenance.queue
         for i in range(n):
             if not alive[i]:  # the dead sense and emit nothing; their frame still goes out
-                frames[i + 1] = _dead_frame(tick, t, i + 1, self.payload[i])
+                frames[i + 1] = dead_frame(tick, t, i + 1, self.payload[i])
                 continue
             a = ths[i]
-            contact = self._tool_contact(xs[i], ys[i], math.cos(a), math.sin(a))
-            self._contact[i] = contact
+            if xs[i] + _REACH < self._min_face_x:  # nowhere near the soil: the common case
+                contact = self._contact[i] = (-1, -1)
+            else:
+                contact = self._contact[i] = self._tool_contact(
+                    xs[i], ys[i], math.cos(a), math.sin(a)
+                )
             wheels, power, excavating, serviced = self._out[i]
-            frames[i + 1] = SenseFrame(
-                tick=tick,
-                t=t,
-                robot=i + 1,
-                alive=True,
-                proximity_m=prox[i],
-                heading_rad=(a + P.HEADING_NOISE_RAD * zs[2 * i] + math.pi) % _TAU - math.pi,
-                wheel_mps=wheels,
-                battery=self.battery[i],
-                payload=self.payload[i],
-                tool_contact=contact[0] >= 0,
-                excavating=excavating,
-                power=power,
-                rb=rb[i],
-                charging=self._charging[i],
-                maintenance=list(queue[i]),
-                serviced=serviced,
-                waiting_operator=self._waiting[i],
-                recall=False,  # operator recall is a later feature
-                peers_expected=[],  # filled by the transport shell
-            )
+            frames[i + 1] = SenseFrame(  # positional, in FRAME_FIELDS order: the hot path
+                tick, t, i + 1, True, prox[i],
+                (a + P.HEADING_NOISE_RAD * zs[2 * i] + math.pi) % _TAU - math.pi,
+                wheels, self.battery[i], self.payload[i], contact[0] >= 0, excavating, power,
+                rb[i], self._charging[i], list(queue[i]), serviced, self._waiting[i],
+                False,  # recall: operator recall is a later feature
+                [],  # peers_expected: filled by the transport shell
+            )  # fmt: skip
         return frames
 
     # --- operator and transport hooks ---------------------------------------------------------
@@ -376,20 +367,12 @@ class World:
         if not isinstance(robot, int) or not 1 <= robot <= self.n:
             return False, f"unknown robot {robot} (robots are 1..{self.n})"
         i = robot - 1
-        if not self.alive[i]:
-            return False, f"robot {robot} is depleted"
-        if self.maintenance.queue[i]:
-            return False, f"robot {robot} is already being serviced"
-        if not self.layout.in_zone(self._x[i], self._y[i]):
-            return False, f"robot {robot} is not in the maintenance zone"
-        flagged = self._request[i]
-        if not flagged:
-            return False, f"robot {robot} has flagged nothing"
-        asked = tuple(dict.fromkeys(subsystems)) or flagged
-        missing = [s for s in asked if s not in flagged]
-        if missing:
-            have = ", ".join(flagged)
-            return False, f"robot {robot} has not flagged {', '.join(missing)} (flagged: {have})"
+        in_zone = self.layout.in_zone(self._x[i], self._y[i])
+        asked, refusal = self.maintenance.check(
+            i, self.alive[i], in_zone, self._request[i], subsystems
+        )
+        if refusal:
+            return False, f"robot {robot} {refusal}"
         self._start_service(i, asked)
         return True, f"servicing {', '.join(asked)}"
 
@@ -400,6 +383,7 @@ class World:
         body.position, body.angle = (x, y), heading_rad
         body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         self._drives[i].velocity, self._drives[i].angular_velocity = (0.0, 0.0), 0.0
+        self._moving[i] = False
         self._space.reindex_shapes_for_body(body)
         self._x[i], self._y[i], self._th[i] = float(x), float(y), float(heading_rad)
         if self.alive[i]:
