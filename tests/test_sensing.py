@@ -219,3 +219,22 @@ def test_range_and_bearing_noise_scales_range_and_shifts_bearing():
     assert rng_m == pytest.approx(1.0 * (1 + P.RB_RANGE_ERROR))
     assert angle_diff(bearing, math.pi - 2 * P.RB_BEARING_ERROR_RAD) == pytest.approx(0.0)
     assert -math.pi <= bearing <= math.pi
+
+
+def test_range_and_bearing_python_and_numpy_paths_agree():
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 6):
+        s = Sensors(n, np.array([FAR_BOX]))
+        for _ in range(30):
+            xs, ys = rng.uniform(-2, 2, n).tolist(), rng.uniform(-2, 2, n).tolist()
+            th = rng.uniform(-math.pi, math.pi, n)
+            emit = [P.D_MAX, *rng.uniform(-1.0, 2.5, n).tolist()]
+            z = rng.standard_normal((2, n, n + 1))
+            recv = (rng.random(n) < 0.8).tolist()
+            a = s._rb_python(xs, ys, th.tolist(), emit, z.tolist(), recv)
+            b = s._rb_numpy(xs, ys, th, emit, z, recv)
+            assert [[e[0] for e in r] for r in a] == [[e[0] for e in r] for r in b]
+            for ra, rb in zip(a, b, strict=True):
+                for ea, eb in zip(ra, rb, strict=True):
+                    assert ea[1] == pytest.approx(eb[1], abs=1e-12)
+                    assert angle_diff(ea[2], eb[2]) == pytest.approx(0.0, abs=1e-12)

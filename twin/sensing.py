@@ -34,6 +34,7 @@ _TAU = 2.0 * math.pi
 _PI = math.pi
 FAR_BOX = (1e6, 1e6, 1e6, 1e6)  # where an obstacle that no longer exists is parked
 _NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
+_RB_PYTHON_MAX = 8  # range and bearing pair by pair in Python up to this many robots
 
 #: SenseFrame's fields in the order the world passes them positionally (checked at import).
 FRAME_FIELDS = (
@@ -180,6 +181,7 @@ class Sensors:
         # Arrays are (obstacle, ray): per-ray vectors broadcast along contiguous rows and the
         # closest obstacle is a reduction over axis 0, both the cheap directions for numpy.
         self._b = np.empty((2, 2 * self.m, n_rays))  # (axis x/y, lo boxes + hi boxes, ray)
+        self._t = np.empty((self.m + n, n_rays))  # distance of each ray to each obstacle
         for k in range(self.m):
             self.set_box(k, b[k])
         # A ray never hits its own body: inf where robot j owns ray k, else -r^2 (see below).
@@ -215,7 +217,9 @@ class Sensors:
         tt = self._b - o[:, None, :]
         tt *= inv[:, None, :]  # slab parameters (axis, side and box, ray)
         tx0, tx1, ty0, ty1 = tt[0, :m], tt[0, m:], tt[1, :m], tt[1, m:]
-        t_box = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
+        t_all = self._t  # rows: boxes, then robot bodies; columns: rays
+        t_box = t_all[:m]
+        np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1), out=t_box)
         t_far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
         np.maximum(t_box, 0.0, out=t_box)
         np.putmask(t_box, t_far < t_box, np.inf)
@@ -233,14 +237,14 @@ class Sensors:
         k += self._k_add
         disc = p * np.abs(p)
         disc -= k  # negative when the centre is behind the ray or the ray passes it by
-        t_bot = np.abs(disc)
+        t_bot = t_all[m:]
+        np.abs(disc, out=t_bot)
         np.sqrt(t_bot, out=t_bot)
         np.subtract(p, t_bot, out=t_bot)
         t_bot -= r
         np.maximum(t_bot, 0.0, out=t_bot)
         np.putmask(t_bot, disc < 0.0, np.inf)
-        res = t_box.min(axis=0)
-        np.minimum(res, t_bot.min(axis=0), out=res)
+        res = t_all.min(axis=0)
         np.minimum(res, P.PROXIMITY_RANGE, out=res)
         return res.reshape(n, N_RAYS).tolist()
 
@@ -265,6 +269,12 @@ class Sensors:
         Returns:
             One list per robot, entries sorted by emitter id.
         """
+        if self.n <= _RB_PYTHON_MAX:
+            return self._rb_python(xs, ys, th.tolist(), emit_range, z.tolist(), receiving)
+        return self._rb_numpy(xs, ys, th, emit_range, z, receiving)
+
+    def _rb_numpy(self, xs, ys, th, emit_range, z, receiving) -> list[list[list]]:
+        """Vectorised over all pairs: cheaper than Python loops from about ten robots up."""
         ex = np.array(self._beacon[0] + list(xs))
         ey = np.array(self._beacon[1] + list(ys))
         dx = ex - ex[1:, None]
@@ -279,10 +289,32 @@ class Sensors:
         bearing += np.arctan2(dy, dx)
         bearing -= th[:, None]
         js = range(self.n + 1)
-        out = [
+        return [
             [[j, rr[j], (bb[j] + _PI) % _TAU - _PI] for j in js if h[j]] if receiving[i] else []
             for i, (h, rr, bb) in enumerate(
                 zip(heard.tolist(), rng_m.tolist(), bearing.tolist(), strict=True)
             )
         ]
+
+    def _rb_python(self, xs, ys, th, emit_range, z, receiving) -> list[list[list]]:
+        """Pair by pair: for a handful of robots, numpy's per-call overhead costs more."""
+        ex, ey = self._beacon[0] + list(xs), self._beacon[1] + list(ys)
+        r2 = [d * d if d > 0.0 else -1.0 for d in emit_range]
+        e_r, e_b, js = P.RB_RANGE_ERROR, P.RB_BEARING_ERROR_RAD, range(self.n + 1)
+        out = []
+        for i in range(self.n):
+            entries: list[list] = []
+            out.append(entries)
+            if not receiving[i]:
+                continue
+            xi, yi, ti, zr, zb = xs[i], ys[i], th[i], z[0][i], z[1][i]
+            for j in js:
+                if j == i + 1:
+                    continue
+                dx, dy = ex[j] - xi, ey[j] - yi
+                d2 = dx * dx + dy * dy
+                if d2 < r2[j]:
+                    d = math.sqrt(d2) * (1.0 + e_r * zr[j])
+                    b = math.atan2(dy, dx) - ti + e_b * zb[j]
+                    entries.append([j, d if d > 0.0 else 0.0, (b + _PI) % _TAU - _PI])
         return out

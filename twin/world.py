@@ -409,7 +409,8 @@ class World:
         return [(self._face_x(r), self._face_mass[r]) for r in range(self.layout.n_rows)]
 
     def tunnel_depth_m(self) -> float:
-        return max(self._face_x(r) - self.layout.x_soil for r in range(self.layout.n_rows))
+        """How far the deepest row's face has advanced from the initial face (x_soil)."""
+        return round(max(self._face) * P.BLOCK_SIZE, 9)
 
     def world_state(self) -> WorldState:
         """Ground-truth snapshot (robots, soil faces, running totals); see :mod:`twin.metrics`."""
