@@ -1,0 +1,138 @@
+"""One robot's controller process core: sensor frame and peer messages in, commands out.
+
+Pure and deterministic: no transport, no wall clock; all randomness comes from
+``np.random.default_rng([config.seed, robot_id])``. The same frames and peer messages in the
+same order give the same outputs, bit for bit. The agent imports only the published model
+(``twin.params``, ``twin.model``, ``twin.wire``, ``twin.config``, ``twin.geometry``), never the
+world: it knows its own :class:`~twin.wire.SenseFrame` and its neighbours'
+:class:`~twin.wire.Peer` messages, nothing else.
+
+Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
+handshake runs at peer ticks, completed maintenance clears flags, then the controller acts. At
+peer ticks (``tick % PEER_EVERY == 0``) the agent also emits its peer message (self-estimated
+state, 10 Hz) and its telemetry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_agent.controller import DEAD, Controller
+from robot_agent.localisation import ChainLocaliser
+from robot_agent.pfddr import Pfddr
+from twin import geometry
+from twin import params as P
+from twin.config import RunConfig
+from twin.wire import Act, AgentState, Peer, SenseFrame
+
+_COORD_LIMIT = 1e4
+
+
+@dataclass(slots=True)
+class AgentOutput:
+    """What one control step produces.
+
+    Attributes:
+        act: the commands of this tick (every step).
+        peer: the peer message, on ticks with ``tick % PEER_EVERY == 0``, else None.
+        state: the telemetry message, on the same ticks as ``peer``, else None.
+    """
+
+    act: Act
+    peer: Peer | None
+    state: AgentState | None
+
+
+def _coord(v: float) -> float:
+    return min(_COORD_LIMIT, max(-_COORD_LIMIT, v))
+
+
+class RobotAgent:
+    """The robot agent: localisation, PFDDR and the tunnelling controller of one robot.
+
+    Args:
+        robot_id: the robot (1-based).
+        config: the run; ``pfddr`` switches fault flagging, ``seed`` seeds the agent.
+    """
+
+    def __init__(self, robot_id: int, config: RunConfig):
+        self.robot_id = robot_id
+        self.config = config
+        self.rng = np.random.default_rng([config.seed, robot_id])
+        lay = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id))
+        self.pfddr = Pfddr(robot_id, config)
+        self.controller = Controller(robot_id, config, self.rng)
+        self._wheel_cmd = (0.0, 0.0)
+        self._state = self.controller.task
+
+    @property
+    def state(self) -> str:
+        """The controller state reported at the last step."""
+        return self._state
+
+    def step(self, sense: SenseFrame, peers: Mapping[int, Peer]) -> AgentOutput:
+        """Advance one control step.
+
+        Args:
+            sense: this robot's frame of this tick.
+            peers: the latest peer message of each other robot (those of the last peer tick).
+        """
+        tick = sense.tick
+        peer_tick = tick % P.PEER_EVERY == 0
+        loc = self.localisation
+        pf = self.pfddr
+        if sense.alive:
+            if sense.serviced:
+                pf.serviced(sense.serviced, tick)
+            pf.observe(sense, self._wheel_cmd)
+            loc.update(sense, peers)
+            if peer_tick:
+                pf.handshake(sense, peers)
+        left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
+        self._wheel_cmd = (left, right)
+        self._state = state
+        alive = state != DEAD
+        localised = loc.localised and alive
+        flags = list(pf.flags)
+        act = Act(tick, self.robot_id, [left, right], dig, deposit, charge, flags, localised, state)
+        if not peer_tick:
+            return AgentOutput(act, None, None)
+        hops = loc.hops if localised else 255
+        x, y, heading = _coord(loc.x), _coord(loc.y), loc.heading
+        battery = sense.battery
+        peer = Peer(
+            tick=tick,
+            robot=self.robot_id,
+            x=x,
+            y=y,
+            heading_rad=heading,
+            localised=localised,
+            hops=hops,
+            heard=list(loc.heard) if alive else [],
+            state=state,
+            flags=flags,
+            battery=battery,
+        )
+        telemetry = AgentState(
+            tick=tick,
+            t=sense.t,
+            robot=self.robot_id,
+            state=state,
+            x=x,
+            y=y,
+            heading_rad=heading,
+            localised=localised,
+            hops=hops,
+            battery=battery,
+            payload=sense.payload,
+            flags=flags,
+            pfddr=pf.enabled,
+            medians=pf.medians(),
+            thresholds=dict(pf.thresholds),
+            fill=pf.fill(),
+        )
+        return AgentOutput(act, peer, telemetry)

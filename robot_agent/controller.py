@@ -1,0 +1,488 @@
+"""The tunnelling controller: the paper's state machine (Fig. 1B) and its priority rules.
+
+"Each robot begins in a demarcated charging and maintenance zone [...] It will then move into a
+defined tunnel corridor [...] and head along the tunnel axis [...] into the excavation zone [...]
+until it encounters a soil face, at which point it will enter an excavation state and remove a
+single block of soil [...] The robot will then carry the soil back to the recharging and
+maintenance area, where it is assumed to be deposited."
+
+States: ``leave_zone -> to_face -> excavate -> return -> deposit -> (recharge) -> (maintenance |
+wait_operator) -> leave_zone``, plus ``lost`` (no comm chain) and ``dead``. "Avoiding
+collisions, maintaining an unbroken communication chain, and returning to the recharging/
+maintenance area when needed will take priority over the basic excavation algorithm":
+
+1. dead frame: all zero; the world servicing the robot: stand still;
+2. return when the battery is at or below 30 %, when PFDDR has flagged a subsystem, or on an
+   operator recall (then charge to 100 %, get serviced, wait at the home slot);
+3. collision avoidance, always: the ray hits ahead within the robot's swept width limit the
+   forward speed (stop ``STOP_GAP`` short), hits ahead or brushing a side add a repulsive
+   heading offset. Walls parallel to the corridor (always within 0.5 m of the +-90 rays in a
+   0.8 m corridor) are neither in the swept width nor close enough to repel;
+4. comm chain rule (``to_face``): the robot holds when the nearest reference it localises from
+   (the beacon, or a localised neighbour nearer the beacon) is ``CHAIN_DISTANCE -
+   CHAIN_MARGIN_M`` away, since moving on could break its link;
+5. spacing rule (``leave_zone``, ``to_face``): the robot waits while it detects a robot further
+   along the tunnel (world-frame dx > 0 from heading and bearing) within ``SPACING_DISTANCE``
+   (plus a margin for the 10 % range error, with hysteresis);
+6. an unlocalised robot in the corridor is ``lost``: it stops advancing and heads back towards
+   the zone on odometry until it re-acquires the chain.
+
+Navigation (our choices): lanes keep outgoing robots at y = -0.2 and returning ones at y = +0.2
+so they pass without a head-on deadlock; in the zone the route runs along an aisle in front of
+the home slots (``AISLE_X``) to the slot. From ``FACE_LEAD_M`` before the excavation zone a
+``to_face`` robot with nobody ahead within ``CLEAR_AHEAD_M`` drives at a lateral target across
+the face rows drawn once per trip, so that all rows get dug from the first column on. Heading
+errors above ``SPIN_RAD`` are turned in place (both wheels), moderate ones by a pivot on one
+wheel, small ones while driving both wheels. A robot
+that makes no progress for a few seconds switches lanes for ``BYPASS_M`` (or back; at the face
+it draws a new lateral target).
+"""
+
+from __future__ import annotations
+
+import math
+
+from twin import geometry
+from twin import params as P
+from twin.config import RunConfig
+
+LEAVE_ZONE = "leave_zone"
+TO_FACE = "to_face"
+EXCAVATE = "excavate"
+RETURN = "return"
+DEPOSIT = "deposit"
+RECHARGE = "recharge"
+MAINTENANCE = "maintenance"
+WAIT_OPERATOR = "wait_operator"
+LOST = "lost"
+DEAD = "dead"
+STATES = (
+    LEAVE_ZONE,
+    TO_FACE,
+    EXCAVATE,
+    RETURN,
+    DEPOSIT,
+    RECHARGE,
+    MAINTENANCE,
+    WAIT_OPERATOR,
+    LOST,
+    DEAD,
+)
+
+# --- navigation ---------------------------------------------------------------------------------
+LANE_Y = 0.2  # lanes at -LANE_Y (out) and +LANE_Y (return); nearer the axis in narrow corridors
+AISLE_X = -0.15  # in front of the home slots, clear of parked robots and of the zone's front wall
+MOUTH_X = 0.15  # past this a leaving robot is in the corridor
+PARKED_X = -0.3  # a robot behind this line (x < -0.3) in the zone is at its slot, out of the way
+MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a departure
+ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
+ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
+LOOKAHEAD_M = 0.35
+FACE_LEAD_M = 0.6
+CLEAR_AHEAD_M = 2.0
+V_CRUISE = P.V_MAX
+V_ZONE = 0.8 * P.V_MAX
+V_LOST = 0.5 * P.V_MAX
+V_APPROACH_MIN = 0.03
+WAYPOINT_TOL_M = 0.08
+HOME_TOL_M = 0.04
+SPIN_RAD = 1.0
+SPIN_KEEP_RAD = 2.6  # above this heading error a turn in place keeps its direction
+PIVOT_RAD = 0.35
+SETTLE_RAD = 0.15  # below this a robot that may not advance stands still
+K_HEADING = 3.0  # rad/s per rad
+SPIN_WHEEL = 0.7 * P.V_MAX
+PIVOT_WHEEL = 0.6 * P.V_MAX
+HALF_BASE = 0.5 * P.WHEEL_BASE
+# --- collision avoidance -----------------------------------------------------------------------
+STOP_GAP = 0.10
+ZONE_STOP_GAP = 0.03  # the aisle is 0.045 m from the zone's front wall
+FACE_STOP_GAP = 0.04  # < TOOL_REACH: the soil face must be reachable
+SWEEP_HALF = P.ROBOT_RADIUS + 0.01
+SIDE_GAP = 0.06
+AVOID_TURN_RAD = 0.6
+SIDE_TURN_RAD = 0.3
+BLOCKED_S = 3.0
+BLOCKED_MOVE_M = 0.12  # more than the estimate's jitter far from the beacon
+BYPASS_M = 1.0
+# --- rules ---------------------------------------------------------------------------------------
+CHAIN_MARGIN_M = 0.15
+SPACING_MARGIN_M = 0.10
+SPACING_RELEASE_M = 0.15
+AHEAD_DX = 0.05
+FULL = 1.0 - 1e-6  # the world removes a block only once all its mass is dug
+EMPTY = 0.01
+CHARGED = 0.999
+DEPOSIT_RETRY = 50
+
+_OUT, _HOME = 1, 2
+_RAYS = tuple((math.cos(a), math.sin(a), abs(a) <= math.radians(60.0)) for a in P.PROXIMITY_ANGLES)
+_R = P.ROBOT_RADIUS
+_R2 = _R * _R
+_PI = math.pi
+_TAU = 2.0 * math.pi
+_atan2 = math.atan2
+
+
+def wheels_from(v: float, w: float) -> tuple[float, float]:
+    """Differential drive: (v, omega) -> wheel speeds, scaled together into [-V_MAX, V_MAX]."""
+    left = v - w * HALF_BASE
+    right = v + w * HALF_BASE
+    m = max(abs(left), abs(right))
+    if m > P.V_MAX:
+        k = P.V_MAX / m
+        left *= k
+        right *= k
+    return left, right
+
+
+class Controller:
+    """State machine and motion of one robot.
+
+    Args:
+        robot_id: the robot (1-based; picks its home slot).
+        config: the run (site dimensions).
+        rng: the agent's generator (per-trip lateral targets, bypass delays).
+    """
+
+    def __init__(self, robot_id: int, config: RunConfig, rng):
+        self.robot_id = robot_id
+        self.layout = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self.home = self.layout.home_slot(robot_id)
+        self.face_half = max(0.0, self.layout.half_width - _R - 0.02)
+        self.lane = min(LANE_Y, self.face_half)
+        self._zone_y = self.layout.zone_half_width - 0.2
+        self.rng = rng
+        self.task = LEAVE_ZONE
+        self.need_charge = False
+        self.hold = ""  # why forward motion was held this step: "spacing", "chain" or ""
+        self.at_home = False
+        self.face_y = self._draw_face_y()
+        self._goal = 0
+        self._wps: list[tuple[float, float]] | None = None
+        self._wp_i = 0
+        self._spacing_hold = False
+        self._blocked = 0
+        self._anchor = (0.0, 0.0)
+        self._block_limit = self._draw_block_limit()
+        self._bypass_m = 0.0
+        self._deposit_tick = -(10**9)
+        self._departed = False
+        self._spin_dir = 0
+        self._waited = 0
+        self._leave_key: int | None = None
+        self._leaving_since: dict[int, int] = {}
+
+    def _draw_face_y(self) -> float:
+        return float(self.rng.uniform(-self.face_half, self.face_half))
+
+    def _draw_block_limit(self) -> int:
+        return round((BLOCKED_S + float(self.rng.uniform(0.0, 1.0))) / P.DT)
+
+    # --- state machine ----------------------------------------------------------------------
+
+    def step(self, f, loc, flags, peers) -> tuple[float, float, bool, bool, bool, str]:
+        """One control step: ``(wheel_l, wheel_r, excavate, deposit, charge, state)``.
+
+        Args:
+            f: this step's sensor frame.
+            loc: the localiser, already updated with ``f``.
+            flags: subsystems PFDDR has flagged.
+            peers: latest peer message of each other robot.
+        """
+        if not f.alive:
+            self.task = DEAD
+            return 0.0, 0.0, False, False, False, DEAD
+        if self.task == DEAD:  # revived (never in the paper's runs): go home first
+            self._begin(RETURN)
+        if f.battery <= P.LOW_BATTERY:
+            self.need_charge = True
+        must_return = self.need_charge or bool(flags) or f.recall
+        task = self.task = self._transition(f, loc, flags, must_return)
+        self.hold = ""
+        charge = self.need_charge and f.battery < CHARGED
+        if f.maintenance:  # the world is servicing this robot: it cannot move or dig
+            return 0.0, 0.0, False, False, charge, MAINTENANCE
+        if task == EXCAVATE:
+            return 0.0, 0.0, True, False, False, EXCAVATE
+        if task == DEPOSIT:
+            self._deposit_tick = f.tick
+            return 0.0, 0.0, False, True, False, DEPOSIT
+        if task == RECHARGE:
+            return 0.0, 0.0, False, False, True, RECHARGE
+        if task == MAINTENANCE or task == WAIT_OPERATOR:
+            return 0.0, 0.0, False, False, charge, task
+        self._track_leavers(peers)
+        if task == LEAVE_ZONE and self._leave_key is None:  # tick of my first such peer message
+            self._leave_key = -(-f.tick // P.PEER_EVERY) * P.PEER_EVERY
+        lost = not loc.localised and loc.x > 0.0
+        if task == RETURN or lost:
+            left, right = self._drive_home(f, loc, lost, peers)
+        else:
+            left, right = self._drive_out(f, loc, task, peers)
+        return left, right, False, False, False, LOST if lost else task
+
+    def _begin(self, task: str) -> str:
+        if task == LEAVE_ZONE:
+            self.face_y = self._draw_face_y()
+            self._departed = False
+            self._waited = 0
+            self._leave_key = None
+        self.at_home = False
+        self.task = task
+        return task
+
+    def _transition(self, f, loc, flags, must_return: bool) -> str:
+        task = self.task
+        if task == LEAVE_ZONE or task == TO_FACE:
+            if must_return:
+                return self._begin(RETURN)
+            if task == LEAVE_ZONE:
+                return TO_FACE if loc.x > MOUTH_X else task
+            if f.tool_contact and f.payload < FULL:
+                return EXCAVATE
+            return task
+        if task == EXCAVATE:
+            if f.payload >= FULL or must_return:
+                return self._begin(RETURN)
+            if not f.tool_contact and not f.excavating:
+                return TO_FACE  # the block is gone (or the robot was pushed): find the face
+            return task
+        if task == RETURN:
+            if self.at_home:
+                return self._after_home(f, flags)
+            if not must_return and f.payload < EMPTY:  # e.g. a recall was withdrawn
+                return self._begin(LEAVE_ZONE if loc.x < MOUTH_X else TO_FACE)
+            return task
+        if task == DEPOSIT:
+            return self._after_home(f, flags)
+        if task == RECHARGE:
+            return self._after_home(f, flags) if f.battery >= CHARGED else task
+        # MAINTENANCE, WAIT_OPERATOR: parked until serviced and released
+        if flags or f.waiting_operator or f.recall:
+            return WAIT_OPERATOR if f.waiting_operator or not flags else MAINTENANCE
+        return self._after_home(f, flags)
+
+    def _after_home(self, f, flags) -> str:
+        """What a robot parked at its home slot does next."""
+        if f.payload >= EMPTY and f.tick - self._deposit_tick >= DEPOSIT_RETRY:
+            return DEPOSIT
+        if self.need_charge:
+            if f.battery < CHARGED:
+                return RECHARGE
+            self.need_charge = False
+        if flags:
+            return WAIT_OPERATOR if f.waiting_operator else MAINTENANCE
+        if f.recall:
+            return WAIT_OPERATOR
+        return self._begin(LEAVE_ZONE)
+
+    # --- routes -------------------------------------------------------------------------------
+
+    def _track_leavers(self, peers) -> None:
+        """Since which peer tick each peer has been in ``leave_zone`` (first come, first out)."""
+        since = self._leaving_since
+        for j, p in peers.items():
+            if p.state == LEAVE_ZONE:
+                if j not in since:
+                    since[j] = p.tick
+            elif j in since:
+                del since[j]
+
+    def _zone_clear(self, peers) -> bool:
+        """May a robot parked at its slot set off? Not while another robot moves in the zone's
+        aisle or mouth, or is within ``MOUTH_CLEAR_X`` of the mouth in the corridor, or while
+        a robot that has waited longer (ties: lower id) is also parked waiting to leave."""
+        mine = (self._leave_key, self.robot_id)
+        since = self._leaving_since
+        for j, p in peers.items():
+            if p.state == DEAD:
+                continue
+            x = p.x
+            if PARKED_X < x < MOUTH_CLEAR_X and abs(p.y) <= self._zone_y + 0.2:
+                return False
+            if x <= PARKED_X and j in since and (since[j], j) < mine:
+                return False
+        return True
+
+    def _drive_out(self, f, loc, task: str, peers) -> tuple[float, float]:
+        x, y = loc.x, loc.y
+        if self._goal != _OUT:
+            self._goal = _OUT
+            self._wp_i = 0
+            self._wps = self._route_out(x, y)
+            self.at_home = False
+        ahead2 = math.inf
+        for dx, dy in loc.neighbour_offsets(f.tick):
+            if dx > AHEAD_DX and x + dx > 0.0:  # in the zone, collision avoidance suffices
+                d2 = dx * dx + dy * dy
+                if d2 < ahead2:
+                    ahead2 = d2
+        limit = P.SPACING_DISTANCE + (SPACING_RELEASE_M if self._spacing_hold else SPACING_MARGIN_M)
+        spacing = self._spacing_hold = ahead2 < limit * limit and x >= MOUTH_X
+        chain = task == TO_FACE and loc.upstream_m >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
+        self.hold = "spacing" if spacing else ("chain" if chain else "")
+        if task == LEAVE_ZONE and not self._departed:
+            self._waited += 1
+            # wait at the slot, turned towards the aisle, with fresh peer messages in hand
+            if x < PARKED_X and (self._waited <= P.PEER_EVERY or not self._zone_clear(peers)):
+                self.hold = "zone"
+            else:
+                self._departed = True
+        if self._wps and x > MOUTH_X:  # already in the corridor (e.g. pushed there)
+            self._wps = None
+        if self._wps:
+            desired, v_goal, done = self._follow(x, y, WAYPOINT_TOL_M)
+            if done:
+                self._wps = None
+            return self._move(f, loc, desired, v_goal, bool(self.hold), False, ZONE_STOP_GAP)
+        x_soil = self.layout.x_soil
+        if x >= x_soil - FACE_LEAD_M and ahead2 > CLEAR_AHEAD_M * CLEAR_AHEAD_M:
+            y_t = self.face_y
+        else:
+            y_t = self.lane if self._bypass_m > 0.0 else -self.lane
+        face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
+        desired = _atan2(y_t - y, LOOKAHEAD_M)
+        return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
+
+    def _aisle_taken(self, peers) -> bool:
+        """Another robot is in the zone off its slot (in the aisle or the mouth)."""
+        for p in peers.values():
+            if PARKED_X < p.x < ZONE_ENTRY_X and p.state != DEAD:
+                return True
+        return False
+
+    def _drive_home(self, f, loc, lost: bool, peers) -> tuple[float, float]:
+        x, y = loc.x, loc.y
+        if self._goal != _HOME:
+            self._goal = _HOME
+            self._wps = None
+        if self._wps is None and x > ZONE_ENTRY_X:
+            y_t = -self.lane if self._bypass_m > 0.0 else self.lane
+            desired = _atan2(y_t - y, -LOOKAHEAD_M)
+            # one robot at a time in the zone's aisle: wait at the mouth while it is taken
+            hold = x < ENTRY_WAIT_X and self._aisle_taken(peers)
+            self.hold = "zone" if hold else ""
+            return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)
+        if self._wps is None:
+            self._wps = self._route_in(x, y)
+            self._wp_i = 0
+        desired, v_goal, done = self._follow(x, y, HOME_TOL_M)
+        if done:
+            self.at_home = True
+            self._blocked = 0
+            return 0.0, 0.0
+        return self._move(f, loc, desired, v_goal, False, False, ZONE_STOP_GAP)
+
+    def _route_out(self, x: float, y: float) -> list[tuple[float, float]]:
+        if x >= 0.0:
+            return []
+        wps = []
+        if x < AISLE_X - 0.05:
+            wps.append((AISLE_X, min(self._zone_y, max(-self._zone_y, y))))
+        if x < AISLE_X + 0.05:
+            wps.append((AISLE_X, -self.lane))
+        wps.append((MOUTH_X, -self.lane))
+        return wps
+
+    def _route_in(self, x: float, y: float) -> list[tuple[float, float]]:
+        hx, hy = self.home
+        if x < AISLE_X - 0.05 and abs(y - hy) < 0.15:
+            return [(hx, hy)]
+        return [(AISLE_X, min(self._zone_y, max(-self._zone_y, y))), (AISLE_X, hy), (hx, hy)]
+
+    def _follow(self, x: float, y: float, final_tol: float) -> tuple[float, float, bool]:
+        """Heading and speed towards the current waypoint; ``done`` once the last is reached."""
+        wps = self._wps
+        last = len(wps) - 1
+        while True:
+            wx, wy = wps[self._wp_i]
+            dx, dy = wx - x, wy - y
+            d = math.sqrt(dx * dx + dy * dy)
+            if self._wp_i == last:
+                if d < final_tol:
+                    return 0.0, 0.0, True
+                return _atan2(dy, dx), min(V_ZONE, max(V_APPROACH_MIN, d)), False
+            if d >= WAYPOINT_TOL_M:
+                return _atan2(dy, dx), V_ZONE, False
+            self._wp_i += 1
+
+    # --- motion ---------------------------------------------------------------------------------
+
+    def _move(self, f, loc, desired, v_goal, hold, face_mode, gap=STOP_GAP):
+        """Collision avoidance and the motion primitives; returns wheel speeds."""
+        clear = math.inf
+        block_py = 0.0
+        side = 0.0
+        prox = f.proximity_m
+        for i in range(7):
+            r = prox[i]
+            if r >= P.AVOID_DISTANCE:
+                continue
+            c, s, front = _RAYS[i]
+            px = (_R + r) * c
+            py = (_R + r) * s
+            apy = py if py >= 0.0 else -py
+            if front and apy < SWEEP_HALF:
+                cl = px - math.sqrt(_R2 - apy * apy) if apy < _R else px
+                if cl < clear:
+                    clear = cl
+                    block_py = py
+            elif apy - _R < SIDE_GAP:
+                push = (SIDE_GAP - (apy - _R)) / SIDE_GAP
+                side += -push if py > 0.0 else push
+        offset = SIDE_TURN_RAD * max(-1.0, min(1.0, side))
+        if face_mode:
+            gap = FACE_STOP_GAP
+        v_lim = P.V_MAX * max(0.0, min(1.0, (clear - gap) / (P.AVOID_DISTANCE - gap)))
+        if v_lim > 0.0 and clear < P.AVOID_DISTANCE and not face_mode:
+            # steer round while moving; a robot that cannot advance just turns to its goal
+            k = AVOID_TURN_RAD * (1.0 - clear / P.AVOID_DISTANCE)
+            offset += k if block_py < -0.01 else -k  # keep right unless blocked on the right
+        v = 0.0 if hold else min(v_goal, v_lim)
+        e = (desired + offset - loc.heading + _PI) % _TAU - _PI
+        ae = e if e >= 0.0 else -e
+        wheels = self._primitive(e, ae, v, v_lim, hold)
+        self._update_blocked(f, loc, v_goal, hold, face_mode)
+        return wheels
+
+    def _primitive(self, e: float, ae: float, v: float, v_lim: float, hold: bool):
+        if ae > SPIN_RAD:
+            # near +-pi the sign of the error flickers with heading noise: keep turning one way
+            if self._spin_dir == 0 or ae < SPIN_KEEP_RAD:
+                self._spin_dir = 1 if e > 0.0 else -1
+            w = SPIN_WHEEL * self._spin_dir
+            return -w, w
+        self._spin_dir = 0
+        if ae > PIVOT_RAD:
+            if not hold and v > 0.0 and v_lim >= 0.5 * PIVOT_WHEEL:
+                return (0.0, PIVOT_WHEEL) if e > 0.0 else (PIVOT_WHEEL, 0.0)
+            w = min(SPIN_WHEEL, K_HEADING * ae * HALF_BASE)
+            return (-w, w) if e > 0.0 else (w, -w)
+        if v <= 0.0 and ae < SETTLE_RAD:
+            return 0.0, 0.0
+        return wheels_from(v, K_HEADING * e)
+
+    def _update_blocked(self, f, loc, v_goal: float, hold: bool, face_mode: bool) -> None:
+        """Blocked: wanting to move, not held by a rule, yet no ``BLOCKED_MOVE_M`` of progress in
+        ``BLOCKED_S`` (+ a random share, to break symmetric stand-offs). Then: at the face, try
+        another lateral target; in the corridor, switch lanes for ``BYPASS_M`` (or back)."""
+        wl, wr = f.wheel_mps
+        if self._bypass_m > 0.0:
+            self._bypass_m -= abs(0.5 * (wl + wr)) * P.DT
+        x, y = loc.x, loc.y
+        ax, ay = self._anchor
+        dx, dy = x - ax, y - ay
+        if hold or v_goal <= 0.0 or self._wps or dx * dx + dy * dy > BLOCKED_MOVE_M**2:
+            self._anchor = (x, y)
+            self._blocked = 0
+            return
+        self._blocked += 1
+        if self._blocked >= self._block_limit:
+            self._anchor = (x, y)
+            self._blocked = 0
+            self._block_limit = self._draw_block_limit()
+            if face_mode:
+                self.face_y = self._draw_face_y()
+            else:
+                self._bypass_m = 0.0 if self._bypass_m > 0.0 else BYPASS_M

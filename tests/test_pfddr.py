@@ -1,0 +1,248 @@
+"""PFDDR detection arrays, thresholds, handshake and recovery, fed with synthetic frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_agent.pfddr import (
+    ARRAY_NAMES,
+    MOTOR_ARRAYS,
+    DetectionArray,
+    Pfddr,
+    thresholds,
+)
+from twin import model
+from twin import params as P
+from twin.config import RunConfig
+from twin.wire import Peer, SenseFrame
+
+VMAX = P.V_MAX
+
+
+def frame(tick: int = 0, **kw) -> SenseFrame:
+    d = dict(
+        tick=tick,
+        t=tick * P.DT,
+        robot=1,
+        alive=True,
+        proximity_m=[1.0] * 7,
+        heading_rad=0.0,
+        wheel_mps=[0.0, 0.0],
+        battery=1.0,
+        payload=0.0,
+        tool_contact=False,
+        excavating=False,
+        power=[0.0, 0.0, P.SENSING_POWER, 0.0],
+        rb=[],
+        charging=False,
+        maintenance=[],
+        serviced=[],
+        waiting_operator=False,
+        recall=False,
+        peers_expected=[],
+    )
+    d.update(kw)
+    return SenseFrame(**d)
+
+
+def peer(robot: int, heard: list, tick: int = 0, state: str = "to_face") -> Peer:
+    return Peer(tick, robot, 1.0, 0.0, 0.0, True, 1, heard, state, [], 1.0)
+
+
+def drive(pf: Pfddr, rng, steps: int, cmd, dc=(0.0, 0.0), load=0.0, tick0=0, stop=True) -> int:
+    """Feed ``steps`` frames whose wheel draws follow the model for commands ``cmd``.
+
+    Returns the number of steps after which a flag first appeared (or -1).
+    """
+    for k in range(steps):
+        power = [
+            model.wheel_power(abs(cmd[0]) / VMAX, load, dc[0], float(rng.standard_normal())),
+            model.wheel_power(abs(cmd[1]) / VMAX, load, dc[1], float(rng.standard_normal())),
+            P.SENSING_POWER,
+            0.0,
+        ]
+        pf.observe(frame(tick0 + k, power=power, payload=load), cmd)
+        if pf.flags and stop:
+            return k + 1
+    return -1
+
+
+def dig(pf: Pfddr, rng, steps: int, dc: float = 0.0, stop=True) -> int:
+    for k in range(steps):
+        pe = model.excavation_power(dc, float(rng.standard_normal()))
+        pf.observe(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe], excavating=True), (0.0, 0.0))
+        if pf.flags and stop:
+            return k + 1
+    return -1
+
+
+def test_thresholds_are_the_model_draw_at_threshold_dc():
+    th = thresholds(RunConfig())
+    p = model.power_multiplier(P.THRESHOLD_DC)
+    assert set(th) == set(ARRAY_NAMES)
+    assert th["sensor"] == 0.0
+    assert th["excavation"] == pytest.approx(P.EXCAVATION_POWER * p)
+    for name in MOTOR_ARRAYS:
+        assert th[name] == pytest.approx(P.WHEEL_POWER * p)
+    assert thresholds(RunConfig(threshold_dc=0.3))["excavation"] > th["excavation"]
+
+
+def test_detection_array_keeps_the_last_50_and_their_median():
+    a = DetectionArray("x", 0.5)
+    assert a.median() is None and not a.fault()
+    for v in range(100):
+        a.record(float(v))
+    assert len(a) == P.ARRAY_LENGTH
+    assert a.median() == pytest.approx(74.5)  # median of 50..99
+    assert a.fault()
+    a.clear()
+    assert len(a) == 0 and a.median() is None
+
+
+def test_ideal_power_never_flags():
+    """Thousands of steps of every kind of motion and digging at dc = 0, with the model's noise."""
+    rng = np.random.default_rng(1)
+    pf = Pfddr(1, RunConfig())
+    cmds = [(VMAX, VMAX), (0.5 * VMAX, 0.7 * VMAX), (0.0, 0.6 * VMAX), (-0.5 * VMAX, 0.5 * VMAX)]
+    for rep in range(20):
+        for cmd in cmds:
+            for load in (0.0, 1.0, 0.3, 0.7):
+                assert drive(pf, rng, 60, cmd, load=load, tick0=rep) == -1
+        assert dig(pf, rng, 200) == -1
+    assert all(len(pf.arrays[n]) == P.ARRAY_LENGTH for n in ARRAY_NAMES if n != "sensor")
+    assert pf.flags == []
+
+
+def test_categories_one_or_both_wheels_empty_or_loaded():
+    rng = np.random.default_rng(2)
+    pf = Pfddr(1, RunConfig())
+    drive(pf, rng, 10, (0.0, VMAX))
+    drive(pf, rng, 20, (VMAX, VMAX), load=1.0)
+    drive(pf, rng, 30, (0.01 * VMAX, VMAX), load=0.6)  # left below the in-use share: one wheel
+    drive(pf, rng, 10, (0.0, 0.0))  # idle: nothing recorded
+    fill = pf.fill()
+    assert fill["motor_single_empty"] == 1
+    assert fill["motor_both_loaded"] == 2
+    assert fill["motor_single_loaded"] == 3
+    assert fill["motor_both_empty"] == 0
+    # normalised to full command and no load: the ideal value is WHEEL_POWER
+    assert pf.medians()["motor_both_loaded"] == pytest.approx(P.WHEEL_POWER, rel=0.1)
+
+
+def test_category_change_restarts_the_average():
+    rng = np.random.default_rng(3)
+    pf = Pfddr(1, RunConfig())
+    for _ in range(10):  # alternating every 5 steps: never 10 consecutive steps of one kind
+        drive(pf, rng, 5, (VMAX, VMAX))
+        drive(pf, rng, 5, (0.0, VMAX))
+    assert sum(pf.fill().values()) == 0
+
+
+def test_one_degraded_wheel_at_dc_02_flags_motor_within_50_records():
+    rng = np.random.default_rng(4)
+    pf = Pfddr(1, RunConfig())
+    assert drive(pf, rng, 50 * P.RECORD_EVERY, (VMAX, VMAX)) == -1  # a full array of ideal states
+    steps = drive(pf, rng, 100 * P.RECORD_EVERY, (VMAX, VMAX), dc=(0.2, 0.0))
+    assert steps > 0, "motor degradation at dc 0.2 was not detected"
+    assert steps <= 50 * P.RECORD_EVERY
+    assert pf.flags == ["motor"]
+
+
+def test_single_wheel_pivots_detect_too():
+    rng = np.random.default_rng(5)
+    pf = Pfddr(1, RunConfig())
+    assert drive(pf, rng, 50 * P.RECORD_EVERY, (0.6 * VMAX, 0.0), load=1.0) == -1
+    steps = drive(pf, rng, 100 * P.RECORD_EVERY, (0.6 * VMAX, 0.0), dc=(0.2, 0.0), load=1.0)
+    assert 0 < steps <= 50 * P.RECORD_EVERY
+
+
+def test_excavation_power_at_dc_02_flags_excavation():
+    rng = np.random.default_rng(6)
+    pf = Pfddr(1, RunConfig())
+    assert dig(pf, rng, 50 * P.RECORD_EVERY) == -1
+    steps = dig(pf, rng, 100 * P.RECORD_EVERY, dc=0.2)
+    assert 0 < steps <= 50 * P.RECORD_EVERY
+    assert pf.flags == ["excavation"]
+
+
+def test_power_just_below_threshold_dc_does_not_flag():
+    rng = np.random.default_rng(7)
+    pf = Pfddr(1, RunConfig())
+    assert drive(pf, rng, 3000, (VMAX, VMAX), dc=(0.1, 0.1)) == -1
+    assert dig(pf, rng, 3000, dc=0.1) == -1
+
+
+def test_handshake_unconfirmed_neighbour_within_2m_flags_sensor():
+    pf = Pfddr(1, RunConfig())
+    peers = {2: peer(2, heard=[3]), 3: peer(3, heard=[1, 2])}
+    rb = [[0, 1.0, 0.0], [2, 1.5, 0.3], [3, 0.8, -0.2]]
+    pf.handshake(frame(10, rb=rb), peers)
+    assert list(pf.arrays["sensor"].states) == [1.0]
+    assert pf.flags == ["sensor"]
+
+
+def test_handshake_confirmed_or_far_neighbours_never_flag():
+    pf = Pfddr(1, RunConfig())
+    peers = {2: peer(2, heard=[1]), 3: peer(3, heard=[])}
+    for k in range(200):
+        # 2 confirms; 3 does not, but is beyond 2 m; 4 has no peer message; 0 is the beacon
+        rb = [[0, 1.0, 0.0], [2, 1.9, 0.3], [3, 2.2, 0.1], [4, 0.5, 0.0]]
+        pf.handshake(frame(10 * k, rb=rb), peers)
+    assert len(pf.arrays["sensor"]) == P.ARRAY_LENGTH
+    assert pf.arrays["sensor"].median() == 0.0
+    assert pf.flags == []
+    pf.handshake(frame(0, rb=[[0, 1.0, 0.0], [3, 2.2, 0.0]]), peers)  # nobody within 2 m
+    assert len(pf.arrays["sensor"]) == P.ARRAY_LENGTH and list(pf.arrays["sensor"].states)[-1] == 0
+
+
+def test_handshake_needs_a_majority_of_failures():
+    pf = Pfddr(1, RunConfig())
+    good, bad = {2: peer(2, heard=[1])}, {2: peer(2, heard=[])}
+    rb = [[2, 1.0, 0.0]]
+    for k in range(50):
+        pf.handshake(frame(10 * k, rb=rb), good)
+    for k in range(24):
+        pf.handshake(frame(10 * k, rb=rb), bad)
+    assert pf.flags == []
+    pf.handshake(frame(0, rb=rb), bad)  # 25 of 50: the median is 0.5 > 0
+    assert pf.flags == ["sensor"]
+
+
+def test_serviced_clears_flags_and_arrays():
+    rng = np.random.default_rng(8)
+    pf = Pfddr(1, RunConfig())
+    drive(pf, rng, 100, (VMAX, VMAX), dc=(0.5, 0.5), stop=False)
+    dig(pf, rng, 100, dc=0.6, stop=False)
+    pf.handshake(frame(0, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[])})
+    assert pf.flags == ["sensor", "motor", "excavation"]
+    pf.serviced(["motor"], tick=500)
+    assert pf.flags == ["sensor", "excavation"]
+    assert all(len(pf.arrays[n]) == 0 for n in MOTOR_ARRAYS)
+    assert len(pf.arrays["excavation"]) > 0
+    pf.serviced(["sensor", "excavation"], tick=500)
+    assert pf.flags == [] and sum(pf.fill().values()) == 0
+    # heard lists sent before the sensor service describe the old emitter: ignored
+    pf.handshake(frame(510, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[], tick=490)})
+    assert pf.flags == [] and len(pf.arrays["sensor"]) == 0
+    pf.handshake(frame(520, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[1], tick=510)})
+    assert list(pf.arrays["sensor"].states) == [0.0]
+
+
+def test_pfddr_off_records_but_never_flags():
+    rng = np.random.default_rng(9)
+    pf = Pfddr(1, RunConfig(pfddr=False))
+    drive(pf, rng, 2000, (VMAX, VMAX), dc=(0.8, 0.8), stop=False)
+    dig(pf, rng, 2000, dc=0.8, stop=False)
+    for k in range(60):
+        pf.handshake(frame(10 * k, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[])})
+    assert pf.flags == []
+    assert pf.fill()["motor_both_empty"] == P.ARRAY_LENGTH
+    assert pf.medians()["sensor"] == 1.0
+    assert pf.medians()["excavation"] > pf.thresholds["excavation"]
+
+
+def test_dead_peers_are_not_asked():
+    pf = Pfddr(1, RunConfig())
+    pf.handshake(frame(0, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[], state="dead")})
+    assert len(pf.arrays["sensor"]) == 0
