@@ -238,7 +238,8 @@ def test_digging_a_block_takes_5_s_loads_the_robot_and_costs_a_tenth_of_a_batter
     assert st.soil_face_mass[1] == P.BLOCK_MASS
     r = w.results()
     assert r["robots"][0]["blocks"] == 1
-    assert r["tunnel_depth_m"] == pytest.approx(P.BLOCK_SIZE)
+    assert r["tunnel_max_depth_m"] == pytest.approx(P.BLOCK_SIZE)
+    assert r["tunnel_depth_m"] == pytest.approx(P.BLOCK_SIZE / w.layout.n_rows)
     # full: digging further does nothing
     f = w.step({1: act(1, excavate=True)})
     assert not f[1].excavating

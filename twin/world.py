@@ -409,6 +409,11 @@ class World:
         return [(self._face_x(r), self._face_mass[r]) for r in range(self.layout.n_rows)]
 
     def tunnel_depth_m(self) -> float:
+        """Depth of the tunnel dug so far: the excavated area over the corridor's width, i.e. the
+        mean advance of the rows' faces from the initial face (docs/model.md)."""
+        return round(sum(self._face) * P.BLOCK_SIZE / self.layout.n_rows, 9)
+
+    def tunnel_max_depth_m(self) -> float:
         """How far the deepest row's face has advanced from the initial face (x_soil)."""
         return round(max(self._face) * P.BLOCK_SIZE, 9)
 
@@ -419,6 +424,8 @@ class World:
     def results(self) -> dict:
         """The results body of the run so far (JSON-serialisable, host-independent)."""
         final_dc = [self.degradation.as_dict(i) for i in range(self.n)]
-        return self.metrics.results(
+        out = self.metrics.results(
             self.config, self.seed, self.tick, final_dc, self.tunnel_depth_m()
         )
+        out["tunnel_max_depth_m"] = self.tunnel_max_depth_m()
+        return out
