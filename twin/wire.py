@@ -172,8 +172,8 @@ class Message:
 
     def to_dict(self) -> dict[str, Any]:
         d = {"v": SCHEMA_VERSION}
-        for f in fields(self):
-            d[f.name] = getattr(self, f.name)
+        for name in self.SCHEMA:  # the schema lists every field (dataclasses.fields is slow)
+            d[name] = getattr(self, name)
         return d
 
     def to_msgpack(self) -> bytes:

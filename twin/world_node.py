@@ -99,11 +99,13 @@ class WorldNode:
                 if act.tick != self._waiting_tick:
                     return  # late or early answer: not part of this step
                 self._acts[robot] = act
+                # wake the stepping thread once, when the last live agent has answered
+                if len(self._acts) >= len(self._live):
+                    self._cond.notify_all()
             else:
                 prev = self._latest.get(robot)
                 if prev is None or act.tick >= prev.tick:
                     self._latest[robot] = act
-            self._cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         robot = self.keys.robot_id(str(sample.key_expr))
