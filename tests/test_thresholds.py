@@ -1,0 +1,45 @@
+"""PFDDR thresholds in whole runs: ideal runs raise no flag, motor faults are caught early.
+
+Short full-swarm runs with the direct transport (same world and agent code as every mode).
+The 900 s, 10-seed figures are in docs/results.md (``swarm-twin outcomes``).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from twin.config import RunConfig
+from twin.runner import run_direct
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_ideal_runs_raise_no_fault_flag(seed):
+    result = run_direct(RunConfig(scenario="ideal", seed=seed, duration=300.0))
+    assert result["detections"] == []
+    assert result["blocks_excavated"] > 0
+    assert result["robots_depleted"] == 0
+
+
+def test_motor_faults_are_mostly_caught_below_dc_0_3():
+    result = run_direct(RunConfig(scenario="motor", faulty=5, seed=2, duration=400.0))
+    motor = [d for d in result["detections"] if d["subsystem"] == "motor"]
+    assert len(motor) >= 5
+    below = sum(d["dc"] < 0.3 for d in motor) / len(motor)
+    assert below >= 0.8, motor
+    assert not any(d["false_alarm"] for d in motor)
+    assert result["robots_depleted"] == 0
+
+
+def test_sensor_faults_are_caught_by_the_handshake():
+    result = run_direct(RunConfig(scenario="sensor", faulty=5, seed=3, duration=400.0))
+    sensor = [d for d in result["detections"] if d["subsystem"] == "sensor"]
+    assert sensor, "the handshake never flagged a degrading emitter"
+    assert all(d["dc"] >= 0.1 for d in sensor)  # d < 2 m only from dc ~0.144
+    assert sum(d["dc"] for d in sensor) / len(sensor) < 0.35
+
+
+def test_without_pfddr_motor_faults_kill_robots():
+    result = run_direct(RunConfig(scenario="motor", faulty=5, pfddr=False, seed=2,
+                                  duration=900.0))
+    assert result["detections"] == []
+    assert result["robots_depleted"] >= 1
