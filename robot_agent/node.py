@@ -74,7 +74,8 @@ class AgentNode:
         run = config.run_id if config is not None else run_id
         self.keys = Keys(run, prefix) if prefix else Keys(run)
         if config is None:
-            config = RunConfig.from_dict(fetch_run_info(session, self.keys, config_timeout_s).config)
+            info = fetch_run_info(session, self.keys, config_timeout_s)
+            config = RunConfig.from_dict(info.config)
         self.config = config
         self.agent = RobotAgent(robot_id, config)
         self.rejects = RejectCounter(log)

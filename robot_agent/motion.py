@@ -1,0 +1,135 @@
+"""The motion layer of the controller: collision avoidance and the drive primitives.
+
+"Each robot performs collision avoidance for any object within 0.5m and ±90°": rays that hit
+within the robot's swept width ahead limit its forward speed (it stops ``STOP_GAP`` short); hits
+ahead or brushing a side add a repulsive heading offset. Heading errors above ``SPIN_RAD`` are
+turned in place (both wheels), moderate ones by a pivot on one wheel, small ones while driving
+both wheels, so PFDDR's one-wheel and two-wheel arrays both see data. A robot that wants to move
+yet makes no progress for a few seconds is "blocked" and tries another lane or face target.
+"""
+
+from __future__ import annotations
+
+import math
+
+from twin import params as P
+
+SPIN_RAD = 1.0
+SPIN_KEEP_RAD = 2.6  # above this heading error a turn in place keeps its direction
+PIVOT_RAD = 0.35
+SETTLE_RAD = 0.15  # below this a robot that may not advance stands still
+K_HEADING = 3.0  # rad/s per rad
+SPIN_WHEEL = 0.7 * P.V_MAX
+PIVOT_WHEEL = 0.6 * P.V_MAX
+HALF_BASE = 0.5 * P.WHEEL_BASE
+# --- collision avoidance -----------------------------------------------------------------------
+STOP_GAP = 0.10
+ZONE_STOP_GAP = 0.03  # the aisle is 0.045 m from the zone's front wall
+FACE_STOP_GAP = 0.04  # < TOOL_REACH: the soil face must be reachable
+SWEEP_HALF = P.ROBOT_RADIUS + 0.01
+SIDE_GAP = 0.06
+AVOID_TURN_RAD = 0.6
+SIDE_TURN_RAD = 0.3
+BLOCKED_S = 3.0
+BLOCKED_MOVE_M = 0.12  # more than the estimate's jitter far from the beacon
+BYPASS_M = 1.0
+_RAYS = tuple((math.cos(a), math.sin(a), abs(a) <= math.radians(60.0)) for a in P.PROXIMITY_ANGLES)
+_R = P.ROBOT_RADIUS
+_R2 = _R * _R
+_PI = math.pi
+_TAU = 2.0 * math.pi
+
+
+def wheels_from(v: float, w: float) -> tuple[float, float]:
+    """Differential drive: (v, omega) -> wheel speeds, scaled together into [-V_MAX, V_MAX]."""
+    left = v - w * HALF_BASE
+    right = v + w * HALF_BASE
+    m = max(abs(left), abs(right))
+    if m > P.V_MAX:
+        k = P.V_MAX / m
+        left *= k
+        right *= k
+    return left, right
+
+
+
+class Motion:
+    """Mixin of :class:`robot_agent.controller.Controller`: its motion primitives."""
+
+    def _move(self, f, loc, desired, v_goal, hold, face_mode, gap=STOP_GAP):
+        """Collision avoidance and the motion primitives; returns wheel speeds."""
+        clear = math.inf
+        block_py = 0.0
+        side = 0.0
+        prox = f.proximity_m
+        for i in range(7):
+            r = prox[i]
+            if r >= P.AVOID_DISTANCE:
+                continue
+            c, s, front = _RAYS[i]
+            px = (_R + r) * c
+            py = (_R + r) * s
+            apy = py if py >= 0.0 else -py
+            if front and apy < SWEEP_HALF:
+                cl = px - math.sqrt(_R2 - apy * apy) if apy < _R else px
+                if cl < clear:
+                    clear = cl
+                    block_py = py
+            elif apy - _R < SIDE_GAP:
+                push = (SIDE_GAP - (apy - _R)) / SIDE_GAP
+                side += -push if py > 0.0 else push
+        offset = SIDE_TURN_RAD * max(-1.0, min(1.0, side))
+        if face_mode:
+            gap = FACE_STOP_GAP
+        v_lim = P.V_MAX * max(0.0, min(1.0, (clear - gap) / (P.AVOID_DISTANCE - gap)))
+        if v_lim > 0.0 and clear < P.AVOID_DISTANCE and not face_mode:
+            # steer round while moving; a robot that cannot advance just turns to its goal
+            k = AVOID_TURN_RAD * (1.0 - clear / P.AVOID_DISTANCE)
+            offset += k if block_py < -0.01 else -k  # keep right unless blocked on the right
+        v = 0.0 if hold else min(v_goal, v_lim)
+        e = (desired + offset - loc.heading + _PI) % _TAU - _PI
+        ae = e if e >= 0.0 else -e
+        wheels = self._primitive(e, ae, v, v_lim, hold)
+        self._update_blocked(f, loc, v_goal, hold, face_mode)
+        return wheels
+
+    def _primitive(self, e: float, ae: float, v: float, v_lim: float, hold: bool):
+        if ae > SPIN_RAD:
+            # near +-pi the sign of the error flickers with heading noise: keep turning one way
+            if self._spin_dir == 0 or ae < SPIN_KEEP_RAD:
+                self._spin_dir = 1 if e > 0.0 else -1
+            w = SPIN_WHEEL * self._spin_dir
+            return -w, w
+        self._spin_dir = 0
+        if ae > PIVOT_RAD:
+            if not hold and v > 0.0 and v_lim >= 0.5 * PIVOT_WHEEL:
+                return (0.0, PIVOT_WHEEL) if e > 0.0 else (PIVOT_WHEEL, 0.0)
+            w = min(SPIN_WHEEL, K_HEADING * ae * HALF_BASE)
+            return (-w, w) if e > 0.0 else (w, -w)
+        if v <= 0.0 and ae < SETTLE_RAD:
+            return 0.0, 0.0
+        return wheels_from(v, K_HEADING * e)
+
+    def _update_blocked(self, f, loc, v_goal: float, hold: bool, face_mode: bool) -> None:
+        """Blocked: wanting to move, not held by a rule, yet no ``BLOCKED_MOVE_M`` of progress in
+        ``BLOCKED_S`` (+ a random share, to break symmetric stand-offs). Then: at the face, try
+        another lateral target; in the corridor, switch lanes for ``BYPASS_M`` (or back)."""
+        wl, wr = f.wheel_mps
+        if self._bypass_m > 0.0:
+            self._bypass_m -= abs(0.5 * (wl + wr)) * P.DT
+        x, y = loc.x, loc.y
+        ax, ay = self._anchor
+        dx, dy = x - ax, y - ay
+        if hold or v_goal <= 0.0 or self._wps or dx * dx + dy * dy > BLOCKED_MOVE_M**2:
+            self._anchor = (x, y)
+            self._blocked = 0
+            return
+        self._blocked += 1
+        if self._blocked >= self._block_limit:
+            self._anchor = (x, y)
+            self._blocked = 0
+            self._block_limit = self._draw_block_limit()
+            if face_mode:
+                self.face_y = self._draw_face_y()
+            else:
+                self._bypass_m = 0.0 if self._bypass_m > 0.0 else BYPASS_M
