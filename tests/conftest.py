@@ -9,7 +9,7 @@ import pytest
 import zenoh
 
 from twin.config import RunConfig
-from twin.transport import free_tcp_endpoint, zenoh_config
+from twin.transport import free_tcp_endpoint, unix_endpoint, zenoh_config
 
 _counter = itertools.count()
 
@@ -26,10 +26,10 @@ def short_config(run_id) -> RunConfig:
     return RunConfig(scenario="combined", seed=7, duration=12.0, run_id=run_id)
 
 
-@pytest.fixture
-def loopback_pair():
-    """A router session listening on a fresh loopback port and a factory of client sessions."""
-    endpoint = free_tcp_endpoint()
+@pytest.fixture(params=["tcp", "unixsock"])
+def loopback_pair(request, tmp_path):
+    """A router session on a fresh loopback TCP port or unix socket, and a client factory."""
+    endpoint = free_tcp_endpoint() if request.param == "tcp" else unix_endpoint(str(tmp_path))
     router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
     clients: list[zenoh.Session] = []
 

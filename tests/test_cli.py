@@ -102,3 +102,15 @@ def test_ctrl_c_stops_everything(tmp_path, run_id):
         time.sleep(0.1)
     assert _agents_of(run_id) == []
     assert not out.exists()  # an interrupted run writes no (partial) result
+
+
+def test_shipped_single_host_configs_load():
+    from twin.transport import zenoh_config
+
+    root = Path(__file__).resolve().parent.parent / "deploy" / "single-host"
+    world = zenoh_config(config_file=root / "world.json5")
+    client = zenoh_config(config_file=root / "client.json5")
+    assert world.get_json("mode") == '"router"'
+    assert client.get_json("mode") == '"client"'
+    assert "127.0.0.1" in world.get_json("listen/endpoints")
+    assert world.get_json("scouting/multicast/enabled") == "false"

@@ -205,3 +205,27 @@ def test_operator_maintenance_over_the_bus(run_id):
     assert any(r.startswith("ok:") for r in replies), replies
     assert "maintenance_done:1" in events
     assert result["robots"][0]["maintenance_visits"] >= 1
+
+
+def test_realtime_world_does_not_wait_for_a_missing_agent(run_id):
+    """Realtime: the world keeps the wall clock even when one of its agents never comes."""
+    config = RunConfig(scenario="ideal", robots=2, duration=3.0, clock="realtime", speed=3.0,
+                       run_id=run_id, seed=1)
+    with zenoh.open(in_memory_config()) as session:
+        node = WorldNode(session, config, agent_wait_s=0.5)
+        agent = AgentNode(session, 1, config)
+        t = threading.Thread(target=agent.run, daemon=True)
+        t.start()
+        t0 = time.monotonic()
+        try:
+            result = node.run()
+        finally:
+            node.close()
+            agent.stop()
+            t.join(timeout=5)
+            agent.close()
+    wall = time.monotonic() - t0
+    assert result["ticks"] == 300
+    assert wall < 0.5 + 3.0 / 3.0 + 2.0  # paced by the clock, not stalled by robot 2
+    moved = result["robots"][0]["energy_pct"] > result["robots"][1]["energy_pct"]
+    assert moved  # robot 1's agent drove it; robot 2 held still
