@@ -185,7 +185,12 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     keys = Keys(args.run_id, args.prefix) if args.prefix else Keys(args.run_id)
     cmd = MaintainCommand(robot=args.robot, subsystems=args.subsystem or [],
                           token=args.token or os.environ.get("SWARM_TWIN_TOKEN", ""))
-    with zenoh.open(zconf(args)) as session:
+    try:
+        session = zenoh.open(zconf(args, connect_timeout_ms=int(args.timeout * 1000)))
+    except zenoh.ZError as e:
+        print(f"cannot reach the world at {', '.join(args.connect)}: {e}", file=sys.stderr)
+        return 2
+    with session:
         for reply in session.get(keys.cmd_maintain, payload=cmd.to_msgpack(), timeout=args.timeout):
             if reply.ok is None:
                 continue

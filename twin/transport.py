@@ -52,8 +52,13 @@ def zenoh_config(
     config_file: str | os.PathLike | None = None,
     multicast_scouting: bool = False,
     default_mode: str = "peer",
+    connect_timeout_ms: int = -1,
 ) -> zenoh.Config:
-    """A zenoh Config from the flags; a config file is the base, flags override it."""
+    """A zenoh Config from the flags; a config file is the base, flags override it.
+
+    ``connect_timeout_ms`` -1 (long-lived processes) keeps retrying until the router is up;
+    one-shot tools pass a finite value so that they fail instead of waiting forever.
+    """
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():
@@ -65,7 +70,7 @@ def zenoh_config(
         conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
         # A client started before its router keeps retrying instead of failing at once.
-        conf.insert_json5("connect/timeout_ms", "-1")
+        conf.insert_json5("connect/timeout_ms", str(int(connect_timeout_ms)))
     if mode is not None:
         if mode not in MODES:
             raise ValueError(f"--mode: must be one of {', '.join(MODES)}, got {mode!r}")
@@ -82,8 +87,9 @@ def zenoh_config(
     return conf
 
 
-def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+def config_from_args(args: argparse.Namespace, connect_timeout_ms: int = -1) -> zenoh.Config:
     return zenoh_config(
+        connect_timeout_ms=connect_timeout_ms,
         mode=args.mode,
         connect=args.connect,
         listen=args.listen,
