@@ -51,6 +51,7 @@ def Float(lo: float, hi: float):
             _fail(f"must be a finite number in [{lo}, {hi}]")
         return v
 
+    check.float_range = (lo, hi)  # lets ListOf check float lists inline (hot path)
     return check
 
 
@@ -72,6 +73,8 @@ def Str(max_len: int = 64, choices: tuple[str, ...] | None = None):
 
 
 def ListOf(item, max_len: int, exact: int | None = None):
+    float_range = getattr(item, "float_range", None)
+
     def check(v: Any) -> list:
         if type(v) is not list:
             _fail("must be a list")
@@ -79,6 +82,12 @@ def ListOf(item, max_len: int, exact: int | None = None):
             _fail(f"must have exactly {exact} items")
         if len(v) > max_len:
             _fail(f"must have at most {max_len} items")
+        if float_range is not None:  # same rule as Float, without a call per item
+            lo, hi = float_range
+            for x in v:
+                if type(x) is not float or not (lo <= x <= hi):
+                    return [item(x) for x in v]  # ints to convert, or the error to raise
+            return v
         return [item(x) for x in v]
 
     return check
