@@ -1,0 +1,263 @@
+"""Campaigns: a grid of runs from a small TOML file, run in worker processes, resumable.
+
+    name = "motor-sweep"
+    replicates = 10          # seeds derived from the campaign seed
+    seed = 0                 # the campaign seed (default 0)
+    [base]                   # any `swarm-twin run` option (RunConfig field)
+    robots = 5
+    duration = 900
+    [grid]                   # every combination of these
+    scenario = ["motor", "excavation"]
+    faulty = [0, 1, 2, 3, 4, 5]
+    pfddr = [true, false]
+
+Each run is ``twin.runner.run_direct`` (the same world and agent code as ``swarm-twin run``).
+Its seed is derived from the campaign seed, its config and its replicate index, and written into
+its config, so ``swarm-twin run`` with that config reproduces it alone. Every finished run is
+stored at once, atomically, as ``DIR/runs/<digest>.json``; a rerun skips what is stored. A run
+that fails is retried once, then recorded in ``DIR/runs/<digest>.failed.json`` and the campaign
+goes on. At the end ``DIR/runs.csv`` holds one row per run: every config field, every metric.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import hashlib
+import io
+import itertools
+import json
+import multiprocessing
+import statistics
+import sys
+import time
+import tomllib
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from twin.config import _RULES, ConfigError, RunConfig
+from twin.results import atomic_write_bytes, write_result
+
+_TOP_KEYS = {"name", "replicates", "seed", "base", "grid"}
+
+
+class CampaignError(ValueError):
+    """A campaign file that cannot be run; the text names the key."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    runs: list[RunConfig]
+
+
+def derive_seed(campaign_seed: int, config: RunConfig, replicate: int) -> int:
+    """A run's seed from the campaign seed, its config (seed aside) and its replicate index."""
+    key = json.dumps({**config.to_dict(), "seed": None, "run_id": None}, sort_keys=True)
+    h = hashlib.sha256(f"{campaign_seed}:{replicate}:{key}".encode()).hexdigest()
+    return int(h[:15], 16)
+
+
+def load(text: str) -> Campaign:
+    """Parse and expand a campaign file."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise CampaignError(f"not valid TOML: {e}") from None
+    unknown = sorted(set(doc) - _TOP_KEYS)
+    if unknown:
+        raise CampaignError(f"{unknown[0]}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    name = doc.get("name", "campaign")
+    replicates = doc.get("replicates", 1)
+    seed = doc.get("seed", 0)
+    if type(replicates) is not int or not 1 <= replicates <= 10_000:
+        raise CampaignError(f"replicates: must be an integer in [1, 10000], got {replicates!r}")
+    if type(seed) is not int or seed < 0:
+        raise CampaignError(f"seed: must be a non-negative integer, got {seed!r}")
+    base = doc.get("base", {})
+    grid = doc.get("grid", {})
+    for section, table in (("base", base), ("grid", grid)):
+        if not isinstance(table, dict):
+            raise CampaignError(f"{section}: must be a table")
+        for k in table:
+            if k not in _RULES or k == "seed":
+                raise CampaignError(f"{section}.{k}: not a run option (options: "
+                                    f"{', '.join(n for n in _RULES if n != 'seed')})")
+    for k, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise CampaignError(f"grid.{k}: must be a non-empty list")
+    keys = sorted(grid)
+    runs = []
+    for point in itertools.product(*(grid[k] for k in keys)):
+        fields = {**base, **dict(zip(keys, point, strict=True)), "run_id": "campaign"}
+        try:
+            config = RunConfig.from_dict(fields)
+        except (ConfigError, TypeError) as e:
+            where = ", ".join(f"{k}={v!r}" for k, v in zip(keys, point, strict=True))
+            raise CampaignError(f"grid point {where or '(base)'}: {e}") from None
+        for r in range(replicates):
+            runs.append(config.replace(seed=derive_seed(seed, config, r)))
+    return Campaign(name=name, runs=runs)
+
+
+PAPER = """
+name = "paper-isolation"
+replicates = 10
+[base]
+robots = 5
+duration = 900
+[grid]
+scenario = ["sensor", "excavation", "motor"]
+faulty = [0, 1, 2, 3, 4, 5]
+pfddr = [false, true]
+"""
+
+PAPER_COMBINATION = """
+name = "paper-combination"
+replicates = 10
+[base]
+robots = 5
+duration = 900
+[grid]
+scenario = ["combined"]
+pfddr = [false, true]
+"""
+
+
+def paper() -> Campaign:
+    """The paper's evaluation: faults in isolation (360 runs) and in combination (30 runs:
+    ideal control, combined without and with PFDDR)."""
+    iso = load(PAPER)
+    combo = load(PAPER_COMBINATION)
+    ideal = load(PAPER_COMBINATION.replace('["combined"]', '["ideal"]').replace(
+        "pfddr = [false, true]", "pfddr = [false]"))
+    return Campaign(name="paper", runs=iso.runs + ideal.runs + combo.runs)
+
+
+def _run_one(config_dict: dict[str, Any]) -> dict[str, Any]:
+    from twin.runner import run_direct
+
+    return run_direct(RunConfig.from_dict(config_dict))
+
+
+METRICS = ("blocks_excavated", "power_consumed_pct", "robots_depleted", "tunnel_depth_m",
+           "tunnel_max_depth_m", "mass_deposited")
+
+
+def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: str = "") -> dict:
+    """One runs.csv row: every config field, every metric."""
+    out: dict[str, Any] = {"digest": config.digest(), "status": status, **config.to_dict()}
+    det = result["detections"] if result else []
+    for k in METRICS:
+        out[k] = result.get(k, "") if result else ""
+    out["detections"] = len(det) if result else ""
+    for sub in ("sensor", "motor", "excavation"):
+        xs = [d["dc"] for d in det if d["subsystem"] == sub]
+        out[f"detections_{sub}"] = len(xs) if result else ""
+        out[f"mean_dc_{sub}"] = statistics.fmean(xs) if xs else ""
+    out["false_alarms"] = sum(d["false_alarm"] for d in det) if result else ""
+    out["error"] = error
+    return out
+
+
+class Progress:
+    """A progress line: runs done, failures, elapsed, ETA."""
+
+    def __init__(self, total: int, already: int, stream=sys.stderr):
+        self.total, self.done, self.failed = total, already, 0
+        self.start, self.base, self.stream = time.monotonic(), already, stream
+
+    def update(self, ok: bool) -> None:
+        self.done += 1
+        self.failed += not ok
+        el = time.monotonic() - self.start
+        rate = (self.done - self.base) / el if el > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else 0.0
+        width = 30
+        fill = int(width * self.done / max(1, self.total))
+        end = "\n" if self.done == self.total else "\r"
+        self.stream.write(f"  [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} runs"
+                          f"  failed {self.failed}  elapsed {el:5.0f} s  ETA {eta:5.0f} s{end}")
+        self.stream.flush()
+
+
+def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
+                 executor: cf.Executor | None = None) -> list[dict]:
+    """Run every run not already stored; returns the runs.csv rows (also written)."""
+    out = Path(out_dir)
+    store = out / "runs"
+    store.mkdir(parents=True, exist_ok=True)
+    todo = [c for c in campaign.runs if not (store / f"{c.digest()}.json").is_file()
+            and not (store / f"{c.digest()}.failed.json").is_file()]
+    progress = Progress(len(campaign.runs), len(campaign.runs) - len(todo))
+    attempts = {c.digest(): 0 for c in todo}
+    by_digest = {c.digest(): c for c in todo}
+    own = executor is None
+    pending = list(todo)
+    while pending:
+        pool = executor or cf.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        futures = {pool.submit(_run_one, c.to_dict()): c.digest() for c in pending}
+        pending = []
+        try:
+            for fut in cf.as_completed(futures):
+                digest = futures[fut]
+                config = by_digest[digest]
+                attempts[digest] += 1
+                try:
+                    result = fut.result()
+                except Exception as e:  # a crashed run or a killed worker
+                    if attempts[digest] < 2:
+                        pending.append(config)
+                        continue
+                    err = "".join(traceback.format_exception_only(type(e), e)).strip()
+                    atomic_write_bytes(store / f"{digest}.failed.json", json.dumps(
+                        {"config": config.to_dict(), "error": err}, indent=2).encode())
+                    progress.update(False)
+                    continue
+                write_result(store / f"{digest}.json", result)
+                progress.update(True)
+        finally:
+            if own:
+                pool.shutdown(wait=True, cancel_futures=True)
+    rows = collect(campaign, out)
+    return rows
+
+
+def collect(campaign: Campaign, out: Path) -> list[dict]:
+    """Read back every stored run and write runs.csv (atomically)."""
+    store = out / "runs"
+    rows = []
+    for c in campaign.runs:
+        done, failed = store / f"{c.digest()}.json", store / f"{c.digest()}.failed.json"
+        if done.is_file():
+            rows.append(row(c, json.loads(done.read_text()), "ok"))
+        elif failed.is_file():
+            rows.append(row(c, None, "failed", json.loads(failed.read_text())["error"]))
+        else:
+            rows.append(row(c, None, "missing"))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["digest"],
+                            lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_bytes(out / "runs.csv", buf.getvalue().encode())
+    return rows
+
+
+def main(path: str, out_dir: str, workers: int) -> int:
+    try:
+        campaign = paper() if path == "paper" else load(Path(path).read_text())
+    except OSError as e:
+        print(f"swarm-twin campaign: cannot read {path}: {e.strerror}", file=sys.stderr)
+        return 2
+    except CampaignError as e:
+        print(f"swarm-twin campaign: {path}: {e}", file=sys.stderr)
+        return 2
+    print(f"campaign {campaign.name}: {len(campaign.runs)} runs -> {out_dir}", file=sys.stderr)
+    rows = run_campaign(campaign, out_dir, workers)
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(f"{len(rows) - failed} runs ok, {failed} failed; table: {Path(out_dir) / 'runs.csv'}")
+    return 0 if failed == 0 else 1
