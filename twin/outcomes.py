@@ -6,23 +6,20 @@ Runs ``ideal``; ``motor``, ``excavation``, ``sensor`` with 5 faulty robots with 
 ``combined`` with and without PFDDR; each over ``--seeds`` seeds, in local worker processes with
 the direct transport (the same world and agent code as every other mode). Prints a markdown
 table of means and, for each outcome the paper reports (MODEL_NOTES, last section), whether our
-numbers reproduce it. Every run is also kept as a results file under ``--runs-dir``.
+numbers reproduce it. Every run is kept as a results file under ``--runs-dir``
+(a campaign: see ``twin.campaign``), so an interrupted report resumes where it stopped.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import json
-import multiprocessing
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from twin.config import RunConfig
-from twin.results import write_result
 
 GROUPS: list[tuple[str, dict[str, Any]]] = [
     ("ideal", dict(scenario="ideal", faulty=0, pfddr=False)),
@@ -37,35 +34,18 @@ GROUPS: list[tuple[str, dict[str, Any]]] = [
 ]
 
 
-def _run(config_dict: dict[str, Any], path: str) -> dict[str, Any]:
-    from twin.runner import run_direct
-
-    p = Path(path)
-    if p.is_file():  # resume: a finished run is never redone
-        return json.loads(p.read_text())
-    result = run_direct(RunConfig.from_dict(config_dict))
-    write_result(p, result)
-    return result
-
-
 def run_all(seeds: int, duration: float, workers: int, runs_dir: Path) -> dict[str, list[dict]]:
-    jobs = []
-    for name, fields in GROUPS:
-        for seed in range(seeds):
-            cfg = RunConfig(seed=seed, duration=duration, run_id="outcomes", **fields)
-            jobs.append((name, cfg, runs_dir / f"{cfg.digest()}.json"))
+    """Every group over seeds 0..seeds-1, as a campaign (stored per run, resumable)."""
+    from twin.campaign import Campaign, run_campaign
+
+    jobs = [(name, RunConfig(seed=seed, duration=duration, run_id="outcomes", **fields))
+            for name, fields in GROUPS for seed in range(seeds)]
+    run_campaign(Campaign("outcomes", [cfg for _, cfg in jobs]), runs_dir, workers)
     out: dict[str, list[dict]] = {name: [] for name, _ in GROUPS}
-    ctx = multiprocessing.get_context("spawn")
-    t0 = time.monotonic()
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_run, cfg.to_dict(), str(path)): name for name, cfg, path in jobs}
-        for done, fut in enumerate(cf.as_completed(futures), 1):
-            out[futures[fut]].append(fut.result())
-            el = time.monotonic() - t0
-            eta = el / done * (len(jobs) - done)
-            sys.stderr.write(f"\r  runs {done}/{len(jobs)}  elapsed {el:5.0f} s  ETA {eta:5.0f} s")
-            sys.stderr.flush()
-    sys.stderr.write("\n")
+    for name, cfg in jobs:
+        path = Path(runs_dir) / "runs" / f"{cfg.digest()}.json"
+        if path.is_file():
+            out[name].append(json.loads(path.read_text()))
     return out
 
 
@@ -76,13 +56,14 @@ def _mean(xs: list[float]) -> float:
 def table(groups: dict[str, list[dict]]) -> str:
     lines = [
         "| experiment | runs | blocks | power % | depleted (total) | detections / run "
-        "| mean dc at detection (sensor / motor / excavation) | tunnel depth m | unlocalised s/robot |",
+        "| mean dc at detection (sensor / motor / excavation) | tunnel depth m "
+        "| unlocalised s/robot |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, runs in groups.items():
         det = [d for r in runs for d in r["detections"]]
 
-        def dc(sub: str) -> str:
+        def dc(sub: str, det: list = det) -> str:
             xs = [d["dc"] for d in det if d["subsystem"] == sub]
             return f"{_mean(xs):.2f}" if xs else "-"
 
