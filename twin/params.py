@@ -1,4 +1,4 @@
-"""Every fixed number of the model, each with the sentence of the paper or MODEL_NOTES it comes from.
+"""Every fixed number of the model, with the sentence of the paper or MODEL_NOTES it comes from.
 
 Units are SI unless the name says otherwise. Power is in units of one battery capacity P0
 (P0 = 1, so ``0.02`` per second is 2 % of a battery per second). Masses are in units of the

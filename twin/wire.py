@@ -16,7 +16,7 @@ Key space, under a configurable prefix (default ``swarm/@v1``) and a run id::
     <prefix>/<run>/world/events         world -> anyone   Event
     <prefix>/<run>/world/run            world -> anyone   RunInfo, 1 Hz and on change
     <prefix>/<run>/world/config         queryable         reply: RunInfo (config of this run)
-    <prefix>/<run>/world/cmd/maintain   queryable         query: MaintainCommand, reply: CommandReply
+    <prefix>/<run>/world/cmd/maintain   queryable         MaintainCommand -> CommandReply
     <prefix>/<run>/alive/world          liveliness token of the world process
     <prefix>/<run>/alive/robot/<id>     liveliness token of agent <id> (declared once subscribed)
     <prefix>/<run>/alive/dashboard/<n>  liveliness token of a dashboard
@@ -185,7 +185,9 @@ class Message:
             raise WireError(f"{cls.__name__}: payload must be a msgpack map")
         v = d.get("v")
         if type(v) is not int or v != SCHEMA_VERSION:
-            raise WireError(f"{cls.__name__}.v: unknown schema version {v!r}, want {SCHEMA_VERSION}")
+            raise WireError(
+                f"{cls.__name__}.v: unknown schema version {v!r}, want {SCHEMA_VERSION}"
+            )
         kwargs = {}
         for name, check in cls.SCHEMA.items():
             if name not in d:
