@@ -265,7 +265,52 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--runs-dir", default="results/outcomes",
                      help="one results file per run (a rerun resumes from them)")
     out.set_defaults(func=cmd_outcomes)
+    _add_dashboard_parsers(sub)
     return p
+
+
+def cmd_up(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from dashboard.__main__ import serve_up
+
+    config = RunConfig(scenario=args.scenario, robots=args.robots, seed=args.seed,
+                       speed=args.speed, duration=args.duration, run_id=args.run_id,
+                       clock="realtime", maintenance="operator", pfddr=True)
+    return serve_up(config, host=args.host, port=args.port, listen=args.listen,
+                    operator_token=args.token, log_level=args.log_level)
+
+
+def cmd_dashboard(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from dashboard.__main__ import serve_dashboard
+    from twin.transport import config_from_args as zconf
+
+    if not args.connect and not args.listen and not args.config:
+        args.connect = [DEFAULT_ENDPOINT]
+    return serve_dashboard(zconf(args), args.run_id, host=args.host, port=args.port,
+                           prefix=args.prefix, token=args.token)
+
+
+def _add_dashboard_parsers(sub) -> None:
+    from dashboard.__main__ import add_dashboard_args
+    from twin import params as P
+
+    up = sub.add_parser("up", help="the live twin: realtime world, agents and the dashboard")
+    up.add_argument("--robots", type=_typed("robots"), default=P.N_ROBOTS)
+    up.add_argument("--scenario", choices=P.SCENARIOS, default="combined")
+    up.add_argument("--seed", type=_typed("seed"), default=0)
+    up.add_argument("--speed", type=_typed("speed"), default=1.0, help="real-time factor")
+    up.add_argument("--duration", type=_typed("duration"), default=86400.0,
+                    help="simulated seconds (default: a day)")
+    up.add_argument("--run-id", default="default", type=_typed("run_id"))
+    up.add_argument("--listen", default=None, metavar="ENDPOINT",
+                    help="zenoh router endpoint (default: tcp/127.0.0.1:7447 if free)")
+    add_dashboard_args(up)
+    up.set_defaults(func=cmd_up)
+
+    dash = sub.add_parser("dashboard", help="attach a dashboard to a running twin")
+    dash.add_argument("--run-id", default="default", type=_typed("run_id"))
+    add_dashboard_args(dash)
+    _zenoh(dash, "client")
+    dash.set_defaults(func=cmd_dashboard)
 
 
 def _positive_int(text: str) -> int:

@@ -1,0 +1,286 @@
+"""The live twin in the browser: a viser app that reads only the bus.
+
+What it shows:
+- the scene (:mod:`dashboard.scene`): site, soil, robots, sensing ranges, comm chain, beliefs;
+- a run panel (status, simulated time, blocks excavated, swarm power);
+- a per-robot table: controller state, battery, payload, localised, flags, and each PFDDR
+  detection array's median against its threshold, next to the true dc from the world;
+- the maintenance-operator panel: a "Service robot N" button for each robot waiting in the zone,
+  and the world's ``CommandReply`` to the last command;
+- the event log.
+
+One update thread at 10 Hz reads the latest store and only sets positions, colours, visibility
+and text. Button callbacks (viser's thread pool) only queue commands for the bus's worker.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import viser
+import zenoh
+
+from dashboard.bus import Bus, Snapshot
+from dashboard.scene import SwarmScene
+from twin.config import ConfigError, RunConfig
+from twin.geometry import layout
+
+log = logging.getLogger("dashboard")
+
+UPDATE_HZ = 10.0
+EVENTS_SHOWN = 15
+
+
+class DashboardApp:
+    """A viser dashboard of one run, on an open zenoh session.
+
+    Args:
+        session: an open zenoh session (the world's own in ``swarm-twin up``).
+        run_id: the run to show.
+        prefix: key-expression prefix (default ``swarm/@v1``).
+        host: address the web server binds (default loopback only).
+        port: web server port (viser moves to the next free one if taken).
+        token: operator token sent with maintenance commands ("" if none).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str = "default",
+        *,
+        prefix: str | None = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        token: str = "",
+    ):
+        self.bus = Bus(session, run_id, prefix=prefix, token=token)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.host = host
+        self.config: RunConfig | None = None
+        self.scene: SwarmScene | None = None
+        self._stop = threading.Event()
+        self._seen = -1
+        self._texts: dict[str, str] = {}
+        self._build_gui()
+        self._thread = threading.Thread(target=self._loop, name="dashboard", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """Where to point the browser."""
+        return f"http://{self.host}:{self.server.get_port()}"
+
+    # --- GUI ---------------------------------------------------------------------------------
+
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        gui.configure_theme(control_width="large")
+        with gui.add_folder("Run"):
+            self._run_md = gui.add_markdown("waiting for the world…")
+        with gui.add_folder("Maintenance operator"):
+            self._queue_md = gui.add_markdown("no robot waiting")
+            self._buttons: dict[int, viser.GuiButtonHandle] = {}
+            self._reply_md = gui.add_markdown("")
+        with gui.add_folder("Robots"):
+            self._robots_md = gui.add_markdown("")
+        with gui.add_folder("PFDDR: median / threshold", expand_by_default=False):
+            self._pfddr_md = gui.add_markdown("")
+        with gui.add_folder("Event log"):
+            self._events_md = gui.add_markdown("")
+
+    def _add_service_buttons(self, n: int) -> None:
+        with self.server.gui.add_folder("Service"):
+            for r in range(1, n + 1):
+                button = self.server.gui.add_button(
+                    f"Service robot {r}", visible=False, icon=viser.Icon.TOOL
+                )
+                button.on_click(self._on_service(r))
+                self._buttons[r] = button
+
+    def _on_service(self, robot: int):
+        def _(event: viser.GuiEvent) -> None:
+            self.bus.request_maintain(robot)  # sent from the bus's worker, not from here
+
+        return _
+
+    def _set_text(self, handle, name: str, text: str) -> None:
+        if self._texts.get(name) != text:
+            handle.content = text
+            self._texts[name] = text
+
+    # --- the update loop -----------------------------------------------------------------------
+
+    def _setup(self, snap: Snapshot) -> bool:
+        """Build the scene once the run's configuration is known."""
+        info = snap.run
+        if info is None:
+            info = self.bus.fetch_run_info(timeout_s=0.5)
+        if info is None:
+            return False
+        try:
+            config = RunConfig.from_dict(info.config)
+        except (ConfigError, TypeError, ValueError) as e:
+            log.warning("invalid run config from the world: %s", e)
+            return False
+        self.config = config
+        lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self.scene = SwarmScene(self.server, lay, config.robots)
+        self._add_service_buttons(config.robots)
+        return True
+
+    def _loop(self) -> None:
+        period = 1.0 / UPDATE_HZ
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.update()
+            except Exception:  # keep the dashboard alive; show the bug in the log
+                log.exception("dashboard update failed")
+            next_t += period
+            self._stop.wait(max(0.0, next_t - time.monotonic()))
+            if time.monotonic() - next_t > 1.0:
+                next_t = time.monotonic()  # fell behind: do not try to catch up
+
+    def update(self) -> None:
+        """One refresh from the latest store (called at 10 Hz by the update thread)."""
+        snap = self.bus.store.snapshot()
+        if self.scene is None and not self._setup(snap):
+            return
+        if snap.version == self._seen:
+            return
+        self._seen = snap.version
+        with self.server.atomic():
+            self.scene.update(snap.world, snap.agents)
+            self._update_panels(snap)
+
+    def _update_panels(self, snap: Snapshot) -> None:
+        n = self.config.robots
+        self._set_text(self._run_md, "run", run_text(snap, self.config))
+        self._set_text(self._robots_md, "robots", robot_table(snap, n))
+        self._set_text(self._pfddr_md, "pfddr", pfddr_table(snap, n))
+        self._set_text(self._events_md, "events", event_log(snap, EVENTS_SHOWN))
+        waiting = waiting_robots(snap)
+        self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
+        for r, button in self._buttons.items():
+            if button.visible != (r in waiting):
+                button.visible = r in waiting
+        self._set_text(self._reply_md, "reply", replies_text(snap))
+
+    def stop(self) -> None:
+        """Stop the update thread, the bus (before its session closes) and the web server."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.bus.close()
+        self.server.stop()
+
+
+# --- panel text (pure: snapshot in, markdown out) ------------------------------------------------
+
+
+def _robot_truth(snap: Snapshot) -> dict[int, dict]:
+    if snap.world is None:
+        return {}
+    return {int(r.get("id", 0)): r for r in snap.world.robots if isinstance(r, dict)}
+
+
+def run_text(snap: Snapshot, config: RunConfig) -> str:
+    """Status, clock and the swarm's running totals."""
+    status = snap.run.status if snap.run is not None else "?"
+    lines = [
+        f"**{status}** · run `{config.run_id}` · {config.scenario} · seed {config.seed} · "
+        f"{config.speed:g}× · maintenance {config.maintenance}"
+    ]
+    if snap.world is not None:
+        m = snap.world.metrics
+        lines.append(
+            f"t = {snap.world.t:.1f} s · blocks {m.get('blocks_excavated', 0)} · "
+            f"power {float(m.get('power_consumed_pct', 0.0)):.1f} % · "
+            f"depleted {m.get('robots_depleted', 0)} · detections {m.get('detections', 0)}"
+        )
+    return "\n\n".join(lines)
+
+
+def robot_table(snap: Snapshot, n: int) -> str:
+    """One row per robot: the agent's view (state, localised, flags) and the world's (dc)."""
+    truth = _robot_truth(snap)
+    rows = [
+        "| R | state | batt | load | loc | flags | true dc s/mL/mR/e |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in range(1, n + 1):
+        a, w = snap.agents.get(r), truth.get(r, {})
+        dc = w.get("dc") if isinstance(w.get("dc"), dict) else {}
+        dcs = "/".join(
+            f"{float(dc.get(k, 0.0)):.2f}"
+            for k in ("sensor", "motor_left", "motor_right", "excavation")
+        )
+        battery = float(w.get("battery", a.battery if a else 0.0))
+        alive = bool(w.get("alive", True))
+        if a is None:
+            rows.append(f"| {r} | (no agent) | {battery:.0%} | | | | {dcs} |")
+            continue
+        state = a.state if alive else "dead"
+        flags = ",".join(a.flags) or "–"
+        rows.append(
+            f"| {r} | {state} | {battery:.0%} | {a.payload:.2f} | "
+            f"{'yes' if a.localised else '**no**'} ({a.hops}) | {flags} | {dcs} |"
+        )
+    return "\n".join(rows)
+
+
+def pfddr_table(snap: Snapshot, n: int) -> str:
+    """Each detection array's median against its threshold (bold: over the threshold)."""
+    rows = []
+    for r in range(1, n + 1):
+        a = snap.agents.get(r)
+        if a is None:
+            continue
+        if not a.pfddr:
+            rows.append(f"**R{r}**: PFDDR off")
+            continue
+        cells = []
+        for name in sorted(a.thresholds):
+            med, thr = a.medians.get(name), a.thresholds[name]
+            if med is None:
+                cells.append(f"{name} –/{thr:.3g}")
+            else:
+                text = f"{name} {med:.3g}/{thr:.3g}"
+                cells.append(f"**{text}**" if med > thr else text)
+        rows.append(f"**R{r}**: " + " · ".join(cells))
+    return "\n\n".join(rows) or "no agent state yet"
+
+
+def waiting_robots(snap: Snapshot) -> set[int]:
+    """Robots parked in the zone waiting for the operator (ground truth)."""
+    return {r for r, w in _robot_truth(snap).items() if w.get("waiting_operator")}
+
+
+def queue_text(snap: Snapshot, waiting: set[int]) -> str:
+    """The operator's queue: who waits, with what flagged."""
+    if not waiting:
+        return "no robot waiting"
+    lines = []
+    for r in sorted(waiting):
+        a = snap.agents.get(r)
+        flags = ", ".join(a.flags) if a is not None and a.flags else "?"
+        lines.append(f"- robot {r} waits: flagged {flags}")
+    return "\n".join(lines)
+
+
+def replies_text(snap: Snapshot) -> str:
+    """The world's answer to the last command for each robot."""
+    return "\n".join(
+        f"- robot {r}: {'ok' if c.ok else 'refused'}: {c.reason}"
+        for r, c in sorted(snap.replies.items())
+    )
+
+
+def event_log(snap: Snapshot, count: int) -> str:
+    """The newest events, newest first."""
+    lines = []
+    for ev in reversed(snap.events[-count:]):
+        who = f"R{ev.robot} " if ev.robot else ""
+        lines.append(f"- `{ev.t:7.1f}` {who}**{ev.kind}** {ev.detail}")
+    return "\n".join(lines) or "no events yet"

@@ -1,0 +1,225 @@
+"""The dashboard's side of the bus: subscribers that decode into a latest-state store.
+
+The dashboard reads only what the twin publishes: ``WorldState`` (ground truth, 10 Hz), each
+agent's ``AgentState`` (what it believes, 10 Hz), the ``Event`` log and ``RunInfo``. Zenoh
+callbacks here only decode, validate and store under a lock; they never block and never call
+zenoh. Operator commands (``MaintainCommand`` queries) are sent from the bus's own worker thread.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import zenoh
+
+from twin.wire import (
+    AgentState,
+    CommandReply,
+    Event,
+    Keys,
+    MaintainCommand,
+    RejectCounter,
+    RunInfo,
+    WireError,
+    WorldState,
+    decode,
+)
+
+log = logging.getLogger("dashboard.bus")
+
+EVENT_LOG_LEN = 200  # events kept for the log panel
+
+
+@dataclass
+class Snapshot:
+    """A consistent copy of the store, for one update of the dashboard."""
+
+    world: WorldState | None
+    agents: dict[int, AgentState]
+    run: RunInfo | None
+    events: list[Event]
+    replies: dict[int, CommandReply]
+    version: int  # grows by one on every stored message
+
+
+@dataclass
+class Store:
+    """Thread-safe latest-state store, filled by the zenoh callbacks."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    world: WorldState | None = None
+    agents: dict[int, AgentState] = field(default_factory=dict)
+    run: RunInfo | None = None
+    events: deque = field(default_factory=lambda: deque(maxlen=EVENT_LOG_LEN))
+    replies: dict[int, CommandReply] = field(default_factory=dict)
+    version: int = 0
+
+    def snapshot(self) -> Snapshot:
+        """Copy the store's latest values (the messages themselves are never mutated)."""
+        with self.lock:
+            return Snapshot(
+                self.world,
+                dict(self.agents),
+                self.run,
+                list(self.events),
+                dict(self.replies),
+                self.version,
+            )
+
+
+class Bus:
+    """Subscribes to one run's telemetry on ``session`` and sends operator commands.
+
+    Args:
+        session: an open zenoh session (shared with the world in ``swarm-twin up``).
+        run_id: the run to watch.
+        prefix: key-expression prefix (default ``swarm/@v1``).
+        name: this dashboard's name in its liveliness token ``alive/dashboard/<name>``.
+        token: operator token sent with every ``MaintainCommand`` ("" if none).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str = "default",
+        *,
+        prefix: str | None = None,
+        name: str = "viser",
+        token: str = "",
+    ):
+        self.session = session
+        self.keys = Keys(run_id, prefix) if prefix else Keys(run_id)
+        self.store = Store()
+        self.rejects = RejectCounter(log)
+        self.token = token
+        self._commands: queue.Queue = queue.Queue()
+        self._stop = threading.Event()
+        k = self.keys
+        self._entities = [
+            session.declare_subscriber(k.world_state, self._on_world),
+            session.declare_subscriber(k.all_robots("state"), self._on_agent),
+            session.declare_subscriber(k.world_events, self._on_event),
+            session.declare_subscriber(k.world_run, self._on_run),
+            session.liveliness().declare_token(k.alive_dashboard(name)),
+        ]
+        self._worker = threading.Thread(target=self._serve, name="dashboard-bus", daemon=True)
+        self._worker.start()
+
+    # --- zenoh callbacks: decode and store only ------------------------------------------------
+
+    def _decode(self, cls, sample: zenoh.Sample, robot: int | None = None):
+        key = str(sample.key_expr)
+        try:
+            return decode(cls, sample.payload.to_bytes(), robot=robot)
+        except WireError as e:
+            self.rejects.reject(key, key, e)
+            return None
+
+    def _on_world(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(WorldState, sample)
+        if msg is not None:
+            with self.store.lock:
+                self.store.world = msg
+                self.store.version += 1
+
+    def _on_agent(self, sample: zenoh.Sample) -> None:
+        robot = self.keys.robot_id(str(sample.key_expr))
+        if robot is None:
+            return
+        msg = self._decode(AgentState, sample, robot)
+        if msg is not None:
+            with self.store.lock:
+                prev = self.store.agents.get(robot)
+                if prev is None or msg.tick >= prev.tick or msg.tick < prev.tick - 1000:
+                    self.store.agents[robot] = msg  # (a restarted run starts again at tick 0)
+                self.store.version += 1
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(Event, sample)
+        if msg is not None and msg.kind != "block_excavated":  # too many for a log
+            with self.store.lock:
+                self.store.events.append(msg)
+                self.store.version += 1
+
+    def _on_run(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(RunInfo, sample)
+        if msg is not None:
+            with self.store.lock:
+                self.store.run = msg
+                self.store.version += 1
+
+    # --- queries, from our own threads ---------------------------------------------------------
+
+    def fetch_run_info(self, timeout_s: float = 1.0) -> RunInfo | None:
+        """Ask the world for the run's configuration once; None if nobody answered."""
+        for reply in self.session.get(self.keys.world_config, timeout=timeout_s):
+            if reply.ok is None:
+                continue
+            try:
+                info = decode(RunInfo, reply.ok.payload.to_bytes())
+            except WireError as e:
+                log.warning("ignoring invalid world config reply: %s", e)
+                continue
+            with self.store.lock:
+                if self.store.run is None:
+                    self.store.run = info
+            return info
+        return None
+
+    def request_maintain(self, robot: int, subsystems: list[str] | None = None) -> None:
+        """Queue a ``MaintainCommand`` for ``robot``; its reply lands in ``store.replies``."""
+        self._commands.put(
+            MaintainCommand(robot=robot, subsystems=list(subsystems or []), token=self.token)
+        )
+
+    def maintain(self, cmd: MaintainCommand, timeout_s: float = 5.0) -> CommandReply:
+        """Send one ``MaintainCommand`` and wait for the world's ``CommandReply``."""
+        for reply in self.session.get(
+            self.keys.cmd_maintain, payload=cmd.to_msgpack(), timeout=timeout_s
+        ):
+            if reply.ok is None:
+                continue
+            try:
+                return decode(CommandReply, reply.ok.payload.to_bytes())
+            except WireError as e:
+                return CommandReply(ok=False, reason=f"invalid reply from the world: {e}")
+        return CommandReply(ok=False, reason=f"no world answered within {timeout_s:.0f} s")
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                cmd = self._commands.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            try:
+                answer = self.maintain(cmd)
+            except Exception as e:  # a closed session while stopping
+                answer = CommandReply(ok=False, reason=f"command failed: {e}")
+            with self.store.lock:
+                self.store.replies[cmd.robot] = answer
+                self.store.version += 1
+
+    def wait_for(self, predicate, timeout_s: float) -> bool:
+        """Poll ``predicate(snapshot)`` until true or ``timeout_s`` passed (for tests, tools)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate(self.store.snapshot()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def close(self) -> None:
+        """Stop the worker and undeclare everything (before the session closes)."""
+        self._stop.set()
+        self._worker.join(timeout=6.0)
+        for e in self._entities:
+            try:
+                e.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()

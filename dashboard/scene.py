@@ -1,0 +1,341 @@
+"""The twin's scene in viser, drawn batched: one node per kind of thing, not per thing.
+
+Static (drawn once from :func:`twin.geometry.layout`): corridor walls and the zone's outline, the
+charging/maintenance zone, the reference beacon. Per tick (only positions, colours and visibility
+change): the remaining soil blocks (one batched mesh, rewritten only when ``soil_face_x``
+changes), the robots (one batched mesh: heading and a colour for the controller state), where
+each agent believes it is, each robot's sensing range as a circle, the comm chain as one
+``add_line_segments`` node (broken links red), and a label per robot with its fault flags.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import viser
+
+from twin import params as P
+from twin.geometry import Layout
+from twin.wire import AgentState, WorldState
+
+Z_FLOOR = 0.0
+ROBOT_HEIGHT = 0.08
+BLOCK_HEIGHT = 0.12
+CIRCLE_SEGMENTS = 48
+
+#: RGB per controller state (``robot_agent.controller`` state names)
+STATE_COLOURS: dict[str, tuple[int, int, int]] = {
+    "leave_zone": (120, 190, 255),
+    "to_face": (40, 110, 230),
+    "excavate": (240, 140, 20),
+    "return": (40, 170, 80),
+    "deposit": (20, 180, 170),
+    "recharge": (240, 210, 40),
+    "maintenance": (150, 80, 220),
+    "wait_operator": (230, 40, 200),
+    "lost": (220, 40, 40),
+    "dead": (60, 60, 60),
+}
+UNKNOWN_COLOUR = (200, 200, 200)
+LINK_OK = (40, 200, 90)
+LINK_BROKEN = (230, 40, 40)
+SOIL_COLOUR = (150, 105, 60)
+
+
+def _robot_mesh(radius: float = P.ROBOT_RADIUS) -> tuple[np.ndarray, np.ndarray]:
+    """A flat disc with a nose along +x (so heading shows from above): vertices, faces."""
+    ring = [(1.5 * radius, 0.0)]
+    for k in range(13):
+        a = math.radians(35 + k * (290 / 12))
+        ring.append((radius * math.cos(a), radius * math.sin(a)))
+    n = len(ring)
+    top = [(x, y, ROBOT_HEIGHT) for x, y in ring] + [(0.0, 0.0, ROBOT_HEIGHT)]
+    bottom = [(x, y, 0.0) for x, y in ring] + [(0.0, 0.0, 0.0)]
+    verts = np.array(top + bottom, dtype=np.float32)
+    c_top, c_bot = n, 2 * n + 1
+    faces = []
+    for i in range(n):
+        j = (i + 1) % n
+        faces.append((c_top, i, j))  # top, counter-clockwise seen from above
+        faces.append((c_bot, n + 1 + j, n + 1 + i))
+        faces.append((i, n + 1 + i, n + 1 + j))  # side
+        faces.append((i, n + 1 + j, j))
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def _box_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """A unit cube centred at the origin: vertices, faces."""
+    v = np.array(
+        [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32
+    )
+    f = [
+        (0, 1, 3),
+        (0, 3, 2),
+        (4, 6, 7),
+        (4, 7, 5),
+        (0, 4, 5),
+        (0, 5, 1),
+        (2, 3, 7),
+        (2, 7, 6),
+        (0, 2, 6),
+        (0, 6, 4),
+        (1, 5, 7),
+        (1, 7, 3),
+    ]
+    return v, np.array(f, dtype=np.uint32)
+
+
+def _yaw(heading: np.ndarray) -> np.ndarray:
+    """Quaternions (w, x, y, z) of rotations by ``heading`` about +z."""
+    h = np.asarray(heading, dtype=np.float64) / 2.0
+    return np.stack([np.cos(h), np.zeros_like(h), np.zeros_like(h), np.sin(h)], axis=1)
+
+
+class SwarmScene:
+    """Scene nodes of one run; :meth:`update` sets what changed since the last tick.
+
+    Args:
+        server: the viser server.
+        layout: the site (from the run's ``RunConfig``).
+        n_robots: swarm size.
+    """
+
+    def __init__(self, server: viser.ViserServer, layout: Layout, n_robots: int):
+        self.server = server
+        self.layout = layout
+        self.n = n_robots
+        self._faces: tuple[float, ...] | None = None
+        self._labels: list[str] = [""] * n_robots
+        self._draw_site()
+        self._draw_soil()
+        self._draw_robots()
+
+    # --- drawn once ----------------------------------------------------------------------------
+
+    def _draw_site(self) -> None:
+        s, lay = self.server.scene, self.layout
+        s.set_up_direction("+z")
+        cx = 0.5 * (lay.zone_x_min + lay.x_end)
+        span = lay.x_end - lay.zone_x_min
+        self.server.initial_camera.position = (cx, -0.01, 0.9 * span)
+        self.server.initial_camera.look_at = (cx, 0.0, 0.0)
+        self.server.initial_camera.up = (0.0, 1.0, 0.0)
+        walls = np.array(
+            [[(a[0], a[1], 0.05), (b[0], b[1], 0.05)] for a, b in lay.walls()], dtype=np.float32
+        )
+        s.add_line_segments("/site/walls", walls, (30, 30, 30), thickness=0.03)
+        zone_len = -lay.zone_x_min
+        s.add_box(
+            "/site/maintenance_zone",
+            color=(250, 230, 120),
+            dimensions=(zone_len, 2 * lay.zone_half_width, 0.005),
+            position=(lay.zone_x_min / 2.0, 0.0, Z_FLOOR),
+            opacity=0.5,
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        exc = np.array(
+            [[(lay.x_soil, -lay.half_width, 0.01), (lay.x_soil, lay.half_width, 0.01)]],
+            dtype=np.float32,
+        )
+        s.add_line_segments("/site/excavation_zone_start", exc, (200, 160, 120), thickness=0.01)
+        bx, by = P.BEACON_XY
+        s.add_icosphere("/site/beacon", radius=0.05, color=(255, 200, 0), position=(bx, by, 0.05))
+        s.add_label(
+            "/site/beacon_label", "beacon", position=(bx, by - 0.08, 0.1), anchor="top-center"
+        )
+
+    def _draw_soil(self) -> None:
+        lay = self.layout
+        cols = np.arange(lay.n_cols)
+        rows = np.arange(lay.n_rows)
+        cc, rr = np.meshgrid(cols, rows)
+        self._block_x = lay.x_soil + (cc.ravel() + 0.5) * P.BLOCK_SIZE
+        self._block_row = rr.ravel()
+        y = np.array([lay.row_centre(int(r)) for r in self._block_row])
+        pos = np.stack([self._block_x, y, np.full_like(y, BLOCK_HEIGHT / 2)], axis=1)
+        v, f = _box_mesh()
+        n = len(pos)
+        self._block_full = np.tile([P.BLOCK_SIZE * 0.94, P.BLOCK_SIZE * 0.94, BLOCK_HEIGHT], (n, 1))
+        self.soil = self.server.scene.add_batched_meshes_simple(
+            "/soil",
+            v,
+            f,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_positions=pos.astype(np.float32),
+            batched_scales=self._block_full.astype(np.float32),
+            batched_colors=SOIL_COLOUR,
+            lod="off",
+            cast_shadow=False,
+        )
+
+    def _draw_robots(self) -> None:
+        s, n = self.server.scene, self.n
+        v, f = _robot_mesh()
+        self.robots = s.add_batched_meshes_simple(
+            "/robots",
+            v,
+            f,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_positions=np.zeros((n, 3), dtype=np.float32),
+            batched_colors=np.tile(UNKNOWN_COLOUR, (n, 1)).astype(np.uint8),
+            lod="off",
+        )
+        self.beliefs = s.add_point_cloud(
+            "/beliefs",
+            np.zeros((n, 3), dtype=np.float32),
+            np.tile((255, 255, 255), (n, 1)).astype(np.uint8),
+            point_size=0.05,
+            point_shape="circle",
+        )
+        self.belief_error = s.add_line_segments(
+            "/belief_error",
+            np.zeros((n, 2, 3), dtype=np.float32),
+            (120, 120, 120),
+            thickness=0.008,
+        )
+        self.ranges = s.add_line_segments(
+            "/sensing_range",
+            np.zeros((n * CIRCLE_SEGMENTS, 2, 3), dtype=np.float32),
+            (90, 160, 255),
+            thickness=0.006,
+        )
+        self.comm_chain = s.add_line_segments(
+            "/comm_chain",
+            np.zeros((n, 2, 3), dtype=np.float32),
+            np.tile(LINK_OK, (n, 2, 1)).astype(np.uint8),
+            thickness=0.015,
+        )
+        self.labels = [
+            s.add_label(
+                f"/labels/robot_{r}", f"R{r}", position=(0.0, 0.0, 0.2), anchor="bottom-center"
+            )
+            for r in range(1, n + 1)
+        ]
+
+    # --- per tick --------------------------------------------------------------------------------
+
+    def update(self, world: WorldState | None, agents: dict[int, AgentState]) -> None:
+        """Set positions, colours and visibility from the latest ground truth and beliefs."""
+        if world is None:
+            return
+        robots = [r for r in world.robots if isinstance(r, dict)][: self.n]
+        if len(robots) < self.n:
+            return
+        self._update_soil(world.soil_face_x, world.soil_face_mass)
+        xy = np.array([[float(r.get("x", 0.0)), float(r.get("y", 0.0))] for r in robots])
+        heading = np.array([float(r.get("heading_rad", 0.0)) for r in robots])
+        alive = np.array([bool(r.get("alive", True)) for r in robots])
+        range_m = np.array([float(r.get("range_m", 0.0)) for r in robots])
+        pos = np.column_stack([xy, np.full(self.n, Z_FLOOR)]).astype(np.float32)
+        colours = []
+        for i in range(self.n):
+            a = agents.get(i + 1)
+            state = "dead" if not alive[i] else (a.state if a is not None else "")
+            colours.append(STATE_COLOURS.get(state, UNKNOWN_COLOUR))
+        self.robots.batched_positions = pos
+        self.robots.batched_wxyzs = _yaw(heading).astype(np.float32)
+        self.robots.batched_colors = np.array(colours, dtype=np.uint8)
+        self._update_beliefs(xy, agents)
+        self._update_ranges(xy, range_m, alive)
+        self.comm_chain.points, self.comm_chain.colors = comm_chain_segments(
+            xy, range_m, alive, agents
+        )
+        for i, r in enumerate(robots):
+            a = agents.get(i + 1)
+            text = f"R{i + 1}"
+            if not alive[i]:
+                text += " ✝ dead"
+            elif a is not None and a.flags:
+                text += " ⚑ " + ",".join(a.flags)
+            if r.get("waiting_operator"):
+                text += " (waiting)"
+            if text != self._labels[i]:
+                self.labels[i].text = text
+                self._labels[i] = text
+            self.labels[i].position = (xy[i, 0], xy[i, 1], 0.2)
+
+    def _update_soil(self, face_x: list, face_mass: list) -> None:
+        key = tuple(face_x) + tuple(face_mass)
+        if key == self._faces or len(face_x) != self.layout.n_rows:
+            return
+        self._faces = key
+        fx = np.asarray(face_x, dtype=np.float64)[self._block_row]
+        left = self._block_x - P.BLOCK_SIZE / 2  # the block's near edge
+        remaining = left >= fx - 1e-6
+        scales = self._block_full.copy()
+        # The face block shrinks in height with its remaining mass; dug blocks vanish.
+        face = np.abs(left - fx) < 1e-6
+        mass = np.asarray(face_mass, dtype=np.float64)[self._block_row]
+        scales[face, 2] *= np.clip(mass[face], 0.05, 1.0)
+        scales[~remaining] = 1e-4
+        self.soil.batched_scales = scales.astype(np.float32)
+
+    def _update_beliefs(self, xy: np.ndarray, agents: dict[int, AgentState]) -> None:
+        belief = xy.copy()
+        colours = np.tile((255, 255, 255), (self.n, 1))
+        for i in range(self.n):
+            a = agents.get(i + 1)
+            if a is not None:
+                belief[i] = (a.x, a.y)
+                if not a.localised:
+                    colours[i] = LINK_BROKEN
+        z = np.full((self.n, 1), ROBOT_HEIGHT + 0.02)
+        pts = np.hstack([belief, z]).astype(np.float32)
+        self.beliefs.points = pts
+        self.beliefs.colors = colours.astype(np.uint8)
+        truth = np.hstack([xy, z]).astype(np.float32)
+        self.belief_error.points = np.stack([truth, pts], axis=1)
+
+    def _update_ranges(self, xy: np.ndarray, range_m: np.ndarray, alive: np.ndarray) -> None:
+        a = np.linspace(0.0, 2 * math.pi, CIRCLE_SEGMENTS + 1)
+        ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+        r = np.where(alive, range_m, 0.0)[:, None, None]
+        pts = xy[:, None, :] + r * ring[None, :, :]  # (n, K+1, 2)
+        seg = np.stack([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 2, 2)
+        z = np.full(seg.shape[:2] + (1,), 0.02)
+        self.ranges.points = np.concatenate([seg, z], axis=2).astype(np.float32)
+
+
+def comm_chain_segments(
+    xy: np.ndarray, range_m: np.ndarray, alive: np.ndarray, agents: dict[int, AgentState]
+) -> tuple[np.ndarray, np.ndarray]:
+    """One link per robot towards the beacon: points (n, 2, 3) and colours (n, 2, 3).
+
+    A robot with ``hops`` h links to the beacon (h = 1) or to the nearest live robot within
+    sensing range whose ``hops`` is h - 1; a robot that is not localised links red to its
+    nearest neighbour in range (if any). Robots with no link get a zero-length segment.
+    """
+    n = len(xy)
+    beacon = np.array(P.BEACON_XY, dtype=np.float64)
+    pts = np.zeros((n, 2, 3), dtype=np.float32)
+    cols = np.tile(LINK_OK, (n, 2, 1)).astype(np.uint8)
+    for i in range(n):
+        pts[i, :, :2] = xy[i]
+        a = agents.get(i + 1)
+        if a is None or not alive[i]:
+            continue
+        reach = float(range_m[i])
+        target = None
+        if a.localised and a.hops == 1:
+            target = beacon
+        else:
+            best = math.inf
+            for j in range(n):
+                b = agents.get(j + 1)
+                if j == i or not alive[j] or b is None:
+                    continue
+                if a.localised and not (b.localised and b.hops == a.hops - 1):
+                    continue
+                d = float(np.hypot(*(xy[j] - xy[i])))
+                if d <= min(reach, float(range_m[j])) and d < best:
+                    best, target = d, xy[j]
+            if not a.localised and np.hypot(*(beacon - xy[i])) <= reach:
+                target = beacon
+        if target is not None:
+            pts[i, 1, :2] = target
+        if not a.localised:
+            cols[i] = LINK_BROKEN
+    pts[:, :, 2] = 0.1
+    return pts, cols

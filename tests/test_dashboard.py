@@ -1,0 +1,184 @@
+"""The dashboard reads the bus (store, scene, page); `swarm-twin up` leaves nothing behind."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from dashboard.app import DashboardApp, pfddr_table, robot_table, waiting_robots
+from dashboard.scene import comm_chain_segments
+from robot_agent.node import AgentNode
+from twin.config import RunConfig
+from twin.transport import in_memory_config
+from twin.wire import AgentState
+from twin.world_node import WorldNode
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _get(url: str) -> int:
+    with urllib.request.urlopen(url, timeout=5.0) as r:
+        return r.status
+
+
+def _agent_state(robot: int, hops: int, localised: bool = True) -> AgentState:
+    return AgentState(
+        tick=0,
+        t=0.0,
+        robot=robot,
+        state="to_face",
+        x=0.0,
+        y=0.0,
+        heading_rad=0.0,
+        localised=localised,
+        hops=hops,
+        battery=1.0,
+        payload=0.0,
+        flags=[],
+        pfddr=True,
+        medians={"a": 0.5},
+        thresholds={"a": 0.4},
+        fill={"a": 3},
+    )
+
+
+def test_comm_chain_links_towards_the_beacon():
+    xy = np.array([[1.0, 0.0], [2.0, 0.0], [9.0, 0.0]])
+    agents = {1: _agent_state(1, 1), 2: _agent_state(2, 2), 3: _agent_state(3, 0, False)}
+    pts, cols = comm_chain_segments(xy, np.full(3, 2.5), np.ones(3, bool), agents)
+    assert pts.shape == (3, 2, 3) and cols.shape == (3, 2, 3)
+    assert np.allclose(pts[0, 1, :2], (0.0, 0.0))  # robot 1 sees the beacon
+    assert np.allclose(pts[1, 1, :2], (1.0, 0.0))  # robot 2 through robot 1
+    assert np.allclose(pts[2, 0], pts[2, 1])  # robot 3 reaches nobody: no link
+    assert tuple(cols[2, 0]) != tuple(cols[0, 0])  # and shows broken
+
+
+def test_dashboard_reads_the_bus(run_id):
+    config = RunConfig(
+        scenario="combined",
+        robots=2,
+        clock="realtime",
+        speed=5.0,
+        maintenance="operator",
+        duration=600.0,
+        seed=3,
+        run_id=run_id,
+    )
+    session = zenoh.open(in_memory_config())
+    world = WorldNode(session, config, agent_wait_s=10.0)
+    agents = [AgentNode(session, r, config) for r in (1, 2)]
+    threads = [threading.Thread(target=world.run, daemon=True)]
+    threads += [threading.Thread(target=a.run, daemon=True) for a in agents]
+    app = DashboardApp(session, run_id, port=_free_port())
+    try:
+        for t in threads:
+            t.start()
+        ok = app.bus.wait_for(
+            lambda s: s.world is not None and len(s.world.robots) == 2 and set(s.agents) == {1, 2},
+            timeout_s=15.0,
+        )
+        assert ok, "no WorldState / AgentState for both robots"
+        deadline = time.monotonic() + 5.0
+        while app.scene is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert app.scene is not None
+        time.sleep(0.3)  # an update or two after the scene exists
+        nodes = app.server.scene._handle_from_node_name
+        assert "/robots" in nodes and "/soil" in nodes and "/comm_chain" in nodes
+        assert app.scene.robots.batched_positions.shape == (2, 3)
+        assert np.any(app.scene.robots.batched_positions != 0.0)
+        assert _get(app.url + "/") == 200
+        snap = app.bus.store.snapshot()
+        assert "| 1 |" in robot_table(snap, 2) and "| 2 |" in robot_table(snap, 2)
+        assert "R1" in pfddr_table(snap, 2)
+        assert waiting_robots(snap) == set()
+        app.bus.request_maintain(1)  # robot 1 is not waiting: the world refuses, with a reason
+        assert app.bus.wait_for(lambda s: 1 in s.replies, timeout_s=10.0)
+        answer = app.bus.store.snapshot().replies[1]
+        assert not answer.ok and answer.reason
+    finally:
+        world.stop()
+        for a in agents:
+            a.stop()
+        for t in threads:
+            t.join(timeout=5.0)
+        app.stop()
+        world.close()
+        for a in agents:
+            a.close()
+        session.close()
+
+
+def _agent_pids(parent: int) -> list[int]:
+    out = subprocess.run(["ps", "-eo", "pid,ppid,pgid,args"], capture_output=True, text=True)
+    pids = []
+    for line in out.stdout.splitlines()[1:]:
+        pid, ppid, pgid, args = line.split(None, 3)
+        if "robot_agent" in args and (int(ppid) == parent or int(pgid) == parent):
+            pids.append(int(pid))
+    return pids
+
+
+def test_up_serves_the_dashboard_and_cleans_up():
+    port = _free_port()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "twin.cli",
+            "up",
+            "--port",
+            str(port),
+            "--robots",
+            "2",
+            "--listen",
+            f"tcp/127.0.0.1:{_free_port()}",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+    try:
+        url = None
+        deadline = time.monotonic() + 60.0
+        while url is None and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            m = re.search(r"dashboard: (http://\S+)", line)
+            url = m.group(1) if m else None
+        assert url == f"http://127.0.0.1:{port}", "no dashboard URL printed"
+        assert _get(url + "/") == 200
+        deadline = time.monotonic() + 20.0
+        while len(_agent_pids(proc.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert len(_agent_pids(proc.pid)) == 2
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=20.0) is not None
+        time.sleep(0.5)
+        assert _agent_pids(proc.pid) == []
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
