@@ -23,6 +23,7 @@ import viser
 import zenoh
 
 from dashboard.bus import Bus, Snapshot
+from dashboard.plots import RunPlots
 from dashboard.scene import SwarmScene
 from twin.config import ConfigError, RunConfig
 from twin.geometry import layout
@@ -60,6 +61,7 @@ class DashboardApp:
         self.host = host
         self.config: RunConfig | None = None
         self.scene: SwarmScene | None = None
+        self.plots: RunPlots | None = None
         self._stop = threading.Event()
         self._seen = -1
         self._texts: dict[str, str] = {}
@@ -79,7 +81,7 @@ class DashboardApp:
         gui.configure_theme(control_width="large")
         with gui.add_folder("Run"):
             self._run_md = gui.add_markdown("waiting for the world…")
-        with gui.add_folder("Maintenance operator"):
+        with gui.add_folder("Maintenance operator") as self._maint_folder:
             self._queue_md = gui.add_markdown("no robot waiting")
             self._buttons: dict[int, viser.GuiButtonHandle] = {}
             self._reply_md = gui.add_markdown("")
@@ -91,7 +93,7 @@ class DashboardApp:
             self._events_md = gui.add_markdown("")
 
     def _add_service_buttons(self, n: int) -> None:
-        with self.server.gui.add_folder("Service"):
+        with self._maint_folder:
             for r in range(1, n + 1):
                 button = self.server.gui.add_button(
                     f"Service robot {r}", visible=False, icon=viser.Icon.TOOL
@@ -128,6 +130,8 @@ class DashboardApp:
         lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.scene = SwarmScene(self.server, lay, config.robots)
         self._add_service_buttons(config.robots)
+        with self.server.gui.add_folder("Charts"):
+            self.plots = RunPlots(self.server, config.robots)
         return True
 
     def _loop(self) -> None:
@@ -153,6 +157,7 @@ class DashboardApp:
         self._seen = snap.version
         with self.server.atomic():
             self.scene.update(snap.world, snap.agents)
+            self.plots.update(snap.world)
             self._update_panels(snap)
 
     def _update_panels(self, snap: Snapshot) -> None:

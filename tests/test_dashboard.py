@@ -17,10 +17,11 @@ import numpy as np
 import zenoh
 
 from dashboard.app import DashboardApp, pfddr_table, robot_table, waiting_robots
+from dashboard.bus import Bus
 from dashboard.scene import comm_chain_segments
 from robot_agent.node import AgentNode
 from twin.config import RunConfig
-from twin.transport import in_memory_config
+from twin.transport import in_memory_config, zenoh_config
 from twin.wire import AgentState
 from twin.world_node import WorldNode
 
@@ -105,6 +106,8 @@ def test_dashboard_reads_the_bus(run_id):
         assert app.scene.robots.batched_positions.shape == (2, 3)
         assert np.any(app.scene.robots.batched_positions != 0.0)
         assert _get(app.url + "/") == 200
+        assert app.plots is not None
+        assert app.bus.wait_for(lambda s: len(app.plots._t) >= 2, timeout_s=5.0)
         snap = app.bus.store.snapshot()
         assert "| 1 |" in robot_table(snap, 2) and "| 2 |" in robot_table(snap, 2)
         assert "R1" in pfddr_table(snap, 2)
@@ -138,6 +141,7 @@ def _agent_pids(parent: int) -> list[int]:
 
 def test_up_serves_the_dashboard_and_cleans_up():
     port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [
@@ -150,7 +154,7 @@ def test_up_serves_the_dashboard_and_cleans_up():
             "--robots",
             "2",
             "--listen",
-            f"tcp/127.0.0.1:{_free_port()}",
+            endpoint,
         ],
         cwd=ROOT,
         stdout=subprocess.PIPE,
@@ -174,6 +178,13 @@ def test_up_serves_the_dashboard_and_cleans_up():
         while len(_agent_pids(proc.pid)) < 2 and time.monotonic() < deadline:
             time.sleep(0.1)
         assert len(_agent_pids(proc.pid)) == 2
+        # another dashboard attaches over the twin's router (what `swarm-twin dashboard` does)
+        with zenoh.open(zenoh_config(mode="client", connect=[endpoint])) as client:
+            bus = Bus(client, "default")
+            try:
+                assert bus.wait_for(lambda s: s.world is not None and s.run is not None, 20.0)
+            finally:
+                bus.close()
         os.killpg(proc.pid, signal.SIGINT)
         assert proc.wait(timeout=20.0) is not None
         time.sleep(0.5)
