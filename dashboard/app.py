@@ -100,6 +100,14 @@ class DashboardApp:
                 )
                 button.on_click(self._on_service(r))
                 self._buttons[r] = button
+            self._service_all = self.server.gui.add_button(
+                "Service all waiting", visible=False, icon=viser.Icon.TOOLS
+            )
+            self._service_all.on_click(self._on_service_all)
+
+    def _on_service_all(self, event: viser.GuiEvent) -> None:
+        for r in sorted(waiting_robots(self.bus.store.snapshot())):
+            self.bus.request_maintain(r)
 
     def _on_service(self, robot: int):
         def _(event: viser.GuiEvent) -> None:
@@ -171,6 +179,8 @@ class DashboardApp:
         for r, button in self._buttons.items():
             if button.visible != (r in waiting):
                 button.visible = r in waiting
+        if self._service_all.visible != (len(waiting) > 1):
+            self._service_all.visible = len(waiting) > 1
         self._set_text(self._reply_md, "reply", replies_text(snap))
 
     def stop(self) -> None:

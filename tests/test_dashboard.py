@@ -14,15 +14,18 @@ import urllib.request
 from pathlib import Path
 
 import numpy as np
+import viser
 import zenoh
 
 from dashboard.app import DashboardApp, pfddr_table, robot_table, waiting_robots
 from dashboard.bus import Bus
-from dashboard.scene import comm_chain_segments
+from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
+from twin import params as P
 from twin.config import RunConfig
+from twin.geometry import layout
 from twin.transport import in_memory_config, zenoh_config
-from twin.wire import AgentState
+from twin.wire import AgentState, WorldState
 from twin.world_node import WorldNode
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -193,3 +196,53 @@ def test_up_serves_the_dashboard_and_cleans_up():
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def _world_state(face_x: list[float], robots: int) -> WorldState:
+    dc = {"sensor": 0.0, "motor_left": 0.0, "motor_right": 0.0, "excavation": 0.0}
+    return WorldState(
+        tick=10,
+        t=0.1,
+        robots=[
+            {
+                "id": r,
+                "x": 0.5 * r,
+                "y": 0.0,
+                "heading_rad": 0.3,
+                "battery": 0.9,
+                "payload": 0.0,
+                "alive": r != 2,
+                "responsive": True,
+                "range_m": 2.5,
+                "in_zone": False,
+                "dc": dc,
+                "maintenance": [],
+                "waiting_operator": r == 1,
+            }
+            for r in range(1, robots + 1)
+        ],  # fmt: skip
+        soil_face_x=face_x,
+        soil_face_mass=[1.0] * len(face_x),
+        metrics={"blocks_excavated": 3},
+    )
+
+
+def test_scene_hides_dug_blocks_and_marks_the_dead():
+    lay = layout(3)
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        scene = SwarmScene(server, lay, 3)
+        face = [lay.x_soil] * lay.n_rows
+        face[0] += 2 * P.BLOCK_SIZE  # two blocks dug in row 0, one in row 1
+        face[1] += P.BLOCK_SIZE
+        agents = {1: _agent_state(1, 1), 3: _agent_state(3, 2)}
+        scene.update(_world_state(face, 3), agents)
+        gone = np.all(scene.soil.batched_scales < 1e-3, axis=1)
+        assert gone.sum() == 3 and len(gone) == lay.n_rows * lay.n_cols
+        colours = scene.robots.batched_colors
+        assert tuple(colours[1]) == STATE_COLOURS["dead"]
+        assert tuple(colours[0]) == STATE_COLOURS["to_face"]
+        assert "dead" in scene.labels[1].text and "waiting" in scene.labels[0].text
+        assert scene.ranges.points.shape == (3 * 48, 2, 3)
+    finally:
+        server.stop()
