@@ -6,6 +6,7 @@ python -m dashboard --connect tcp/127.0.0.1:7447 --run-id default   # attach to 
 from __future__ import annotations
 
 import argparse
+import secrets
 import socket
 import sys
 import threading
@@ -13,6 +14,7 @@ import time
 
 import zenoh
 
+from dashboard.operator import is_loopback
 from twin.config import RunConfig
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -56,6 +58,8 @@ def serve_up(
     from twin.transport import free_tcp_endpoint, zenoh_config
     from twin.world_node import WorldNode
 
+    if not operator_token and not is_loopback(host):
+        operator_token = secrets.token_urlsafe(12)  # the world and the dashboard share it
     endpoint = listen or (
         DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT) else free_tcp_endpoint()
     )
@@ -81,6 +85,8 @@ def serve_up(
                     flush=True,
                 )
                 print(f"dashboard: {app.url}", flush=True)
+                if app.require_token:
+                    print(f"operator token: {app.token}", flush=True)
                 _wait_forever(world)
             finally:
                 node.stop()
@@ -109,6 +115,8 @@ def serve_dashboard(
         app = DashboardApp(session, run_id, prefix=prefix, host=host, port=port, token=token)
         try:
             print(f"dashboard: {app.url} (run {run_id})", flush=True)
+            if app.require_token:
+                print(f"operator token: {app.token}", flush=True)
             _wait_forever()
         finally:
             app.stop()

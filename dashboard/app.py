@@ -16,6 +16,7 @@ and text. Button callbacks (viser's thread pool) only queue commands for the bus
 from __future__ import annotations
 
 import logging
+import secrets
 import threading
 import time
 
@@ -23,6 +24,7 @@ import viser
 import zenoh
 
 from dashboard.bus import Bus, Snapshot
+from dashboard.operator import OperatorPanel, is_loopback
 from dashboard.plots import RunPlots
 from dashboard.scene import SwarmScene
 from twin.config import ConfigError, RunConfig
@@ -43,7 +45,10 @@ class DashboardApp:
         prefix: key-expression prefix (default ``swarm/@v1``).
         host: address the web server binds (default loopback only).
         port: web server port (viser moves to the next free one if taken).
-        token: operator token sent with maintenance commands ("" if none).
+        token: operator token: sent with maintenance commands, and asked of each client
+            before it gets the operator controls when ``require_token``.
+        require_token: gate the operator controls behind ``token`` (default: when ``host`` is
+            not loopback); a token is generated if none is given (see :attr:`token`).
     """
 
     def __init__(
@@ -55,7 +60,13 @@ class DashboardApp:
         host: str = "127.0.0.1",
         port: int = 8080,
         token: str = "",
+        require_token: bool | None = None,
     ):
+        self.require_token = not is_loopback(host) if require_token is None else require_token
+        if self.require_token and not token:
+            token = secrets.token_urlsafe(12)
+        self.token = token
+        self.operator: OperatorPanel | None = None
         self.bus = Bus(session, run_id, prefix=prefix, token=token)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.host = host
@@ -83,7 +94,6 @@ class DashboardApp:
             self._run_md = gui.add_markdown("waiting for the world…")
         with gui.add_folder("Maintenance operator") as self._maint_folder:
             self._queue_md = gui.add_markdown("no robot waiting")
-            self._buttons: dict[int, viser.GuiButtonHandle] = {}
             self._reply_md = gui.add_markdown("")
         with gui.add_folder("Robots"):
             self._robots_md = gui.add_markdown("")
@@ -92,28 +102,9 @@ class DashboardApp:
         with gui.add_folder("Event log"):
             self._events_md = gui.add_markdown("")
 
-    def _add_service_buttons(self, n: int) -> None:
-        with self._maint_folder:
-            for r in range(1, n + 1):
-                button = self.server.gui.add_button(
-                    f"Service robot {r}", visible=False, icon=viser.Icon.TOOL
-                )
-                button.on_click(self._on_service(r))
-                self._buttons[r] = button
-            self._service_all = self.server.gui.add_button(
-                "Service all waiting", visible=False, icon=viser.Icon.TOOLS
-            )
-            self._service_all.on_click(self._on_service_all)
-
-    def _on_service_all(self, event: viser.GuiEvent) -> None:
+    def _service_all(self) -> None:
         for r in sorted(waiting_robots(self.bus.store.snapshot())):
-            self.bus.request_maintain(r)
-
-    def _on_service(self, robot: int):
-        def _(event: viser.GuiEvent) -> None:
-            self.bus.request_maintain(robot)  # sent from the bus's worker, not from here
-
-        return _
+            self.bus.request_maintain(r)  # sent from the bus's worker, not from here
 
     def _set_text(self, handle, name: str, text: str) -> None:
         if self._texts.get(name) != text:
@@ -137,7 +128,14 @@ class DashboardApp:
         self.config = config
         lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.scene = SwarmScene(self.server, lay, config.robots)
-        self._add_service_buttons(config.robots)
+        self.operator = OperatorPanel(
+            self.server,
+            config.robots,
+            self.bus.request_maintain,
+            self._service_all,
+            token=self.token,
+            require_token=self.require_token,
+        )
         with self.server.gui.add_folder("Charts"):
             self.plots = RunPlots(self.server, config.robots)
         return True
@@ -176,11 +174,7 @@ class DashboardApp:
         self._set_text(self._events_md, "events", event_log(snap, EVENTS_SHOWN))
         waiting = waiting_robots(snap)
         self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
-        for r, button in self._buttons.items():
-            if button.visible != (r in waiting):
-                button.visible = r in waiting
-        if self._service_all.visible != (len(waiting) > 1):
-            self._service_all.visible = len(waiting) > 1
+        self.operator.show(waiting)
         self._set_text(self._reply_md, "reply", replies_text(snap))
 
     def stop(self) -> None:

@@ -19,6 +19,7 @@ import zenoh
 
 from dashboard.app import DashboardApp, pfddr_table, robot_table, waiting_robots
 from dashboard.bus import Bus
+from dashboard.operator import is_loopback, token_ok
 from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
 from twin import params as P
@@ -119,6 +120,7 @@ def test_dashboard_reads_the_bus(run_id):
         assert app.bus.wait_for(lambda s: 1 in s.replies, timeout_s=10.0)
         answer = app.bus.store.snapshot().replies[1]
         assert not answer.ok and answer.reason
+        assert app.operator is not None and not app.require_token
     finally:
         world.stop()
         for a in agents:
@@ -246,3 +248,16 @@ def test_scene_hides_dug_blocks_and_marks_the_dead():
         assert scene.ranges.points.shape == (3 * 48, 2, 3)
     finally:
         server.stop()
+
+
+def test_operator_controls_need_the_token_off_loopback():
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
+    assert token_ok("s3cret", "s3cret")
+    assert not token_ok("s3cre", "s3cret") and not token_ok("", "")
+    session = zenoh.open(in_memory_config())
+    app = DashboardApp(session, "nobody", port=_free_port(), require_token=True)
+    try:
+        assert app.token and app.bus.token == app.token  # generated, and sent to the world
+    finally:
+        app.stop()
+        session.close()
