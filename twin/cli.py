@@ -205,6 +205,12 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 2
 
 
+def cmd_campaign(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from twin import campaign
+
+    return campaign.main(args.file, args.out, args.workers)
+
+
 def cmd_outcomes(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from twin import outcomes
 
@@ -265,6 +271,13 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--runs-dir", default="results/outcomes",
                      help="one results file per run (a rerun resumes from them)")
     out.set_defaults(func=cmd_outcomes)
+
+    camp = sub.add_parser("campaign", help="run a grid of experiments from a TOML file "
+                          "(or 'paper': the paper's 390 runs), resumable")
+    camp.add_argument("file", metavar="FILE.toml|paper")
+    camp.add_argument("--out", required=True, metavar="DIR")
+    camp.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1)
+    camp.set_defaults(func=cmd_campaign)
     _add_dashboard_parsers(sub)
     return p
 
