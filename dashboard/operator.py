@@ -77,6 +77,7 @@ class OperatorPanel:
         self.require_token = require_token
         self._lock = threading.Lock()
         self._controls: dict[int, _ClientControls] = {}
+        self.logins: dict[int, tuple] = {}  # client id -> (token field, unlock button, note)
         self._waiting: set[int] = set()
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(
@@ -91,6 +92,8 @@ class OperatorPanel:
             field = client.gui.add_text("operator token", initial_value="")
             button = client.gui.add_button("Unlock operator controls", icon=viser.Icon.LOCK)
             note = client.gui.add_markdown("viewers can watch; operators enter the token")
+        with self._lock:
+            self.logins[client.client_id] = (field, button, note)
 
         @button.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -113,6 +116,7 @@ class OperatorPanel:
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self._controls.pop(client.client_id, None)
+            self.logins.pop(client.client_id, None)
 
     def _on_service(self, event: viser.GuiEvent, robot: int) -> None:
         if event.client_id is not None and self.may_act(event.client_id):

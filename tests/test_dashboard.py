@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -13,9 +14,12 @@ import time
 import urllib.request
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import viser
+import websockets.sync.client as wsc
 import zenoh
+from viser import _messages as vm
 
 from dashboard.app import DashboardApp, pfddr_table, robot_table, waiting_robots
 from dashboard.bus import Bus
@@ -250,14 +254,82 @@ def test_scene_hides_dug_blocks_and_marks_the_dead():
         server.stop()
 
 
-def test_operator_controls_need_the_token_off_loopback():
+class FakeBrowser:
+    """A websocket client speaking just enough of viser's protocol to count as a client."""
+
+    def __init__(self, port: int):
+        self.ws = wsc.connect(
+            f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"]
+        )
+        self._send(
+            vm.ViewerCameraMessage(
+                wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 3.0), fov=1.0, near=0.01,
+                far=100.0, image_height=600, image_width=800, look_at=(0.0, 0.0, 0.0),
+                up_direction=(0.0, 0.0, 1.0),
+            )
+        )  # fmt: skip
+        self._reader = threading.Thread(target=self._drain, daemon=True)
+        self._reader.start()
+
+    def _send(self, msg) -> None:
+        d = msg.as_serializable_dict()
+        d["type"] = type(msg).__name__
+        self.ws.send(msgspec.msgpack.encode(d))
+
+    def _drain(self) -> None:
+        with contextlib.suppress(Exception):
+            while True:
+                self.ws.recv()
+
+    def set(self, handle, **updates) -> None:
+        self._send(vm.GuiUpdateMessage(uuid=handle._impl.uuid, updates=updates))
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+def _wait(predicate, timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_operator_controls_need_the_token_off_loopback(run_id):
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
     assert token_ok("s3cret", "s3cret")
     assert not token_ok("s3cre", "s3cret") and not token_ok("", "")
+    config = RunConfig(robots=1, clock="realtime", maintenance="operator", run_id=run_id)
     session = zenoh.open(in_memory_config())
-    app = DashboardApp(session, "nobody", port=_free_port(), require_token=True)
+    world = WorldNode(session, config, agent_wait_s=0.5)
+    thread = threading.Thread(target=world.run, daemon=True)
+    thread.start()
+    port = _free_port()
+    app = DashboardApp(session, run_id, port=port, require_token=True, token="s3cret")
+    browser = None
     try:
-        assert app.token and app.bus.token == app.token  # generated, and sent to the world
+        assert app.bus.token == "s3cret"  # sent to the world with each command
+        assert _wait(lambda: app.operator is not None)
+        browser = FakeBrowser(port)
+        assert _wait(lambda: len(app.operator.logins) == 1), "the client got no login"
+        ((client_id, (field, button, note)),) = app.operator.logins.items()
+        assert not app.operator.may_act(client_id)
+        browser.set(field, value="guess")
+        time.sleep(0.2)
+        browser.set(button, value=True)
+        assert _wait(lambda: "wrong" in note.content)
+        assert not app.operator.may_act(client_id)
+        browser.set(field, value="s3cret")
+        time.sleep(0.2)
+        browser.set(button, value=True)
+        assert _wait(lambda: app.operator.may_act(client_id)), "the right token did not unlock"
     finally:
+        if browser is not None:
+            browser.close()
+        world.stop()
+        thread.join(timeout=5.0)
         app.stop()
+        world.close()
         session.close()
