@@ -136,7 +136,7 @@ class DashboardApp:
             token=self.token,
             require_token=self.require_token,
         )
-        with self.server.gui.add_folder("Charts"):
+        with self.server.gui.add_folder("Charts", expand_by_default=False):
             self.plots = RunPlots(self.server, config.robots)
         return True
 

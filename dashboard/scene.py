@@ -116,6 +116,11 @@ class SwarmScene:
     def _draw_site(self) -> None:
         s, lay = self.server.scene, self.layout
         s.set_up_direction("+z")
+        # Seen from above, the default environment map washes the colours out: flat, even light.
+        s.configure_environment_map(None)
+        s.configure_default_lights(enabled=False)
+        s.add_light_ambient("/light/ambient", intensity=1.2)
+        s.add_light_directional("/light/sun", intensity=1.5, position=(0.0, 0.0, 10.0))
         cx = 0.5 * (lay.zone_x_min + lay.x_end)
         span = lay.x_end - lay.zone_x_min
         self.server.initial_camera.position = (cx, -0.01, 0.9 * span)
