@@ -80,6 +80,8 @@ class WorldNode:
         self._responsive = {r: True for r in self.robot_ids}
         self._status = "waiting"
         self._stop = threading.Event()
+        self._idle = threading.Event()  # set while run() is not stepping
+        self._idle.set()
         self._entities: list[Any] = []
 
     # --- zenoh callbacks (decode and queue only; never call zenoh or the world here) ---------
@@ -274,6 +276,13 @@ class WorldNode:
 
     def run(self) -> dict[str, Any]:
         """Run the experiment to its end; returns the results body."""
+        self._idle.clear()
+        try:
+            return self._run()
+        finally:
+            self._idle.set()
+
+    def _run(self) -> dict[str, Any]:
         self._declare()
         frames = self.world.reset(self.config.seed)
         self._publish_run()
@@ -309,7 +318,9 @@ class WorldNode:
         return result
 
     def close(self) -> None:
+        """Stop the run (if any), wait for its loop to leave zenoh alone, then undeclare."""
         self.stop()
+        self._idle.wait(timeout=10.0)
         for e in self._entities:
             try:
                 e.undeclare()
