@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from twin.transport import undeclare_all
 from twin.wire import (
     AgentState,
     CommandReply,
@@ -217,9 +218,4 @@ class Bus:
         """Stop the worker and undeclare everything (before the session closes)."""
         self._stop.set()
         self._worker.join(timeout=6.0)
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:
-                pass
-        self._entities.clear()
+        undeclare_all(self._entities)

@@ -21,6 +21,7 @@ import zenoh
 from robot_agent.agent import RobotAgent
 from twin import params as P
 from twin.config import RunConfig
+from twin.transport import undeclare_all
 from twin.wire import Keys, Peer, RejectCounter, RunInfo, SenseFrame, WireError, decode
 
 log = logging.getLogger("robot_agent")
@@ -229,12 +230,7 @@ class AgentNode:
 
     def close(self) -> None:
         self.stop()
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:
-                pass
-        self._entities.clear()
+        undeclare_all(self._entities)
         try:
             self._token.undeclare()
         except Exception:

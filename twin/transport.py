@@ -117,3 +117,15 @@ def unix_endpoint(directory: str | None = None) -> str:
     """A unix-socket endpoint in a fresh private directory (loopback by construction)."""
     d = directory or tempfile.mkdtemp(prefix="swarm-twin-")
     return f"unixsock-stream/{os.path.join(d, 'z.sock')}"
+
+
+def undeclare_all(entities: list) -> None:
+    """Undeclare subscribers, queryables, publishers and tokens (before the session closes:
+    a process that exits holding a callback subscriber can hang), forgetting each; an entity
+    whose session is already gone is skipped."""
+    while entities:
+        e = entities.pop()
+        try:
+            e.undeclare()
+        except Exception:  # zenoh raises if the session closed first; nothing left to undo
+            pass

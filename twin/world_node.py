@@ -21,6 +21,7 @@ import zenoh
 from twin import __version__
 from twin import params as P
 from twin.config import RunConfig
+from twin.transport import undeclare_all
 from twin.wire import (
     Act,
     CommandReply,
@@ -321,9 +322,4 @@ class WorldNode:
         """Stop the run (if any), wait for its loop to leave zenoh alone, then undeclare."""
         self.stop()
         self._idle.wait(timeout=10.0)
-        for e in self._entities:
-            try:
-                e.undeclare()
-            except Exception:
-                pass
-        self._entities.clear()
+        undeclare_all(self._entities)
