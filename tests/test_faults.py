@@ -56,3 +56,48 @@ def test_sigkilled_agent_is_marked_lost_and_the_run_goes_on(run_id):
     finally:
         stop_processes(procs)
 
+
+
+@pytest.mark.slow
+def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
+    """SIGSTOP: lost within the 1 s lease, the world goes on; SIGCONT: it rejoins and acts."""
+    config = RunConfig(scenario="ideal", duration=30.0, seed=2, run_id=run_id)
+    endpoint = free_tcp_endpoint()
+    procs = spawn_agents(config, endpoint)
+    seen: dict[str, float] = {}
+    try:
+        with zenoh.open(zenoh_config(mode="router", listen=[endpoint])) as session:
+            node = WorldNode(session, config)
+
+            def on_event(sample):
+                ev = decode(Event, sample.payload.to_bytes())
+                if ev.robot == 2 and ev.kind in ("agent_lost", "agent_rejoined"):
+                    seen.setdefault(ev.kind, time.monotonic())
+
+            sub = session.declare_subscriber(Keys(run_id).world_events, on_event)
+            box: dict = {}
+            t = threading.Thread(target=lambda: box.update(result=node.run()), daemon=True)
+            t.start()
+            while node.world.tick < 300:
+                time.sleep(0.01)
+            os.kill(procs[1].pid, signal.SIGSTOP)
+            stopped_at = time.monotonic()
+            while "agent_lost" not in seen and time.monotonic() - stopped_at < 10:
+                time.sleep(0.01)
+            time.sleep(0.5)
+            tick_when_lost = node.world.tick
+            os.kill(procs[1].pid, signal.SIGCONT)
+            t.join(timeout=120)
+            node.close()
+            sub.undeclare()
+        lost_ms = 1000 * (seen["agent_lost"] - stopped_at)
+        print(f"frozen agent lost after {lost_ms:.0f} ms")
+        assert lost_ms < 2500  # lease 1 s, plus the keep-alive period and scheduling
+        assert "agent_rejoined" in seen
+        assert "result" in box and box["result"]["ticks"] == 3000
+        assert tick_when_lost > 310  # the world went on while the agent was frozen
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGCONT)
+        stop_processes(procs)

@@ -78,6 +78,7 @@ class WorldNode:
         self._latest: dict[int, Act] = {}  # realtime: newest act of each robot
         self._waiting_tick = -1
         self._live: set[int] = set()
+        self._sent: frozenset[int] = frozenset()  # robots sent the frame of the waiting tick
         self._responsive = {r: True for r in self.robot_ids}
         self._status = "waiting"
         self._stop = threading.Event()
@@ -102,8 +103,8 @@ class WorldNode:
                 if act.tick != self._waiting_tick:
                     return  # late or early answer: not part of this step
                 self._acts[robot] = act
-                # wake the stepping thread once, when the last live agent has answered
-                if len(self._acts) >= len(self._live):
+                # wake the stepping thread once, when the last awaited agent has answered
+                if all(r in self._acts or r not in self._live for r in self._sent):
                     self._cond.notify_all()
             else:
                 prev = self._latest.get(robot)
@@ -194,11 +195,17 @@ class WorldNode:
         return CommandReply(ok=ok, reason=reason)
 
     def _publish_frames(self, frames: dict, peers_expected: list[int]) -> None:
+        sent = []
         for r, frame in frames.items():
             if not self._responsive[r]:
                 continue
             frame.peers_expected = peers_expected
             self._pub_sense[r].put(frame.to_msgpack())
+            sent.append(r)
+        with self._cond:
+            # lockstep waits only for those that got this tick's frame: an agent that rejoins
+            # mid-tick is served from the next tick on (waiting for it now would never end)
+            self._sent = frozenset(sent)
 
     def _after_step(self) -> None:
         tick = self.world.tick
@@ -256,7 +263,7 @@ class WorldNode:
         stall_note = time.monotonic() + 5.0
         while True:
             with self._cond:
-                waiting = [r for r in self.robot_ids if r in self._live and r not in self._acts]
+                waiting = [r for r in self._sent if r in self._live and r not in self._acts]
                 if not waiting or self._stop.is_set():
                     acts, self._acts = self._acts, {}
                     self._waiting_tick = tick + 1
