@@ -21,8 +21,6 @@ from twin import __version__
 from twin.config import _RULES, ConfigError, RunConfig, allowed
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-#: run options that are not RunConfig fields
-_NOT_CONFIG = {"out", "in_process", "transport"}
 
 
 def _typed(name: str):
