@@ -31,7 +31,9 @@ def _typed(name: str):
         try:
             value: Any = int(text) if kind == "int" else float(text) if kind == "float" else text
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {kind} in {allowed(name)}, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"must be {kind} in {allowed(name)}, got {text!r}"
+            ) from None
         from twin.config import _check
 
         try:
