@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_agent.controller import DEAD, Controller
+from robot_agent.detectors import make_detector
 from robot_agent.localisation import ChainLocaliser
-from robot_agent.pfddr import Pfddr
 from twin import geometry
 from twin import params as P
 from twin.config import RunConfig
@@ -64,7 +64,7 @@ class RobotAgent:
         self.rng = np.random.default_rng([config.seed, robot_id])
         lay = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id))
-        self.pfddr = Pfddr(robot_id, config)
+        self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)
         self._wheel_cmd = (0.0, 0.0)
         self._state = self.controller.task

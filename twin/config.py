@@ -37,8 +37,9 @@ _RULES: dict[str, tuple[str, Any]] = {
     "combined_rate_max": ("float", (0.0, 1.0)),
     "dc_step": ("float", (0.0, 1.0)),
     "threshold_dc": ("float", (0.001, 0.5)),
-    "detector": ("choice", ("median",)),
+    "detector": ("choice", ("median", "reactive", "trend")),
     "run_id": ("str", 64),
+    "diagnostics": ("choice", ("off", "periodic")),
 }
 
 
@@ -73,8 +74,14 @@ class RunConfig:
         combined_rate_min, combined_rate_max: range of per-subsystem rates in ``combined``.
         dc_step: dc increment (paper: 0.01).
         threshold_dc: dc at which PFDDR power thresholds are set from the model (model.md).
-        detector: PFDDR detector (``median`` of the detection arrays, as in the paper).
+        detector: fault detector of the agents: ``median`` of the detection arrays (the paper's
+            PFDDR), ``reactive`` (faults seen only once they are failures: the paper's promised
+            baseline) or ``trend`` (degradation and its trend estimated from the same signals,
+            maintenance scheduled from the prediction); see docs/faults.md.
         run_id: key-expression chunk naming this run on the bus.
+        diagnostics: ``periodic`` self-diagnosis: a robot regularly runs a short check of the
+            actuators it uses rarely (the dig tool, while charging) into the same arrays;
+            ``off`` as in the paper.
     """
 
     scenario: str = "ideal"
@@ -95,6 +102,7 @@ class RunConfig:
     threshold_dc: float = P.THRESHOLD_DC
     detector: str = "median"
     run_id: str = "default"
+    diagnostics: str = "off"
 
     def __post_init__(self) -> None:
         for f in fields(self):
