@@ -6,6 +6,7 @@
     swarm-twin maintain --robot 3                    # operator: service robot 3's flagged parts
     swarm-twin router -l tcp/0.0.0.0:7447            # multi-host: everyone else is a client
     swarm-twin outcomes --seeds 10                   # the paper's experiments vs its outcomes
+    swarm-twin beyond                                # the beyond-the-paper page from its runs
 """
 
 from __future__ import annotations
@@ -312,6 +313,12 @@ def cmd_outcomes(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return outcomes.main(args.seeds, args.duration, args.workers, args.out, args.runs_dir)
 
 
+def cmd_beyond(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from twin import beyond
+
+    return beyond.main(args.results, args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from twin import params as P
 
@@ -404,6 +411,14 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--retry-failed", action="store_true",
                       help="run again the runs recorded as failed (a resume skips them)")
     camp.set_defaults(func=cmd_campaign)
+    bey = sub.add_parser("beyond", help="write the beyond-the-paper page (detectors, scaling) "
+                         "from the stored runs of its campaigns, running nothing")
+    bey.add_argument("--results", default="docs/results/beyond", metavar="DIR",
+                     help="holds detectors/runs/, scaling/runs/, rtf.json; figures go to "
+                          "DIR/figures/ (default: docs/results/beyond)")
+    bey.add_argument("--out", default="docs/results/beyond.md", metavar="PAGE.md",
+                     help="the page (default: docs/results/beyond.md)")
+    bey.set_defaults(func=cmd_beyond)
     _add_dashboard_parsers(sub)
     from twin.router import add_router_parser
 
