@@ -370,7 +370,8 @@ def test_false_alarm_is_recorded():
     w = world(robots=1)
     w.step({1: act(1, 0.1, request=["excavation"])})
     (d,) = w.results()["detections"]
-    assert d == {"robot": 1, "subsystem": "excavation", "t": 0.0, "dc": 0.0, "false_alarm": True}
+    assert d == {"robot": 1, "subsystem": "excavation", "t": 0.0, "dc": 0.0, "false_alarm": True,
+                 "repaired_t": None}
 
 
 def test_operator_mode_waits_for_service_and_refusals_have_reasons():
@@ -515,12 +516,12 @@ def test_results_body():
     assert set(r) == {
         "version", "config", "seed", "sim_time_s", "ticks", "blocks_excavated",
         "power_consumed_pct", "robots_depleted", "detections", "robots", "tunnel_depth_m",
-        "mass_deposited", "tunnel_max_depth_m",
+        "mass_deposited", "tunnel_max_depth_m", "localisation_losses", "comm_chain_breaks",
     }  # fmt: skip
     assert r["ticks"] == 20 and r["sim_time_s"] == pytest.approx(0.2) and r["seed"] == 0
     assert set(r["robots"][0]) == {
         "id", "blocks", "energy_pct", "maintenance_visits", "depleted", "final_dc",
-        "time_unlocalised_s", "recharges",
+        "time_unlocalised_s", "recharges", "localisation_losses", "chain_breaks",
     }  # fmt: skip
     assert set(r["robots"][0]["final_dc"]) == {"sensor", "motor_left", "motor_right", "excavation"}
     assert r["power_consumed_pct"] == pytest.approx(sum(x["energy_pct"] for x in r["robots"]))

@@ -11,6 +11,7 @@ Everything here is plain Python numbers so the results are JSON as they are.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import twin
@@ -37,6 +38,11 @@ class Metrics:
         self.depleted = [False] * n
         self.detections: list[dict[str, Any]] = []
         self.mass_deposited = 0.0
+        # Beyond the paper (scaling): how often a robot loses its fix, or its comm chain to the
+        # beacon breaks, and when each detection was repaired.
+        self.localisation_losses = [0] * n
+        self.chain_breaks = [0] * n
+        self._unrepaired: dict[tuple[int, str], list[dict[str, Any]]] = {}
 
     @property
     def blocks_excavated(self) -> int:
@@ -58,9 +64,17 @@ class Metrics:
             "t": round(t, 6),
             "dc": round(dc, 12),
             "false_alarm": dc < P.FALSE_ALARM_DC,
+            "repaired_t": None,  # set by :meth:`repaired`; time to repair = repaired_t - t
         }
         self.detections.append(rec)
+        self._unrepaired.setdefault((robot, subsystem), []).append(rec)
         return rec
+
+    def repaired(self, robot: int, subsystem: str, t: float) -> None:
+        """Maintenance of ``subsystem`` on ``robot`` completed at ``t``: every detection of it
+        not yet repaired is repaired now."""
+        for rec in self._unrepaired.pop((robot, subsystem), ()):
+            rec["repaired_t"] = round(t, 6)
 
     def running(self, tunnel_depth_m: float) -> dict[str, Any]:
         """Totals so far, for ``WorldState.metrics``."""
@@ -94,6 +108,8 @@ class Metrics:
                     "final_dc": {k: float(v) for k, v in final_dc[i].items()},
                     "time_unlocalised_s": round(self.time_unlocalised[i] * P.DT, 9),
                     "recharges": self.recharges[i],
+                    "localisation_losses": self.localisation_losses[i],
+                    "chain_breaks": self.chain_breaks[i],
                 }
             )
         return {
@@ -109,7 +125,43 @@ class Metrics:
             "robots": robots,
             "tunnel_depth_m": float(tunnel_depth_m),
             "mass_deposited": float(self.mass_deposited),
+            "localisation_losses": sum(self.localisation_losses),
+            "comm_chain_breaks": sum(self.chain_breaks),
         }
+
+
+def chain_connected(
+    xs: Sequence[float], ys: Sequence[float], ranges: Sequence[float]
+) -> list[bool]:
+    """Which robots have a comm chain beacon -> ... -> robot in the world's sensing model.
+
+    Two nodes are linked when each is within the other's ultrasonic range (the world hears an
+    emitter within *its* range, so a link both ways needs the distance below both ranges); the
+    beacon emits at ``D_MAX``. ``ranges[i] < 0``: robot ``i`` emits nothing (dead, unresponsive)
+    and is no node. Breadth-first from the beacon, pure Python: it runs at peer ticks only.
+    """
+    n = len(xs)
+    bx, by = P.BEACON_XY
+    connected = [False] * n
+    frontier = []
+    for i in range(n):
+        r = min(ranges[i], P.D_MAX)
+        dx, dy = xs[i] - bx, ys[i] - by
+        if r > 0.0 and dx * dx + dy * dy < r * r:
+            connected[i] = True
+            frontier.append(i)
+    while frontier:
+        j = frontier.pop()
+        xj, yj, rj = xs[j], ys[j], ranges[j]
+        for i in range(n):
+            if connected[i]:
+                continue
+            r = min(rj, ranges[i])
+            dx, dy = xs[i] - xj, ys[i] - yj
+            if r > 0.0 and dx * dx + dy * dy < r * r:
+                connected[i] = True
+                frontier.append(i)
+    return connected
 
 
 def snapshot(world: World) -> WorldState:

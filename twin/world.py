@@ -32,7 +32,7 @@ from twin.degradation import (
     Maintenance,
     scenario_rates,
 )
-from twin.metrics import Metrics, snapshot
+from twin.metrics import Metrics, chain_connected, snapshot
 from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
 from twin.wire import Act, Event, SenseFrame, WorldState
 
@@ -133,7 +133,9 @@ class World:
         self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
         self.recall = [False] * n  # operator recall: the robot goes home and stays
         self._out = [([0.0, 0.0], [0.0, 0.0, 0.0, 0.0], False, []) for _ in range(n)]
-        return self._frames(self._rng.standard_normal(self._nz))
+        frames = self._frames(self._rng.standard_normal(self._nz))
+        self._chain = self._chain_state()
+        return frames
 
     def step(self, acts: Mapping[int, Act]) -> dict[int, SenseFrame]:
         """Apply each robot's act for this tick, advance ``DT``, return the new tick's frames.
@@ -156,7 +158,10 @@ class World:
             u = self._rng.random(self.degradation.draws_per_second()).tolist()
             self.degradation.second(u, self.alive)
         self.done = self.tick >= self._end_tick
-        return self._frames(z)
+        frames = self._frames(z)
+        if self.tick % P.PEER_EVERY == 0:  # as often as the agents share state: cheap enough
+            self._count_chain_breaks()
+        return frames
 
     # --- one robot's control step --------------------------------------------------------------
 
@@ -172,6 +177,8 @@ class World:
             dig, deposit, charge = act.excavate, act.deposit, act.charge
             if act.maintenance_request or self._request[i]:
                 self._new_request(i, act.maintenance_request)
+            if self._localised[i] and not act.localised:
+                self.metrics.localisation_losses[i] += 1
             self._localised[i] = act.localised
         if not self._localised[i]:
             self.metrics.time_unlocalised[i] += 1
@@ -237,6 +244,8 @@ class World:
             done = maint.advance(i, self.degradation)
             if done is not None:
                 serviced.append(done)  # reported in this step's frame, once
+                # Repaired as of the frame that reports it: the step's end, not its start.
+                self.metrics.repaired(i + 1, done, (self.tick + 1) * P.DT)
                 self._event("maintenance_done", i + 1, done)
         self._out[i] = ([dl, dr], [pl, pr, ps, pe], excavating, serviced)
 
@@ -270,6 +279,25 @@ class World:
         self.maintenance.cancel(i)
         self._waiting[i] = self._charging[i] = False
         self._event("robot_depleted", i + 1, f"at x={self._x[i]:.2f} y={self._y[i]:.2f}")
+
+    def _chain_state(self) -> list[bool]:
+        """Ground-truth comm chain to the beacon per robot, on noiseless sensing ranges."""
+        dcs, alive, resp = self.degradation.dc, self.alive, self.responsive
+        ranges = [
+            model.sensing_range(dcs[i][SENSOR]) if alive[i] and resp[i] else -1.0
+            for i in range(self.n)
+        ]
+        return chain_connected(self._x, self._y, ranges)
+
+    def _count_chain_breaks(self) -> None:
+        """A break: connected at the last peer tick, not now, and still emitting (the dead and
+        unresponsive leave the chain without breaking it)."""
+        new, old, alive, resp = self._chain_state(), self._chain, self.alive, self.responsive
+        breaks = self.metrics.chain_breaks
+        for i in range(self.n):
+            if old[i] and not new[i] and alive[i] and resp[i]:
+                breaks[i] += 1
+        self._chain = new
 
     # --- soil ---------------------------------------------------------------------------------
 
