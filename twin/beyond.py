@@ -346,7 +346,7 @@ def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
     ax.set_xticks(range(len(SUBSYSTEMS)), SUBSYSTEMS)
     ax.set_ylabel("dc at detection")
     ax.grid(axis="y", alpha=0.3)
-    if detecting:
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="x-small", loc="best")
     if delays:
         ax = axes[4]
