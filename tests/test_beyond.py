@@ -228,7 +228,9 @@ seed = 4
 paired = ["detector", "diagnostics", "pfddr"]
 [base]
 robots = 3
-duration = 20
+duration = 40
+combined_rate_min = 0.5   # fast degradation: detections within 40 s
+combined_rate_max = 0.6
 [[grid]]
 scenario = ["combined", "ideal"]
 pfddr = [false]
@@ -252,6 +254,15 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
     assert cli(["beyond", "--results", str(results), "--out", str(out)]) == 0
     page = out.read_text()
     assert "| runs (combined) | 1 | 1 |" in page
+    pf = next(r for r in runs if r["config"]["pfddr"] and r["config"]["scenario"] == "combined")
+    motor = [d["dc"] for d in pf["detections"] if d["subsystem"] == "motor"]
+    assert motor, "the fast-degrading tiny run detects motor faults"
+    cells = {line.split(" | ")[0]: line.split(" | ")[1:] for line in page.splitlines()
+             if line.startswith("| ")}
+    assert cells["| dc at detection, motor"] == ["-", f"{sum(motor) / len(motor):.3f} ± 0.000 |"]
+    delays = B.repair_delays(pf)
+    if delays:  # repairs recorded: the table shows their mean
+        assert cells["| detection to repair, s"][1].startswith(f"{sum(delays) / len(delays):.1f}")
     assert "ideal control (scenario `ideal`, PFDDR off, 1 runs)" in page
     assert "reactive (combined, ideal)" in page  # the tiny campaign has no reactive runs
     assert (results / "figures" / "reactive_vs_pfddr.png").read_bytes()[:8] == PNG
