@@ -67,6 +67,10 @@ class RobotAgent:
         self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)
         self._wheel_cmd = (0.0, 0.0)
+        self._tool_check = False  # the previous act ran the dig tool as a self-diagnosis check
+        # optional detector hooks (robot_agent.detectors): the check's draws, the localiser
+        self._record_check = getattr(self.pfddr, "tool_check", None)
+        self._after_loc = getattr(self.pfddr, "after_localisation", None)
         self._state = self.controller.task
 
     @property
@@ -89,11 +93,16 @@ class RobotAgent:
             if sense.serviced:
                 pf.serviced(sense.serviced, tick)
             pf.observe(sense, self._wheel_cmd)
+            if self._tool_check and self._record_check is not None:
+                self._record_check(sense)
             loc.update(sense, peers)
+            if self._after_loc is not None:
+                self._after_loc(loc)
             if peer_tick:
                 pf.handshake(sense, peers)
         left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
         self._wheel_cmd = (left, right)
+        self._tool_check = self.controller.checking
         self._state = state
         alive = state != DEAD
         localised = loc.localised and alive

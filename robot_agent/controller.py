@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 
+from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
@@ -143,6 +144,9 @@ class Controller(Motion):
         self._waited = 0
         self._leave_key: int | None = None
         self._leaving_since: dict[int, int] = {}
+        # periodic self-diagnosis: a dig-tool check at the slot (robot_agent.diagnostics)
+        self.check = ToolCheck() if config.diagnostics == "periodic" else None
+        self.checking = False  # this step's excavate command is a tool check
 
     def _draw_face_y(self) -> float:
         return float(self.rng.uniform(-self.face_half, self.face_half))
@@ -171,8 +175,11 @@ class Controller(Motion):
         must_return = self.need_charge or bool(flags) or f.recall
         task = self.task = self._transition(f, loc, flags, must_return)
         self.hold = ""
+        self.checking = False
         charge = self.need_charge and f.battery < CHARGED
         if f.maintenance:  # the world is servicing this robot: it cannot move or dig
+            if self.check is not None:
+                self.check.abort()
             return 0.0, 0.0, False, False, charge, MAINTENANCE
         if task == EXCAVATE:
             return 0.0, 0.0, True, False, False, EXCAVATE
@@ -180,6 +187,9 @@ class Controller(Motion):
             self._deposit_tick = f.tick
             return 0.0, 0.0, False, True, False, DEPOSIT
         if task == RECHARGE:
+            if self.check is not None:
+                self.checking = self.check.dig(f.tick)
+                return 0.0, 0.0, self.checking, False, True, RECHARGE
             return 0.0, 0.0, False, False, True, RECHARGE
         if task == MAINTENANCE or task == WAIT_OPERATOR:
             return 0.0, 0.0, False, False, charge, task
@@ -230,6 +240,11 @@ class Controller(Motion):
         if task == DEPOSIT:
             return self._after_home(f, flags)
         if task == RECHARGE:
+            check = self.check
+            if check is not None and check.running:
+                return task
+            if check is not None and not self.need_charge:  # parked for a check only: done
+                return self._after_home(f, flags)
             return self._after_home(f, flags) if f.battery >= CHARGED else task
         # MAINTENANCE, WAIT_OPERATOR: parked until serviced and released
         if flags or f.waiting_operator or f.recall:
@@ -248,6 +263,8 @@ class Controller(Motion):
             return WAIT_OPERATOR if f.waiting_operator else MAINTENANCE
         if f.recall:
             return WAIT_OPERATOR
+        if self.check is not None and self.check.due(f.tick):
+            return RECHARGE  # a tool check is due: run it at the slot, charging meanwhile
         return self._begin(LEAVE_ZONE)
 
     # --- routes -------------------------------------------------------------------------------

@@ -14,7 +14,8 @@ Detection arrays (``ARRAY_NAMES``) and what one recorded state is:
   neighbour within 2m does not confirm, the robot writes a 1 to the array, otherwise it writes a
   0"; nothing is written when no neighbour is within 2 m. No averaging: the handshake is itself
   a 10 Hz state.
-* ``excavation``: mean excavation draw ``power[3]`` over 10 steps on which the robot dug.
+* ``excavation``: mean excavation draw ``power[3]`` over 10 steps on which the robot dug (or,
+  with ``diagnostics`` periodic, ran the tool for a check: :meth:`Pfddr.tool_check`).
 * ``motor_{single,both}_{empty,loaded}``: "power consumption varies significantly depending on
   whether the robot is using one or both wheels, and whether it is carrying a payload". A wheel
   is in use when its command of the previous step (the draw of frame t comes from the act of
@@ -168,12 +169,7 @@ class Pfddr:
         """
         power = frame.power
         if frame.excavating:
-            self._exc_sum += power[3]
-            self._exc_n += 1
-            if self._exc_n == P.RECORD_EVERY:
-                self._record(self.arrays[EXCAVATION_ARRAY], self._exc_sum / P.RECORD_EVERY)
-                self._exc_sum = 0.0
-                self._exc_n = 0
+            self._excavation_draw(power[3])
         cl, cr = wheel_cmd_prev
         cl = -cl if cl < 0.0 else cl
         cr = -cr if cr < 0.0 else cr
@@ -199,6 +195,22 @@ class Pfddr:
         if self._loco_n == P.RECORD_EVERY:
             self._record(self._motor[cat], self._loco_sum / P.RECORD_EVERY)
             self._loco_n = 0
+
+    def tool_check(self, frame: SenseFrame) -> None:
+        """The previous act ran the dig tool as a self-diagnosis check (robot_agent.diagnostics):
+        its draw is an excavation state like a dig's. A draw the world did not make (the tool
+        stopped by maintenance) is skipped."""
+        pe = frame.power[3]
+        if pe > 0.0 and not frame.excavating:
+            self._excavation_draw(pe)
+
+    def _excavation_draw(self, pe: float) -> None:
+        self._exc_sum += pe
+        self._exc_n += 1
+        if self._exc_n == P.RECORD_EVERY:
+            self._record(self.arrays[EXCAVATION_ARRAY], self._exc_sum / P.RECORD_EVERY)
+            self._exc_sum = 0.0
+            self._exc_n = 0
 
     def handshake(self, frame: SenseFrame, peers: Mapping[int, Peer]) -> None:
         """One sensing-handshake state, at a peer tick (see the module docstring)."""
