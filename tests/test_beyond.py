@@ -197,28 +197,46 @@ def test_scaling_and_the_real_time_factor(tmp_path):
                                  width=1.6, blocks=n * 4 + s + 10 * p, depleted=0 if p else 1,
                                  chain=n + s, loc=2 * s))
     _store(tmp_path, "scaling", runs)
-    (tmp_path / "failed").mkdir()
     (tmp_path / "scaling" / "runs" / "x.failed.json").write_text('{"error": "boom"}')
     (tmp_path / "scaling" / "runs" / "broken.json").write_text('{"config": ')
-    (tmp_path / "rtf.json").write_text(json.dumps({"rows": [
-        {"robots": 5, "clock": "lockstep", "rtf": 40.0}, {"robots": 50, "clock": "lockstep",
-                                                          "rtf": 3.25},
-        {"robots": 5, "clock": "realtime", "rtf": 1.0}, {"robots": "x", "clock": "direct"}]}))
+    # the shape bench.scaling --out writes (one run's rtf NaN: not measurable, shown "-")
+    (tmp_path / "rtf.json").write_text(json.dumps({"host": "x86_64, 2 cores", "runs": [
+        {"mode": "direct", "robots": 5, "clock": "lockstep", "rtf": 40.0, "speed": None},
+        {"mode": "lockstep", "robots": 5, "clock": "lockstep", "rtf": 12.5, "speed": None},
+        {"mode": "realtime", "robots": 5, "clock": "realtime", "rtf": 9.0, "speed": 100.0,
+         "keeps_up": False},
+        {"mode": "realtime-1x", "robots": 5, "clock": "realtime", "rtf": 1.0, "speed": 1.0,
+         "keeps_up": True},
+        {"mode": "direct", "robots": 50, "clock": "lockstep", "rtf": 3.25, "speed": None},
+        {"mode": "lockstep", "robots": 50, "clock": "lockstep", "rtf": float("nan")},
+        {"robots": "x", "mode": "direct"}]}))
     text, missing = B.build(tmp_path, tmp_path / "beyond.md")
     assert "`combined`, 3600 s simulated, corridor 1.6 m" in text
     # 20 robots, PFDDR on: blocks 90, 91, 92; chain breaks 20, 21, 22; losses 0, 2, 4
     assert "| 20 | on | 3 | 91.0 ± 1.0 | 0.00 ± 0.00 | 21.0 ± 1.0 | 2.0 ± 2.0 |" in text
     assert "| 20 | off | 3 | 81.0 ± 1.0 | 1.00 ± 0.00 |" in text
-    assert "| 50 | 3.25 | - |" in text and "| 5 | 40.00 | 1.00 |" in text
-    assert "**Real-time factor** at 50 robots: lockstep 3.25." in text
+    assert "| robots | direct | lockstep | realtime | realtime-1x |" in text
+    assert "| 5 | 40.00 | 12.50 | 9.00 (slow) | 1.00 (keeps up) |" in text
+    assert "| 50 | 3.25 | - | - | - |" in text
+    assert "**Real-time factor** at 50 robots: direct 3.25." in text
+    assert "on x86_64, 2 cores" in text
     assert any("50 robots PFDDR off, 50 robots PFDDR on" in m for m in missing)
     assert any("1 unreadable run files (broken.json)" in m for m in missing)
     assert not any("rtf" in m for m in missing)
     for stem in ("scaling", "rtf"):
         assert (tmp_path / "figures" / f"{stem}.png").read_bytes()[:8] == PNG
+    # the benchmark's own plot, when there, is shown rather than redrawn
+    (tmp_path / "rtf.png").write_bytes(PNG)
+    text, _ = B.build(tmp_path, tmp_path / "beyond.md")
+    assert "](rtf.png)" in text and "figures/rtf.png" not in text
+    # an older shape: "rows" keyed by clock
+    (tmp_path / "rtf.json").write_text(json.dumps({"rows": [
+        {"robots": 10, "clock": "lockstep", "rtf": 7.0}]}))
+    text, _ = B.build(tmp_path, tmp_path / "beyond.md")
+    assert "| 10 | 7.00 |" in text
     (tmp_path / "rtf.json").write_text("not json")
     _, missing = B.build(tmp_path, tmp_path / "beyond.md")
-    assert any("rtf.json` unreadable" in m for m in missing)
+    assert any("rtf.json` unreadable" in m and "bench.scaling --out" in m for m in missing)
 
 
 TINY = """

@@ -7,8 +7,11 @@ Reads whatever exists of
 - ``RESULTS/detectors/runs/*.json`` (``campaigns/detectors.toml``): items 1-3, the reactive
   baseline, periodic self-diagnosis and the trend predictor against the paper's PFDDR;
 - ``RESULTS/scaling/runs/*.json`` (``campaigns/scaling.toml``): item 4, swarm size;
-- ``RESULTS/rtf.json`` (``bench/scaling.py``): the twin's real-time factor against swarm size,
-  ``{"rows": [{"robots": n, "clock": "lockstep"|"realtime"|"direct", "rtf": x}, ...]}``;
+- ``RESULTS/rtf.json`` (``python -m bench.scaling --out``): the twin's real-time factor against
+  swarm size, ``{"host": ..., "runs": [{"robots": n, "mode": "direct"|"lockstep"|"realtime"|
+  "realtime-1x", "clock": ..., "rtf": x, "keeps_up": bool (realtime modes)}, ...]}`` (a
+  ``"rows"`` list, or rows without ``mode``, keyed by ``clock``, are read too), and the
+  benchmark's ``RESULTS/rtf.png`` beside it if present;
 
 and writes the page (atomically) with its tables, its PNG figures under ``RESULTS/figures/`` and
 a list of what is missing and the command that makes it. It runs nothing. Runs stored before a
@@ -25,6 +28,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import statistics
 import sys
@@ -47,7 +51,7 @@ TARGET_EXCAVATION_SHARE = 0.9
 
 DETECTORS_CMD = "swarm-twin campaign campaigns/detectors.toml --out {results}/detectors"
 SCALING_CMD = "swarm-twin campaign campaigns/scaling.toml --out {results}/scaling"
-RTF_CMD = "python -m bench.scaling"
+RTF_CMD = "python -m bench.scaling --out {results}/rtf.json --plot {results}/rtf.png"
 PAGE_CMD = "swarm-twin beyond --results {results} --out {out}"
 
 Arm = tuple[bool, str, str]  # (pfddr, detector, diagnostics)
@@ -415,12 +419,16 @@ def fig_scaling(runs: list[dict]) -> Figure:
     return fig
 
 
+RTF_MODES = ("direct", "lockstep", "realtime", "realtime-1x")
+
+
 def fig_rtf(rows: list[dict]) -> Figure:
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
-    for clock in sorted({str(r["clock"]) for r in rows}):
-        pts = sorted((int(r["robots"]), float(r["rtf"])) for r in rows if r["clock"] == clock)
-        ax.plot([n for n, _ in pts], [x for _, x in pts], marker="o", label=clock)
+    for mode in _modes(rows):
+        pts = sorted((r["robots"], r["rtf"]) for r in rows
+                     if r["mode"] == mode and not math.isnan(r["rtf"]))
+        ax.plot([n for n, _ in pts], [x for _, x in pts], marker="o", label=mode)
     ax.axhline(1.0, color="grey", linestyle=":", linewidth=1)
     ax.set_xlabel("robots")
     ax.set_ylabel("real-time factor (simulated s / wall s)")
@@ -431,25 +439,31 @@ def fig_rtf(rows: list[dict]) -> Figure:
     return fig
 
 
-# ---------------------------------------------------------------- the page
+def _modes(rows: list[dict]) -> list[str]:
+    found = list(dict.fromkeys(r["mode"] for r in rows))
+    return [m for m in RTF_MODES if m in found] + [m for m in found if m not in RTF_MODES]
 
 
-def _rtf_rows(path: Path) -> list[dict] | None:
+def _rtf_doc(path: Path) -> tuple[list[dict], str] | None:
+    """bench.scaling's measurements: rows {robots, mode, rtf, keeps_up}, and the host line."""
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    rows = doc.get("rows") if isinstance(doc, dict) else None
+    if not isinstance(doc, dict):
+        return None
+    rows = doc.get("runs", doc.get("rows"))
     if not isinstance(rows, list):
         return None
     ok = []
     for r in rows:
         try:
-            ok.append({"robots": int(r["robots"]), "clock": str(r["clock"]),
-                       "rtf": float(r["rtf"])})
-        except (KeyError, TypeError, ValueError):
+            mode = str(r.get("mode") or r["clock"])
+            ok.append({"robots": int(r["robots"]), "mode": mode, "rtf": float(r["rtf"]),
+                       "keeps_up": r.get("keeps_up")})
+        except (AttributeError, KeyError, TypeError, ValueError):
             continue
-    return ok
+    return (ok, str(doc.get("host", ""))) if ok else None
 
 
 class Page:
@@ -616,23 +630,37 @@ def _section_scaling(page: Page, runs: list[dict]) -> None:
 
     L += ["", "### Real-time factor against swarm size", ""]
     rtf_json, rtf_png = page.results / "rtf.json", page.results / "rtf.png"
-    rows = _rtf_rows(rtf_json) if rtf_json.is_file() else None
-    if not rows:
+    doc = _rtf_doc(rtf_json) if rtf_json.is_file() else None
+    if doc is None:
         why = "unreadable" if rtf_json.is_file() else "absent"
         L += [f"_`{page.link(rtf_json)}` is {why}._"]
-        page.missing.append(f"real-time factor: `{page.link(rtf_json)}` {why} (`{RTF_CMD}`)")
+        page.missing.append(f"real-time factor: `{page.link(rtf_json)}` {why} "
+                            f"(`{page.cmd(RTF_CMD)}`)")
     else:
-        clocks = sorted({r["clock"] for r in rows})
-        ns = sorted({r["robots"] for r in rows})
-        rtf = {(r["robots"], r["clock"]): r["rtf"] for r in rows}
-        L += ["Simulated seconds per wall-clock second (> 1: faster than real time).", ""]
-        L += _table(["robots", *clocks], [[str(n)] + [
-            f"{rtf[n, c]:.2f}" if (n, c) in rtf else "-" for c in clocks] for n in ns])
-        page.figure(fig_rtf(rows), "rtf", "real-time factor against swarm size")
+        rows, host = doc
+        modes, ns = _modes(rows), sorted({r["robots"] for r in rows})
+        by = {(r["robots"], r["mode"]): r for r in rows}
+
+        def cell(n: int, m: str) -> str:
+            r = by.get((n, m))
+            if r is None or math.isnan(r["rtf"]):
+                return "-"
+            tag = {True: " (keeps up)", False: " (slow)"}.get(r["keeps_up"], "")
+            return f"{r['rtf']:.2f}{tag}"
+
+        L += ["Simulated seconds per wall-clock second (> 1: faster than real time), "
+              "`bench.scaling`" + (f" on {host}" if host else "") + ". `direct`: one thread, no "
+              "transport (what campaigns run); `lockstep`: agent processes over zenoh; "
+              "`realtime`: paced to the wall clock at the speed asked (keeps up: reached 95% "
+              "of it).", ""]
+        L += _table(["robots", *modes], [[str(n)] + [cell(n, m) for m in modes] for n in ns])
+        if rtf_png.is_file():
+            L += ["", f"![real-time factor against swarm size]({page.link(rtf_png)})"]
+        else:
+            page.figure(fig_rtf(rows), "rtf", "real-time factor against swarm size")
         page.headline.append("**Real-time factor** at {} robots: {}.".format(
-            ns[-1], ", ".join(f"{c} {rtf[ns[-1], c]:.2f}" for c in clocks if (ns[-1], c) in rtf)))
-    if rtf_png.is_file():
-        L += ["", f"The benchmark's own plot: ![rtf]({page.link(rtf_png)})"]
+            ns[-1], ", ".join(f"{m} {cell(ns[-1], m)}" for m in modes
+                              if cell(ns[-1], m) != "-")))
 
 
 def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
@@ -661,7 +689,7 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
             "Regenerate (each campaign resumes from what is stored):", "", "```",
             f"{page.cmd(DETECTORS_CMD)}   # items 1-3: {len(det_runs)} runs stored",
             f"{page.cmd(SCALING_CMD)}     # item 4: {len(sc_runs)} runs stored",
-            f"{RTF_CMD}   # item 4: real-time factor -> {page.link(results / 'rtf.json')}",
+            f"{page.cmd(RTF_CMD)}   # item 4: real-time factor",
             f"{page.cmd(PAGE_CMD)}   # this page", "```", "",
             "Statistics: a ± b is mean ± sd over seeds; per-subsystem figures are averaged "
             "within a run first; shares are pooled over every detection; dc at detection leaves "
