@@ -52,6 +52,35 @@ COUNT_JS = """() => {
 }"""
 
 
+#: Before the page loads: count the scene's renders (three.js clears the canvas once per render;
+#: viser renders on demand, and for a few frames after each change).
+RENDERS_JS = """
+window.__renders = 0;
+for (const C of [window.WebGLRenderingContext, window.WebGL2RenderingContext]) {
+  if (!C) continue;
+  const clear = C.prototype.clear;
+  C.prototype.clear = function (mask) {
+    if (mask & this.COLOR_BUFFER_BIT && this.canvas.isConnected) window.__renders += 1;
+    return clear.call(this, mask);
+  };
+}
+"""
+
+
+def _print_js_profile(profile: dict, top: int = 25) -> None:
+    """Self time per function of a CDP CPU profile, to stderr (``SWARM_TWIN_PROFILE_JS=1``)."""
+    from collections import Counter
+
+    hits: Counter = Counter()
+    for node in profile["nodes"]:
+        f = node["callFrame"]
+        where = f"{f['functionName'] or '(anon)'} {f['url'].rsplit('/', 1)[-1]}:{f['lineNumber']}"
+        hits[where] += node.get("hitCount", 0)
+    total = sum(hits.values()) or 1
+    for where, n in hits.most_common(top):
+        print(f"{100 * n / total:5.1f} %  {where}", file=sys.stderr)
+
+
 def _rss_mb() -> float:
     with open("/proc/self/status") as f:
         for line in f:
@@ -161,7 +190,13 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
 # --- 2. the 20-robot, 100-block feed -------------------------------------------------------------
 
 
-def feed(robots: int, seconds: float, browser: bool) -> dict:
+def feed(
+    robots: int,
+    seconds: float,
+    browser: bool,
+    viewport: tuple[int, int] = (1600, 1000),
+    dpr: float | None = None,
+) -> dict:
     """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
     import zenoh
 
@@ -256,14 +291,21 @@ def feed(robots: int, seconds: float, browser: bool) -> dict:
         b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
             "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
             "--disable-background-networking", "--no-first-run", "--disable-quic"])  # fmt: skip
-        page = b.new_page(viewport={"width": 1600, "height": 1000})
-        page.goto(app.url)
+        page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+        page.add_init_script(RENDERS_JS)
+        page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
         page.wait_for_selector("text=/t = [0-9.]+ s/", timeout=60_000)
         # viser's websocket lives in a web worker, out of Playwright's sight: count instead how
         # often the page's own text of the world's clock changes, i.e. refreshes rendered
         page.evaluate(COUNT_JS)
     else:
         client = WsClient(app.server.get_port())
+    profiler = None
+    if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
+        profiler = page.context.new_cdp_session(page)
+        profiler.send("Profiler.enable")
+        profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
+        profiler.send("Profiler.start")
     rss = []
     t_end = time.monotonic() + seconds
     warm = time.monotonic() + min(10.0, seconds / 4)  # scene built, caches warm
@@ -274,7 +316,8 @@ def feed(robots: int, seconds: float, browser: bool) -> dict:
         if now >= warm:
             if f0 is None:
                 f0 = (now, client.frames if client else page.evaluate("window.__updates"),
-                      len(refreshes), page.evaluate("window.__frames") if page else 0)  # fmt: skip
+                      len(refreshes), page.evaluate("window.__frames") if page else 0,
+                      page.evaluate("window.__renders") if page else 0)  # fmt: skip
             rss.append(_rss_mb())
     now = time.monotonic()
     n_frames = (client.frames if client else page.evaluate("window.__updates")) - f0[1]
@@ -288,9 +331,14 @@ def feed(robots: int, seconds: float, browser: bool) -> dict:
         "refresh_ms_p95": 1000 * sorted(cost)[int(len(cost) * 0.95)] if cost else float("nan"),
         "client_msgs_per_s": n_frames / (now - f0[0]),
         "browser_fps": fps,
+        "browser_renders_per_s": (page.evaluate("window.__renders") - f0[4]) / (now - f0[0])
+        if page
+        else float("nan"),
         "rss_mb": rss,
         "world_ticks_per_s": info["world_tps"],
     }
+    if profiler is not None:
+        _print_js_profile(profiler.send("Profiler.stop")["profile"])
     stop.set()
     pub.join(timeout=5.0)
     if page is not None:
@@ -304,6 +352,16 @@ def feed(robots: int, seconds: float, browser: bool) -> dict:
 
 
 # --- driver ------------------------------------------------------------------------------------
+
+
+def _viewport(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--viewport: WIDTHxHEIGHT, got {text!r}") from None
+    if not (200 <= w <= 8000 and 200 <= h <= 8000):
+        raise argparse.ArgumentTypeError(f"--viewport: each side in [200, 8000], got {text!r}")
+    return w, h
 
 
 def _child(args: list[str]) -> dict:
@@ -323,52 +381,77 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--feed-robots", type=int, default=20)
     p.add_argument("--feed-s", type=float, default=60.0, help="wall seconds of the feed test")
     p.add_argument("--browser", action="store_true", help="headless chromium as the client")
+    p.add_argument("--viewport", type=_viewport, default=(1600, 1000), metavar="WxH",
+                   help="browser window in CSS pixels (default 1600x1000)")  # fmt: skip
+    p.add_argument("--dpr", type=float, default=None,
+                   help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
+                   "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
     p.add_argument("--skip-twin", action="store_true", help="only the feed test")
     p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child == "feed":
-        print(json.dumps(feed(args.feed_robots, args.feed_s, args.browser)))
+        print(
+            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
+        )
         return 0
     if args.child:
         print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
         return 0
 
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}"
+    )
     common = ["--robots", str(args.robots), "--duration", str(args.duration)]
     if not args.skip_twin:
-        print(f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
-              "world + dashboard in one process, agents in their own")
+        print(
+            f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
+            "world + dashboard in one process, agents in their own"
+        )
         base = _child(["--child", "twin", *common])
         dash = _child(["--child", "twin-dashboard", *common])
         print(f"{'without dashboard':<26}{base['rate']:8.2f} sim s / wall s")
         print(f"{'with dashboard + client':<26}{dash['rate']:8.2f} sim s / wall s")
-        print(f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
-              f"{'yes' if base['digest'] == dash['digest'] else 'NO'}")
-    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots),
-             "--feed-s", str(args.feed_s)] + (["--browser"] if args.browser else [])  # fmt: skip
+        print(
+            f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
+            f"{'yes' if base['digest'] == dash['digest'] else 'NO'}"
+        )
+    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots), "--feed-s",
+             str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
+    fargs += ["--browser"] if args.browser else []
+    fargs += ["--dpr", str(args.dpr)] if args.dpr else []
     f = _child(fargs)
     rss = f["rss_mb"]
     client = "chromium" if args.browser else "websocket client"
-    print(f"# 2. feed: {f['robots']} robots, {f['blocks']} blocks, {args.feed_s:.0f} wall s, "
-          f"client: {client}")
+    print(
+        f"# 2. feed: {f['robots']} robots, {f['blocks']} blocks, {args.feed_s:.0f} wall s, "
+        f"client: {client}"
+    )
     print(f"dashboard refreshes       {f['refresh_hz']:8.1f} Hz (new data each)")
-    print(f"one refresh               {f['refresh_ms_median']:8.1f} ms median, "
-          f"{f['refresh_ms_p95']:.1f} ms p95")
+    print(
+        f"one refresh               {f['refresh_ms_median']:8.1f} ms median, "
+        f"{f['refresh_ms_p95']:.1f} ms p95"
+    )
     what = "clock text changes / s in the page" if args.browser else "messages / s"
     print(f"client receives           {f['client_msgs_per_s']:8.1f} {what}")
     half = len(rss) // 2
     first, last = max(rss[:half] or rss), max(rss[half:] or rss)
     if args.browser:
-        print(f"browser draws             {f['browser_fps']:8.1f} frames / s")
-    print(f"feed publishes            {f['world_ticks_per_s'] / 10:8.1f} Hz of WorldState "
-          "(the refresh rate's ceiling)")
-    print(f"RSS                       {rss[0]:8.1f} MB first, {last:.1f} MB last; peak of the "
-          f"second half - peak of the first: {last - first:+.1f} MB")
+        print(f"browser renders the scene {f['browser_renders_per_s']:8.1f} times / s")
+    print(
+        f"feed publishes            {f['world_ticks_per_s'] / 10:8.1f} Hz of WorldState "
+        "(the refresh rate's ceiling)"
+    )
+    print(
+        f"RSS                       {rss[0]:8.1f} MB first, {last:.1f} MB last; peak of the "
+        f"second half - peak of the first: {last - first:+.1f} MB"
+    )
     ceiling = f["world_ticks_per_s"] / 10
     ok = f["refresh_hz"] >= 0.9 * min(10.0, ceiling) and last - first < 20.0
-    print(f"# a refresh for every WorldState (within 10 %) and bounded memory: "
-          f"{'yes' if ok else 'NO'}")
+    print(
+        f"# a refresh for every WorldState (within 10 %) and bounded memory: "
+        f"{'yes' if ok else 'NO'}"
+    )
     return 0
 
 

@@ -4,8 +4,9 @@ Static (drawn once from :func:`twin.geometry.layout`): corridor walls and the zo
 charging/maintenance zone, the reference beacon. Per tick (only positions, colours and visibility
 change): the remaining soil blocks (one batched mesh, rewritten only when ``soil_face_x``
 changes), the robots (one batched mesh: heading and a colour for the controller state), where
-each agent believes it is, each robot's sensing range as a circle, the comm chain as one
-``add_line_segments`` node (broken links red), and a label per robot with its fault flags.
+each agent believes it is, each robot's sensing range as a ring (one instanced mesh), the comm
+chain as one ``add_line_segments`` node (broken links red), and a label per robot with its fault
+flags.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ Z_FLOOR = 0.0
 ROBOT_HEIGHT = 0.08
 BLOCK_HEIGHT = 0.12
 CIRCLE_SEGMENTS = 48
+#: Width of the sensing-range ring as a share of its radius: the ring is one instanced mesh
+#: scaled by each robot's range (3 cm at the full 2.5 m, 6 mm at the 0.5 m floor).
+RING_WIDTH_SHARE = 0.012
 
 #: RGB per controller state (``robot_agent.controller`` state names)
 STATE_COLOURS: dict[str, tuple[int, int, int]] = {
@@ -61,6 +65,20 @@ def _robot_mesh(radius: float = P.ROBOT_RADIUS) -> tuple[np.ndarray, np.ndarray]
         faces.append((c_bot, n + 1 + j, n + 1 + i))
         faces.append((i, n + 1 + i, n + 1 + j))  # side
         faces.append((i, n + 1 + j, j))
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def _ring_mesh(segments: int = CIRCLE_SEGMENTS) -> tuple[np.ndarray, np.ndarray]:
+    """A flat annulus of outer radius 1 in the z = 0 plane: vertices, faces (seen from above)."""
+    a = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
+    inner = 1.0 - RING_WIDTH_SHARE
+    ring = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+    verts = np.concatenate([ring, ring * [inner, inner, 1.0]]).astype(np.float32)
+    faces = []
+    for i in range(segments):
+        j = (i + 1) % segments
+        faces.append((i, segments + i, segments + j))
+        faces.append((i, segments + j, j))
     return verts, np.array(faces, dtype=np.uint32)
 
 
@@ -201,11 +219,21 @@ class SwarmScene:
             (120, 120, 120),
             thickness=0.008,
         )
-        self.ranges = s.add_line_segments(
+        # One instanced ring (positions and scales per robot), not n x 48 line segments: a
+        # refresh sends 2 small arrays, and a software-rendered browser draws one mesh.
+        rv, rf = _ring_mesh()
+        self.ranges = s.add_batched_meshes_simple(
             "/sensing_range",
-            np.zeros((n * CIRCLE_SEGMENTS, 2, 3), dtype=np.float32),
-            (90, 160, 255),
-            thickness=0.006,
+            rv,
+            rf,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_positions=np.zeros((n, 3), dtype=np.float32),
+            batched_scales=np.full((n, 3), 1e-4, dtype=np.float32),
+            batched_colors=(90, 160, 255),
+            lod="off",
+            side="double",
+            cast_shadow=False,
+            receive_shadow=False,
         )
         self.comm_chain = s.add_line_segments(
             "/comm_chain",
@@ -296,13 +324,11 @@ class SwarmScene:
         self.belief_error.points = np.stack([truth, pts], axis=1)
 
     def _update_ranges(self, xy: np.ndarray, range_m: np.ndarray, alive: np.ndarray) -> None:
-        a = np.linspace(0.0, 2 * math.pi, CIRCLE_SEGMENTS + 1)
-        ring = np.stack([np.cos(a), np.sin(a)], axis=1)
-        r = np.where(alive, range_m, 0.0)[:, None, None]
-        pts = xy[:, None, :] + r * ring[None, :, :]  # (n, K+1, 2)
-        seg = np.stack([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 2, 2)
-        z = np.full(seg.shape[:2] + (1,), 0.02)
-        self.ranges.points = np.concatenate([seg, z], axis=2).astype(np.float32)
+        r = np.where(alive, range_m, 1e-4)  # the dead sense nothing: their ring vanishes
+        self.ranges.batched_positions = np.column_stack([xy, np.full(self.n, 0.02)]).astype(
+            np.float32
+        )
+        self.ranges.batched_scales = np.column_stack([r, r, np.ones(self.n)]).astype(np.float32)
 
 
 def comm_chain_segments(

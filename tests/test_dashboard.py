@@ -262,7 +262,9 @@ def test_scene_hides_dug_blocks_and_marks_the_dead():
         assert tuple(colours[1]) == STATE_COLOURS["dead"]
         assert tuple(colours[0]) == STATE_COLOURS["to_face"]
         assert "dead" in scene.labels[1].text and "waiting" in scene.labels[0].text
-        assert scene.ranges.points.shape == (3 * 48, 2, 3)
+        scales = scene.ranges.batched_scales  # the sensing ring: its radius is the range
+        assert scales.shape == (3, 3) and abs(scales[0, 0] - 2.5) < 1e-6
+        assert scales[1, 0] < 1e-3  # the dead robot's ring vanishes
     finally:
         server.stop()
 
