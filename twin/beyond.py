@@ -407,9 +407,14 @@ def fig_scaling(runs: list[dict]) -> Figure:
                                       METRIC_GETTERS[key]))) for n in ns]
             pts = [(n, m) for n, m in pts if m is not None]
             if pts:
-                ax.errorbar([n for n, _ in pts], [m[0] for _, m in pts],
+                # a small sideways shift keeps equal means of off and on both visible
+                ax.errorbar([n * (1.03 if pf else 0.97) for n, _ in pts], [m[0] for _, m in pts],
                             yerr=[m[1] for _, m in pts], color=colour, marker=marker,
                             capsize=3, label=name)
+        sizes = sorted({int(_cfg(r, "robots", 0)) for r in runs})
+        ax.set_xscale("log")
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.minorticks_off()
         ax.set_xlabel("robots")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
