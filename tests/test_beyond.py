@@ -239,6 +239,18 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     assert any("rtf.json` unreadable" in m and "bench.scaling --out" in m for m in missing)
 
 
+def test_scaling_runs_of_several_variants_are_told_apart(tmp_path):
+    runs = [_run(scen, pfddr=p, robots=n, seed=s, blocks=n + (scen == "ideal") * 100)
+            for scen in ("combined", "ideal") for n in (5, 50) for p in (False, True)
+            for s in range(2)]
+    _store(tmp_path, "scaling", runs)
+    text, _ = B.build(tmp_path, tmp_path / "beyond.md")
+    assert "| variant | robots | PFDDR |" in text
+    assert "| scenario ideal | 50 | on | 2 | 150.0 ± 0.0 |" in text
+    assert "| scenario combined | 50 | on | 2 | 50.0 ± 0.0 |" in text
+    assert "PFDDR on (scenario ideal): 150.0 blocks, 0 depleted in 2 runs" in text
+
+
 TINY = """
 name = "tiny-beyond"
 replicates = 1

@@ -395,23 +395,40 @@ SCALING_PANELS = (("blocks", "blocks excavated"), ("depleted", "robots depleted"
                   ("localisation_losses", "localisation losses"))
 
 
+_NOT_VARIANT = {"robots", "pfddr", "seed", "run_id", "clock", "speed"}
+
+
+def scaling_variant(runs: list[dict]) -> Callable[[dict], str]:
+    """What else varies between the scaling runs (scenario, corridor...) as a short text; ""
+    for the plain robots x PFDDR design."""
+    keys = sorted({k for r in runs for k in r.get("config", {})} - _NOT_VARIANT)
+    varying = [k for k in keys if len({json.dumps(_cfg(r, k, None)) for r in runs}) > 1]
+    return lambda r: ", ".join(f"{k} {_cfg(r, k, '-')}" for k in varying)
+
+
 def fig_scaling(runs: list[dict]) -> Figure:
+    variant = scaling_variant(runs)
+    variants = sorted({variant(r) for r in runs})
+    colours = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown")
     fig = Figure(figsize=(12, 7), layout="constrained")
     axes = fig.subplots(2, 2).ravel()
+    sizes = sorted({int(_cfg(r, "robots", 0)) for r in runs})
+    lines = [(v, pf) for v in variants for pf in (False, True)]
     for ax, (key, ylabel) in zip(axes, SCALING_PANELS, strict=True):
-        for pf, (name, colour, marker) in {False: ("no PFDDR", "tab:red", "o"),
-                                           True: ("PFDDR", "tab:blue", "s")}.items():
-            sel = [r for r in runs if bool(_cfg(r, "pfddr", True)) == pf]
-            ns = sorted({int(_cfg(r, "robots", 0)) for r in sel})
-            pts = [(n, mean_sd(values([r for r in sel if _cfg(r, "robots", 0) == n],
-                                      METRIC_GETTERS[key]))) for n in ns]
+        for k, (v, pf) in enumerate(lines):
+            sel = [r for r in runs if bool(_cfg(r, "pfddr", True)) == pf and variant(r) == v]
+            pts = [(n, mean_sd(values([r for r in sel if int(_cfg(r, "robots", 0)) == n],
+                                      METRIC_GETTERS[key]))) for n in sizes]
             pts = [(n, m) for n, m in pts if m is not None]
-            if pts:
-                # a small sideways shift keeps equal means of off and on both visible
-                ax.errorbar([n * (1.03 if pf else 0.97) for n, _ in pts], [m[0] for _, m in pts],
-                            yerr=[m[1] for _, m in pts], color=colour, marker=marker,
-                            capsize=3, label=name)
-        sizes = sorted({int(_cfg(r, "robots", 0)) for r in runs})
+            if not pts:
+                continue
+            # a small sideways shift keeps equal means of the lines all visible
+            shift = 1.0 + 0.06 * (k - (len(lines) - 1) / 2) / max(1, len(lines) - 1)
+            name = ("PFDDR" if pf else "no PFDDR") + (f" ({v})" if v else "")
+            ax.errorbar([n * shift for n, _ in pts], [m[0] for _, m in pts],
+                        yerr=[m[1] for _, m in pts], marker="s" if pf else "o",
+                        color=colours[k % len(colours)], linestyle="-" if pf else "--",
+                        capsize=3, label=name)
         ax.set_xscale("log")
         ax.set_xticks(sizes, [str(n) for n in sizes])
         ax.minorticks_off()
@@ -602,33 +619,38 @@ def _section_scaling(page: Page, runs: list[dict]) -> None:
         L += [f"Scenario {', '.join(f'`{s}`' for s in scen)}, "
               f"{' / '.join(f'{d:g}' for d in durations)} s simulated, corridor "
               f"{' / '.join(f'{w:g}' for w in widths)} m; mean ± sd over seeds.", ""]
-        groups: dict[tuple[int, bool], list[dict]] = {}
+        variant = scaling_variant(runs)
+        groups: dict[tuple[str, int, bool], list[dict]] = {}
         for r in runs:
-            groups.setdefault((int(_cfg(r, "robots", 0)), bool(_cfg(r, "pfddr", True))),
-                              []).append(r)
+            groups.setdefault((variant(r), int(_cfg(r, "robots", 0)),
+                               bool(_cfg(r, "pfddr", True))), []).append(r)
+        several = len({v for v, _, _ in groups}) > 1
         rows = []
-        for (n, pf), rs in sorted(groups.items()):
-            rows.append([str(n), "on" if pf else "off", str(len(rs)),
+        for (v, n, pf), rs in sorted(groups.items()):
+            rows.append([v] * several + [str(n), "on" if pf else "off", str(len(rs)),
                          fmt(values(rs, METRIC_GETTERS["blocks"])),
                          fmt(values(rs, METRIC_GETTERS["depleted"]), 2),
                          fmt(values(rs, METRIC_GETTERS["chain_breaks"])),
                          fmt(values(rs, METRIC_GETTERS["localisation_losses"])),
                          fmt(values(rs, METRIC_GETTERS["power"]), 0)])
-        L += _table(["robots", "PFDDR", "runs", "blocks", "robots depleted",
-                     "comm-chain breaks", "localisation losses", "power %"], rows)
+        L += _table(["variant"] * several + [
+            "robots", "PFDDR", "runs", "blocks", "robots depleted", "comm-chain breaks",
+            "localisation losses", "power %"], rows)
         page.figure(fig_scaling(runs), "scaling", "scaling: metrics against swarm size")
-        big = max(n for n, _ in groups)
+        big = max(n for _, n, _ in groups)
         parts = []
-        for pf in (False, True):
-            rs = groups.get((big, pf))
-            if rs:
+        for v, n, pf in sorted(groups):
+            if n == big:
+                rs = groups[v, n, pf]
                 b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
-                parts.append(f"PFDDR {'on' if pf else 'off'}: {b[0]:.1f} blocks, "
-                             f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted"
-                             if b else f"PFDDR {'on' if pf else 'off'}: -")
+                parts.append(f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
+                             + (f"{b[0]:.1f} blocks" if b else "-") + ", "
+                             f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
+                             f"{len(rs)} runs")
         page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
+        have = {(n, pf) for _, n, pf in groups}
         absent = [f"{want} robots PFDDR {'on' if pf else 'off'}" for want in (5, 10, 20, 50)
-                  for pf in (False, True) if (want, pf) not in groups]
+                  for pf in (False, True) if (want, pf) not in have]
         if absent:
             page.missing.append(f"scaling: no runs of {', '.join(absent)} "
                                 f"(`{page.cmd(SCALING_CMD)}`)")
