@@ -135,7 +135,7 @@ def test_the_page_from_a_full_detectors_set(tmp_path):
     assert "swarm-twin beyond" in page
     # item 1: reactive column, blocks 15.0 ± 0.0 vs PFDDR 21.0 ± 1.0; repair time 10+30+30/3
     assert "| blocks excavated | 18.0 ± 0.0 | 21.0 ± 1.0 | 15.0 ± 0.0 |" in page
-    assert "| detections never repaired | - | 3 | 3 |" in page  # the control has no detections
+    assert "| detections never repaired | 0 | 3 | 3 |" in page  # the control has no detections
     assert "| false alarms, ideal runs (runs) | 0 (3) | 0 (3) | 1 (3) |" in page
     # item 2: PFDDR median off: 3 of 6 excavation dc < 0.3 -> 50%, periodic: 100%
     assert "| PFDDR (median) | 3 | 6 | 0.360 ± 0.000 | 50% | not met | 0 | met |" in page
@@ -184,7 +184,7 @@ def test_old_runs_without_the_new_fields(tmp_path):
                                  for n in (5, 10) for p in (False, True) for s in range(2)])
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| detection to repair, s | - | - |" in text
-    assert "| detections never repaired | - | - |" in text
+    assert "| detections never repaired | 0 | - |" in text  # none to repair | not recorded
     assert "| 5 | off | 2 | 20.0 ± 0.0 | 0.00 ± 0.00 | - | - | 1000 ± 0 |" in text
 
 

@@ -141,9 +141,10 @@ def run_repair_delay(run: dict) -> float | None:
 
 
 def unrepaired(runs: list[dict]) -> int | None:
-    """Detections never repaired, or None if no run recorded repairs (older runs)."""
+    """Detections never repaired, or None if the runs' detections do not record repairs (runs
+    stored before ``repaired_t``)."""
     dets = [d for r in runs for d in _detections(r)]
-    if not any("repaired_t" in d for d in dets):
+    if dets and not any("repaired_t" in d for d in dets):
         return None
     return sum(1 for d in dets if "repaired_t" in d and d["repaired_t"] is None)
 
