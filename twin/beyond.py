@@ -570,8 +570,8 @@ def _section_detectors(page: Page, runs: list[dict]) -> None:
                     f"alarms in ideal runs: {'-' if fa is None else fa}.")
     if rows:
         L += [""] + _table(["detector", "runs", "excavation detections", "mean dc_E",
-                            f"share < {LATE_DC}", f"≥ {TARGET_EXCAVATION_SHARE:.0%}?",
-                            "false alarms (ideal)", "0?"], rows)
+                            f"share < {LATE_DC}", f"target ≥ {TARGET_EXCAVATION_SHARE:.0%}",
+                            "false alarms (ideal)", "target 0"], rows)
         page.figure(fig_excavation(arms2, combined), "excavation_dc",
                     "excavation dc at detection, diagnostics off and periodic")
     else:
