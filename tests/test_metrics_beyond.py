@@ -192,6 +192,11 @@ def test_fifty_robots_fit_the_zone_of_a_wide_corridor_and_step():
         assert lay.zone_x_min + r < x < -r and abs(y) + r < lay.zone_half_width
     gaps = [math.dist(a, b) for k, a in enumerate(slots) for b in slots[k + 1:]]
     assert min(gaps) > 2 * r
+    # Every slot has its own way out: the agents drive straight from the slot to the aisle in
+    # front (+x), so no parked robot may stand across another's path (in columns, 10 robots
+    # deadlocked in their zone).
+    ys = sorted(y for _, y in slots)
+    assert min(b - a for a, b in zip(ys, ys[1:], strict=False)) > 2 * r + 0.15
     config = RunConfig(scenario="combined", robots=50, tunnel_width_m=1.6, soil_length_m=15.0,
                        duration=3.0, seed=2, run_id="fifty")
     result = run_direct(config)

@@ -17,6 +17,11 @@ from twin import params as P
 
 SLOTS_PER_COLUMN = 5
 SLOT_SPACING = 0.4
+#: Beyond this many robots the slots make one long column across the zone. A slot behind
+#: another has no way out: the agents' route runs straight from the slot to the aisle in front
+#: of the slots (robot_agent.controller), and 0.4 m apart two parked robots leave a 0.19 m gap,
+#: too narrow for a 0.21 m robot; in columns a swarm of 10 deadlocks in its zone.
+_PAPER_SLOTS = SLOTS_PER_COLUMN
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,8 @@ class Layout:
     def home_slot(self, robot: int) -> tuple[float, float]:
         """Parking and charging slot of robot ``robot`` (1-based) inside the zone."""
         k = robot - 1
+        if self.n_robots > _PAPER_SLOTS:  # one column, centred on the corridor axis
+            return (-0.4, (k - (self.n_robots - 1) / 2.0) * SLOT_SPACING)
         col, row = divmod(k, SLOTS_PER_COLUMN)
         y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
         return (-0.4 - SLOT_SPACING * col, y)
@@ -81,12 +88,15 @@ def layout(
     corridor_width: float = P.CORRIDOR_WIDTH,
     soil_length: float = P.SOIL_LENGTH,
 ) -> Layout:
-    """The site for ``n_robots`` robots: the zone grows backwards to give every robot a slot."""
+    """The site for ``n_robots`` robots: beyond five the zone grows sideways to give every robot
+    a slot with its own way out (one column of slots, 0.4 m apart)."""
     n_rows = max(1, int(round(corridor_width / P.BLOCK_SIZE)))
     n_cols = max(1, int(round(soil_length / P.BLOCK_SIZE)))
-    columns = math.ceil(n_robots / SLOTS_PER_COLUMN)
+    columns = 1 if n_robots > _PAPER_SLOTS else math.ceil(n_robots / SLOTS_PER_COLUMN)
     zone_depth = max(P.ZONE_DEPTH, 0.4 + SLOT_SPACING * columns)
-    zone_half_width = max(P.ZONE_WIDTH / 2.0, corridor_width / 2.0 + 0.2)
+    # The outermost slot stays 0.2 m inside the side walls, as the paper site's does (0.8 of 1).
+    slots_half = SLOT_SPACING * (n_robots - 1) / 2.0 + 0.2 if n_robots > _PAPER_SLOTS else 0.0
+    zone_half_width = max(P.ZONE_WIDTH / 2.0, corridor_width / 2.0 + 0.2, slots_half)
     return Layout(
         corridor_width=n_rows * P.BLOCK_SIZE,
         x_soil=P.EXCAVATION_ZONE_START,
