@@ -64,7 +64,7 @@ DC_LIMIT = 0.3
 #: At a natural home visit, service what is predicted to reach this before the next visit. The
 #: sensor's is lower: its estimate lags (it needs failed handshakes), and at dc_s 0.2 the range
 #: (1.84 m) no longer spans the chain's 1.85 m links.
-PLAN_DC = {"sensor": 0.12, "motor": 0.2, "excavation": 0.2}
+PLAN_DC = {"sensor": 0.10, "motor": 0.12, "excavation": 0.15}
 #: Interrupt a trip when the estimate itself reaches this.
 NOW_DC = {"sensor": 0.16, "motor": 0.22, "excavation": 0.22}
 #: Never flag below this estimated dc (a detection with true dc < 0.05 is a false alarm).

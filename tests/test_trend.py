@@ -1,0 +1,179 @@
+"""The trend predictor (detector = trend): its estimates on synthetic frames, and real runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_agent.trend import (
+    MIN_DC,
+    Channel,
+    SensorLikelihood,
+    TrendPfddr,
+    dc_of_multiplier,
+)
+from twin import model
+from twin import params as P
+from twin.config import RunConfig
+from twin.runner import run_direct
+from twin.wire import Peer, SenseFrame
+
+VMAX = P.V_MAX
+
+
+def frame(tick: int, **kw) -> SenseFrame:
+    d = dict(
+        tick=tick,
+        t=tick * P.DT,
+        robot=1,
+        alive=True,
+        proximity_m=[1.0] * 7,
+        heading_rad=0.0,
+        wheel_mps=[0.0, 0.0],
+        battery=1.0,
+        payload=0.0,
+        tool_contact=False,
+        excavating=False,
+        power=[0.0, 0.0, P.SENSING_POWER, 0.0],
+        rb=[],
+        charging=False,
+        maintenance=[],
+        serviced=[],
+        waiting_operator=False,
+        recall=False,
+        peers_expected=[],
+    )
+    d.update(kw)
+    return SenseFrame(**d)
+
+
+def drive(tp: TrendPfddr, rng, ticks: range, dc_of_t, cmd=(VMAX, VMAX), load=0.0, **kw) -> None:
+    """Frames whose wheel draws follow the model, with both wheels at ``dc_of_t(t)``."""
+    for k in ticks:
+        dc = dc_of_t(k * P.DT)
+        power = [
+            model.wheel_power(abs(cmd[0]) / VMAX, load, dc, float(rng.standard_normal())),
+            model.wheel_power(abs(cmd[1]) / VMAX, load, dc, float(rng.standard_normal())),
+            P.SENSING_POWER,
+            0.0,
+        ]
+        tp.observe(frame(k, power=power, payload=load, **kw), cmd)
+
+
+def test_dc_of_multiplier_inverts_the_model_and_clips_noise():
+    for dc in (0.0, 0.05, 0.139, 0.3, 0.8):
+        assert dc_of_multiplier(model.power_multiplier(dc)) == pytest.approx(dc, abs=1e-9)
+    assert dc_of_multiplier(0.9) == 0.0  # noise below the ideal draw
+    assert dc_of_multiplier(2.5) > 3.0  # saturated draw: a very large dc, not an error
+
+
+def test_known_multiplier_ramp_gives_dc_and_slope():
+    """Wheel draws of a dc ramp of 1e-3 per second: the estimate follows dc, the slope 1e-3."""
+    tp = TrendPfddr(1, RunConfig(pfddr=False))
+    rng = np.random.default_rng(1)
+    rate = 1e-3
+    drive(tp, rng, range(0, 12000, 1), lambda t: rate * t, cmd=(VMAX, 0.6 * VMAX), load=0.5)
+    dc, slope = tp.estimate("motor")
+    assert dc == pytest.approx(0.12, abs=0.01)
+    assert slope == pytest.approx(rate, rel=0.15)
+    assert tp.flags == []  # pfddr off: record, never flag
+
+
+def test_channel_slope_is_anchored_and_bounded():
+    ch = Channel(recent=5, t0=100.0, max_slope=2e-3)
+    for k in range(200):
+        t = 100.0 + 0.5 * k
+        ch.record(t, 5e-4 * (t - 100.0))
+    assert ch.slope() == pytest.approx(5e-4, rel=0.05)
+    assert ch.estimate() == pytest.approx(5e-4 * 99.5, abs=2e-3)
+    fast = Channel(recent=5, max_slope=2e-3)
+    fast.record(1.0, 0.05)
+    assert fast.slope() == 2e-3  # a dc step soon after the anchor is not a runaway rate
+
+
+def test_noise_at_dc_zero_never_flags():
+    """Ideal draws (all four categories, digging, confirmed handshakes): estimates stay near 0
+    and nothing is flagged, even at natural visits."""
+    tp = TrendPfddr(1, RunConfig())
+    rng = np.random.default_rng(7)
+    tick = 0
+    for rep in range(6):
+        for cmd, load in (((VMAX, VMAX), 0.0), ((VMAX, 0.0), 0.0), ((VMAX, VMAX), 1.0),
+                          ((0.0, 0.3 * VMAX), 1.0)):  # fmt: skip
+            drive(tp, rng, range(tick, tick + 500), lambda t: 0.0, cmd=cmd, load=load)
+            tick += 500
+        for k in range(tick, tick + 500):  # a dig, ending with a full load: a natural visit
+            pe = model.excavation_power(0.0, float(rng.standard_normal()))
+            load = min(1.0, (k - tick + 1) / 499)
+            tp.observe(frame(k, power=[0, 0, P.SENSING_POWER, pe], excavating=True, payload=load),
+                       (0.0, 0.0))  # fmt: skip
+        tick += 500
+        for k in range(tick, tick + 500, P.PEER_EVERY):
+            rb = [[2, 1.0 + rng.uniform(0.0, 1.4), 0.0], [3, 0.8, 0.5]]
+            peers = {j: Peer(k - P.PEER_EVERY, j, 1.0, 0, 0, True, 1, [1], "to_face", [], 1.0)
+                     for j in (2, 3)}  # fmt: skip
+            tp.handshake(frame(k, rb=rb), peers)
+        tick += 500
+        assert tp.flags == [], rep
+    for s in P.SUBSYSTEMS:
+        dc, _ = tp.estimate(s)
+        assert dc is not None and dc < 0.02, (s, dc)
+    assert max(tp.estimate(s)[0] for s in P.SUBSYSTEMS) < MIN_DC
+
+
+@pytest.mark.parametrize("dc_s", [0.15, 0.25, 0.4])
+def test_sensor_estimate_from_censored_handshakes(dc_s):
+    """Neighbours at random distances confirm iff they are within this robot's emitter range:
+    the likelihood recovers dc_s (within the grid and the 10 % range noise)."""
+    rng = np.random.default_rng(3)
+    d = model.sensing_range(dc_s)
+    ll = SensorLikelihood()
+    for k in range(300):
+        obs = []
+        for _ in range(2):
+            true = rng.uniform(0.6, 2.5)
+            obs.append((true * (1.0 + P.RB_RANGE_ERROR * rng.standard_normal()), true < d))
+        ll.add(0.1 * k, obs)
+    assert ll.estimate() == pytest.approx(dc_s, abs=0.05)
+
+
+def test_visit_schedules_what_the_next_visit_would_see_too_late():
+    """Motor dc 0.1 rising 1e-3/s: no flag while the robot tunnels, a flag at the natural visit
+    (the load becomes full), since the next visit would find it past PLAN_DC."""
+    tp = TrendPfddr(1, RunConfig())
+    rng = np.random.default_rng(5)
+    drive(tp, rng, range(0, 10000), lambda t: 1e-3 * t, cmd=(VMAX, VMAX), load=0.3)
+    assert tp.flags == []
+    tp.observe(frame(10000, payload=1.0), (0.0, 0.0))
+    assert tp.flags == ["motor"]
+    tp.serviced(["motor"], 10500)
+    assert tp.flags == [] and tp.estimate("motor") == (None, 0.0)
+
+
+def _mean_dc(result, subsystem):
+    dcs = [d["dc"] for d in result["detections"] if d["subsystem"] == subsystem]
+    return (sum(dcs) / len(dcs) if dcs else None), len(dcs)
+
+
+def test_real_run_trend_detects_motor_faults_earlier_than_median():
+    base = dict(scenario="motor", faulty=2, seed=3, duration=150.0)
+    trend = run_direct(RunConfig(detector="trend", **base))
+    median = run_direct(RunConfig(detector="median", **base))
+    t_dc, t_n = _mean_dc(trend, "motor")
+    m_dc, m_n = _mean_dc(median, "motor")
+    assert t_n >= 2 and m_n >= 1, (trend["detections"], median["detections"])
+    assert t_dc < m_dc, (t_dc, m_dc)
+    assert not any(d["false_alarm"] for d in trend["detections"])
+    assert trend["robots_depleted"] == 0
+
+
+def test_real_ideal_run_raises_no_flag():
+    result = run_direct(RunConfig(scenario="ideal", detector="trend", seed=4, duration=150.0))
+    assert result["detections"] == []
+    assert result["blocks_excavated"] > 0
+
+
+def test_real_runs_are_deterministic():
+    cfg = RunConfig(scenario="combined", detector="trend", seed=11, duration=50.0)
+    a, b = run_direct(cfg), run_direct(cfg)
+    assert a == b
