@@ -121,6 +121,7 @@ def test_shares_delays_and_false_alarms():
     assert B.unrepaired(runs) == 1
     assert B.run_mean_dc(runs[0], "excavation") == pytest.approx(0.225)
     assert B.unrepaired([_run(dets=[("motor", 0.2, 1.0, None)], old=True)]) is None
+    assert (B.fmt([]), B.fmt([3.0]), B.fmt([1.0, 3.0])) == ("-", "3.0", "2.0 ± 1.4")
 
 
 def test_the_page_from_a_full_detectors_set(tmp_path):
@@ -289,7 +290,7 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
     assert motor, "the fast-degrading tiny run detects motor faults"
     cells = {line.split(" | ")[0]: line.split(" | ")[1:] for line in page.splitlines()
              if line.startswith("| ")}
-    assert cells["| dc at detection, motor"] == ["-", f"{sum(motor) / len(motor):.3f} ± 0.000 |"]
+    assert cells["| dc at detection, motor"] == ["-", f"{sum(motor) / len(motor):.3f} |"]
     delays = B.repair_delays(pf)
     if delays:  # repairs recorded: the table shows their mean
         assert cells["| detection to repair, s"][1].startswith(f"{sum(delays) / len(delays):.1f}")

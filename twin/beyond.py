@@ -18,10 +18,10 @@ a list of what is missing and the command that makes it. It runs nothing. Runs s
 field existed (``repaired_t``, ``localisation_losses``, ``comm_chain_breaks``) show ``-`` there.
 
 Statistics: "a ± b" is the mean and sample standard deviation over the runs (seeds) of one
-configuration; a per-run figure of a subsystem (mean dc at detection, detection-to-repair time) is
-first averaged within the run. Shares below a dc are pooled over every detection of the
-configuration's runs. dc at detection leaves out false alarms (true dc < 0.05, counted apart), as
-the paper's figure does.
+configuration (a lone run: its value); a per-run figure of a subsystem (mean dc at detection,
+detection-to-repair time) is first averaged within the run. Shares below a dc are pooled over
+every detection of the configuration's runs. dc at detection leaves out false alarms (true
+dc < 0.05, counted apart), as the paper's figure does.
 """
 
 from __future__ import annotations
@@ -175,8 +175,11 @@ def mean_sd(xs: list[float]) -> tuple[float, float] | None:
 
 
 def fmt(xs: list[float], digits: int = 1) -> str:
+    """mean ± sd; one run has no spread to show, so its value alone."""
     m = mean_sd(xs)
-    return "-" if m is None else f"{m[0]:.{digits}f} ± {m[1]:.{digits}f}"
+    if m is None:
+        return "-"
+    return f"{m[0]:.{digits}f}" if len(xs) == 1 else f"{m[0]:.{digits}f} ± {m[1]:.{digits}f}"
 
 
 def _pct(x: float | None) -> str:
@@ -719,9 +722,9 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
             f"{page.cmd(SCALING_CMD)}     # item 4: {len(sc_runs)} runs stored",
             f"{page.cmd(RTF_CMD)}   # item 4: real-time factor",
             f"{page.cmd(PAGE_CMD)}   # this page", "```", "",
-            "Statistics: a ± b is mean ± sd over seeds; per-subsystem figures are averaged "
-            "within a run first; shares are pooled over every detection; dc at detection leaves "
-            "out false alarms (true dc < 0.05), which are counted apart."]
+            "Statistics: a ± b is mean ± sd over seeds (a single run: its value); per-subsystem "
+            "figures are averaged within a run first; shares are pooled over every detection; "
+            "dc at detection leaves out false alarms (true dc < 0.05), which are counted apart."]
     head += ["", "## Headline", ""]
     head += [f"- {h}" for h in page.headline] or ["- _No results yet._"]
     head += ["", "## Missing", ""]
