@@ -144,6 +144,8 @@ def test_the_page_from_a_full_detectors_set(tmp_path):
     # item 3: trend meets all seven
     assert "| targets met | 3 of 7 | 0 of 7 | 7 of 7 | 3 of 7 | 7 of 7 |" in page
     assert "**trend**: 7 of 7 targets met." in page
+    assert ("**PFDDR (median) + periodic diagnostics**: 100% of 3 excavation detections below "
+            "dc_E 0.3 (target ≥ 90%: met; without diagnostics 50% of 6)") in page
     # nothing of the detectors is missing; scaling and the real-time factor are
     missing = page.split("## Missing")[1].split("## 1.")[0]
     assert "detectors" not in missing

@@ -566,11 +566,13 @@ def _section_detectors(page: Page, runs: list[dict]) -> None:
                          "-" if fa is None else str(fa),
                          "no data" if fa is None else "met" if fa == 0 else "not met"])
             if a[2] == "periodic" and share is not None:
+                off, n_off = share_below(combined.get(pair[0], []), "excavation")
                 page.headline.append(
                     f"**{label(a)}**: {share:.0%} of {n} excavation detections below dc_E "
                     f"{LATE_DC} (target ≥ {TARGET_EXCAVATION_SHARE:.0%}: "
-                    f"{'met' if share >= TARGET_EXCAVATION_SHARE else 'not met'}); false "
-                    f"alarms in ideal runs: {'-' if fa is None else fa}.")
+                    f"{'met' if share >= TARGET_EXCAVATION_SHARE else 'not met'}; without "
+                    f"diagnostics {_pct(off)} of {n_off}); false alarms in ideal runs: "
+                    f"{'-' if fa is None else fa} (target 0).")
     if rows:
         L += [""] + _table(["detector", "runs", "excavation detections", "mean dc_E",
                             f"share < {LATE_DC}", f"target ≥ {TARGET_EXCAVATION_SHARE:.0%}",
