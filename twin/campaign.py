@@ -139,7 +139,7 @@ def load(text: str) -> Campaign:
     base = doc.get("base", {})
     _check_table("base", base)
     tables = _grid_tables(doc.get("grid", {}))
-    several = len(tables) > 1 or isinstance(doc.get("grid"), list)
+    several = isinstance(doc.get("grid"), list)  # one [grid] table expands exactly as it did
     configs: list[RunConfig] = []
     seen: set[str] = set()
     for section, grid in tables:
