@@ -53,8 +53,14 @@ class Layout:
     def home_slot(self, robot: int) -> tuple[float, float]:
         """Parking and charging slot of robot ``robot`` (1-based) inside the zone."""
         k = robot - 1
-        if self.n_robots > _PAPER_SLOTS:  # one column, centred on the corridor axis
-            return (-0.4, (k - (self.n_robots - 1) / 2.0) * SLOT_SPACING)
+        if self.n_robots > _PAPER_SLOTS:
+            # One column centred on the corridor axis, robot 1 nearest the mouth and the others
+            # alternately either side: the agents let the lower id leave first on a tie, so the
+            # first to go has the shortest way out of a long zone.
+            n = self.n_robots
+            ys = sorted(((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
+                        key=lambda y: (round(abs(y), 9), y))
+            return (-0.4, ys[k])
         col, row = divmod(k, SLOTS_PER_COLUMN)
         y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
         return (-0.4 - SLOT_SPACING * col, y)
