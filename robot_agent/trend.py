@@ -109,12 +109,41 @@ class Channel:
     """
 
     __slots__ = ("recent", "t0", "t_last", "max_slope", "_last", "_bins", "_bin_t", "_bin_sum",
-                 "_bin_n", "_bin_tsum", "_cache")  # fmt: skip
+                 "_bin_n", "_bin_tsum", "_cache", "hist_dc", "hist_s")  # fmt: skip
 
     def __init__(self, recent: int = RECENT, t0: float = 0.0, max_slope: float = math.inf):
         self.recent = recent
         self.max_slope = max_slope
+        self.hist_dc = self.hist_s = 0.0  # dc reached and time taken, over completed cycles
         self.reset(t0)
+
+    def serviced(self, t: float) -> None:
+        """The coefficient was reset to 0 at ``t``: bank this cycle's dc and duration into the
+        history (the growth rate of a coefficient is a fixed property of the robot), restart."""
+        dc = self.predict_at(t)
+        if dc is not None and t > self.t0:
+            self.hist_dc += dc
+            self.hist_s += t - self.t0
+        self.reset(t)
+
+    def rate(self) -> float | None:
+        """The growth rate learnt over completed cycles (None before the first service)."""
+        if self.hist_s <= 0.0:
+            return None
+        return min(self.max_slope, self.hist_dc / self.hist_s)
+
+    def predict_at(self, t: float, prior: bool = False) -> float | None:
+        """dc at ``t``: the last estimate carried forward along the slope (a coefficient keeps
+        degrading while unobserved). With ``prior`` (or without any state this cycle), at least
+        what the learnt rate predicts since the anchor."""
+        e, s = self.predict()
+        rate = self.rate()
+        if e is not None:
+            e += s * (t - self.t_last)
+        if rate is not None and (prior or e is None):
+            p = rate * (t - self.t0)
+            e = p if e is None else max(e, p)
+        return e
 
     def reset(self, t0: float) -> None:
         self.t0 = self.t_last = t0
@@ -321,17 +350,17 @@ class TrendPfddr:
     def estimate(self, subsystem: str) -> tuple[float | None, float]:
         """``(dc, slope)`` of a subsystem now; motor: the worse wheel's dc and the larger slope.
 
-        A coefficient keeps degrading while it is not observed (a parked robot's wheels, the
-        dig tool between digs): its last estimate is carried forward along its slope."""
+        See :meth:`Channel.predict_at`; the sensor's censored estimate lags, so its learnt rate
+        always bounds it from below. The slope is the learnt rate once there is one (it pools
+        every cycle), else this cycle's."""
         best, slope = None, 0.0
         for c in _OF[subsystem]:
             ch = self.channels[c]
-            e, s = ch.predict()
-            if e is not None:
-                e += s * (self._t - ch.t_last)
-                if best is None or e > best:
-                    best = e
-            slope = max(slope, s)
+            e = ch.predict_at(self._t, prior=c == "sensor")
+            if e is not None and (best is None or e > best):
+                best = e
+            rate = ch.rate()
+            slope = max(slope, ch.predict()[1] if rate is None else rate)
         return best, slope
 
     def _due(self, subsystem: str, visit: bool) -> bool:
@@ -349,6 +378,8 @@ class TrendPfddr:
         if not self.enabled:
             return
         new = [s for s in P.SUBSYSTEMS if s not in self._flagged and self._due(s, visit)]
+        if new and not visit:  # the robot goes home now anyway: a visit for the others
+            new = [s for s in P.SUBSYSTEMS if s not in self._flagged and self._due(s, True)]
         if new:
             self._flagged.update(new)
             self.flags = [s for s in P.SUBSYSTEMS if s in self._flagged]
@@ -361,9 +392,9 @@ class TrendPfddr:
         t = tick * P.DT
         for s in subsystems:
             self._flagged.discard(s)
+            self._t = max(self._t, t)
             for c in _OF.get(s, ()):
-                self.channels[c].reset(t)
-                self._t = max(self._t, t)
+                self.channels[c].serviced(t)
             if s == "motor":
                 self._wheel = [[0.0, 0], [0.0, 0]]
             elif s == "excavation":

@@ -147,7 +147,10 @@ def test_visit_schedules_what_the_next_visit_would_see_too_late():
     tp.observe(frame(10000, payload=1.0), (0.0, 0.0))
     assert tp.flags == ["motor"]
     tp.serviced(["motor"], 10500)
-    assert tp.flags == [] and tp.estimate("motor") == (None, 0.0)
+    assert tp.flags == []
+    dc, slope = tp.estimate("motor")  # dc 0 again; the rate learnt in that cycle is kept
+    assert dc == pytest.approx(0.0, abs=1e-9)
+    assert slope == pytest.approx(1e-3, rel=0.15)
 
 
 def _mean_dc(result, subsystem):
