@@ -222,7 +222,7 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     assert "| 5 | 40.00 | 12.50 | 9.00 (slow) | 1.00 (keeps up) |" in text
     assert "| 50 | 3.25 | - | - | - |" in text
     assert "**Real-time factor** at 50 robots: direct 3.25." in text
-    assert "on x86_64, 2 cores" in text
+    assert "on x86_64, 2 cores" in text and "`realtime` asked" not in text  # none in the file
     assert any("50 robots PFDDR off, 50 robots PFDDR on" in m for m in missing)
     assert any("1 unreadable run files (broken.json)" in m for m in missing)
     assert not any("rtf" in m for m in missing)
@@ -238,8 +238,9 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| 10 | 7.00 |" in text
     (tmp_path / "rtf.json").write_text("not json")
-    _, missing = B.build(tmp_path, tmp_path / "beyond.md")
+    text, missing = B.build(tmp_path, tmp_path / "beyond.md")
     assert any("rtf.json` unreadable" in m and "bench.scaling --out" in m for m in missing)
+    assert f"`{tmp_path.as_posix()}/rtf.json` is unreadable" in text
 
 
 def test_scaling_runs_of_several_variants_are_told_apart(tmp_path):

@@ -489,7 +489,12 @@ def _rtf_doc(path: Path) -> tuple[list[dict], str] | None:
                        "keeps_up": r.get("keeps_up")})
         except (AttributeError, KeyError, TypeError, ValueError):
             continue
-    return (ok, str(doc.get("host", ""))) if ok else None
+    how = str(doc.get("host", ""))
+    if isinstance(doc.get("duration_s"), int | float):
+        how += f"; {doc['duration_s']:g} simulated s per run"
+    if isinstance(doc.get("speed"), int | float):
+        how += f"; `realtime` asked {doc['speed']:g}x"
+    return (ok, how.strip("; ")) if ok else None
 
 
 class Page:
@@ -666,8 +671,8 @@ def _section_scaling(page: Page, runs: list[dict]) -> None:
     doc = _rtf_doc(rtf_json) if rtf_json.is_file() else None
     if doc is None:
         why = "unreadable" if rtf_json.is_file() else "absent"
-        L += [f"_`{page.link(rtf_json)}` is {why}._"]
-        page.missing.append(f"real-time factor: `{page.link(rtf_json)}` {why} "
+        L += [f"_`{rtf_json.as_posix()}` is {why}._"]
+        page.missing.append(f"real-time factor: `{rtf_json.as_posix()}` {why} "
                             f"(`{page.cmd(RTF_CMD)}`)")
     else:
         rows, host = doc
@@ -707,7 +712,7 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
     else:
         page.lines += ["", "## 1-3. Detectors", "", "_No detector runs yet._"]
         page.missing.insert(0, f"detectors (items 1-3): no runs in "
-                               f"`{page.link(results / 'detectors' / 'runs')}` "
+                               f"`{(results / 'detectors' / 'runs').as_posix()}` "
                                f"(`{page.cmd(DETECTORS_CMD)}`)")
     _section_scaling(page, sc_runs)
     for name, bad in (("detectors", det_bad), ("scaling", sc_bad)):
