@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from twin import params as P
 
-PERIOD_S = 60.0  # at most one check per minute of simulated time
+PERIOD_S = 120.0  # at most one check every two minutes of simulated time (tuned, docs/model.md)
 CHECK_S = 3.0  # 30 draws: 3 states over half the excavation array
 PERIOD_STEPS = round(PERIOD_S / P.DT)
 CHECK_STEPS = round(CHECK_S / P.DT)

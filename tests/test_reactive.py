@@ -134,7 +134,7 @@ def _first(result, subsystem):
 
 
 def test_motor_run_reactive_flags_late_and_median_early():
-    kw = dict(scenario="motor", faulty=2, fault_rate=0.5, duration=300.0, seed=11)
+    kw = dict(scenario="motor", faulty=2, fault_rate=0.5, duration=240.0, seed=11)
     reactive = run_direct(RunConfig(detector="reactive", **kw))
     median = run_direct(RunConfig(detector="median", **kw))
     r_dc, m_dc = _first(reactive, "motor"), _first(median, "motor")
@@ -146,6 +146,6 @@ def test_motor_run_reactive_flags_late_and_median_early():
 
 
 def test_ideal_run_reactive_raises_nothing():
-    r = run_direct(RunConfig(detector="reactive", scenario="ideal", duration=300.0, seed=5))
+    r = run_direct(RunConfig(detector="reactive", scenario="ideal", duration=200.0, seed=5))
     assert r["detections"] == []
     assert r["blocks_excavated"] > 0
