@@ -132,3 +132,13 @@ def test_the_detectors_campaign_file():
             if c.scenario == scenario:
                 per.setdefault((c.pfddr, c.detector, c.diagnostics), []).append(c.seed)
         assert len({tuple(v) for v in per.values()}) == 1
+
+
+def test_the_scaling_campaign_file_pairs_pfddr_off_and_on():
+    camp = C.load((ROOT / "campaigns" / "scaling.toml").read_text())
+    assert {c.robots for c in camp.runs} == {5, 10, 20, 50}
+    seeds: dict[int, dict[bool, list[int]]] = {}
+    for c in camp.runs:
+        seeds.setdefault(c.robots, {}).setdefault(c.pfddr, []).append(c.seed)
+    assert all(by[False] == by[True] for by in seeds.values())
+    assert len({c.digest() for c in camp.runs}) == len(camp.runs)
