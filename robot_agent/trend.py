@@ -37,7 +37,23 @@ the last few states (robust to the noise tails), the states are averaged into ``
 and the slope is the least-squares line through the anchor ``(t_service, 0)`` (dc is exactly 0
 at the start of the run and after every service) and the bins: for dc growing by 0.01 steps at a
 fixed rate this is the rate's natural estimate (count over elapsed time), smoothed over the
-bins. The motor estimate is the worse wheel's.
+bins. A coefficient's growth rate is a fixed property of the robot (one rate per robot and
+subsystem), so each service banks the cycle's dc and duration and the slope used for prediction
+is the rate pooled over completed cycles once there is one. A coefficient keeps degrading while
+it is not observed (wheels of a parked robot, the dig tool between digs): its estimate is carried
+forward along the slope, and a subsystem not observed yet this cycle (and the sensor, whose
+censored estimate lags) is predicted at least at ``rate * (t - t_service)``. A flag needs a
+measured dc of ``MIN_DC`` or a rate-only prediction of ``MIN_PRIOR_DC``. The motor estimate is
+the worse wheel's.
+
+Why schedule at visits, and why these levels: in this twin a robot goes home after every block
+anyway (about every 100-130 s), and a service costs 5 s per subsystem, so a flag raised at a
+natural visit costs only the service, while a flag raised mid-trip costs the rest of the trip
+(PFDDR's 40-odd mid-trip returns per combined run halve the blocks). Swarm power is motion,
+digging and sensing, each motion or dig draw multiplied by ``p(dc) = 2 - exp(-5 dc)``, which is
+steepest at dc 0 (1.22 at 0.05, 1.39 at 0.1, 1.53 at 0.15): keeping dc low is what keeps power
+near the ideal control, hence low planning levels (motor 0.12, excavation 0.15), bounded below
+by the false-alarm floor (dc 0.05).
 
 Flags persist until the world reports the subsystem serviced, as in PFDDR; then that
 subsystem's channels restart from the anchor. With ``config.pfddr`` False the estimates are
@@ -67,8 +83,11 @@ DC_LIMIT = 0.3
 PLAN_DC = {"sensor": 0.10, "motor": 0.12, "excavation": 0.15}
 #: Interrupt a trip when the estimate itself reaches this.
 NOW_DC = {"sensor": 0.16, "motor": 0.22, "excavation": 0.22}
-#: Never flag below this estimated dc (a detection with true dc < 0.05 is a false alarm).
+#: Never flag below this measured dc (a detection with true dc < 0.05 is a false alarm).
 MIN_DC = 0.06
+#: Nor on the learnt rate alone below this: dc grows in 0.01 steps at random times, so a
+#: prediction of 0.12 leaves P(true dc < 0.05) = P(Poisson(12) <= 4) < 1 %.
+MIN_PRIOR_DC = 0.12
 #: Time to get home from anywhere in the tunnel and start service (s), our estimate; plus
 #: ``MAINTENANCE_S`` per subsystem.
 HOME_S = 40.0
@@ -363,10 +382,24 @@ class TrendPfddr:
             slope = max(slope, ch.predict()[1] if rate is None else rate)
         return best, slope
 
+    def measured(self, subsystem: str) -> float | None:
+        """The subsystem's dc from this cycle's states alone (carried forward), or None."""
+        best = None
+        for c in _OF[subsystem]:
+            ch = self.channels[c]
+            if len(ch):
+                e = ch.predict_at(self._t)
+                best = e if best is None else max(best, e)
+        return best
+
     def _due(self, subsystem: str, visit: bool) -> bool:
         dc, slope = self.estimate(subsystem)
         if dc is None or dc < MIN_DC:
             return False
+        if dc < MIN_PRIOR_DC:
+            seen = self.measured(subsystem)
+            if seen is None or seen < MIN_DC:
+                return False
         if dc >= NOW_DC[subsystem]:
             return True
         if visit and dc + slope * self.visit_s >= PLAN_DC[subsystem]:
