@@ -76,6 +76,7 @@ STATES = (
     LOST,
     DEAD,
 )
+HOMEWARD = (RETURN, LOST)  # states of a robot on its way back to the zone
 
 # --- navigation ---------------------------------------------------------------------------------
 LANE_Y = 0.2  # lanes at -LANE_Y (out) and +LANE_Y (return); nearer the axis in narrow corridors
@@ -99,6 +100,8 @@ CHAIN_MARGIN_M = 0.15
 SPACING_MARGIN_M = 0.10
 SPACING_RELEASE_M = 0.15
 AHEAD_DX = 0.05
+SPACING_GAP_TICKS = 100  # a release shorter than this does not end a hold (noisy receipts)
+NEIGHBOUR_MAX_AGE = 2  # steps a range-and-bearing receipt stays a current neighbour
 FULL = 1.0 - 1e-6  # the world removes a block only once all its mass is dug
 EMPTY = 0.01
 CHARGED = 0.999
@@ -134,6 +137,11 @@ class Controller(Motion):
         self._wps: list[tuple[float, float]] | None = None
         self._wp_i = 0
         self._spacing_hold = False
+        # Steps a spacing hold lasts before robots heading home stop counting for it (0: never;
+        # a robot passing home in the other lane holds an outgoing one ~5 s).
+        self._patience = round(config.spacing_patience_s / P.DT)
+        self._spacing_ticks = 0  # steps of the current spacing hold
+        self._spacing_free = 0  # steps since the spacing rule last held
         self._blocked = 0
         self._anchor = (0.0, 0.0)
         self._block_limit = self._draw_block_limit()
@@ -302,14 +310,33 @@ class Controller(Motion):
             self._wp_i = 0
             self._wps = self._route_out(x, y)
             self.at_home = False
-        ahead2 = math.inf
-        for dx, dy in loc.neighbour_offsets(f.tick):
+        ahead2 = ahead2_out = math.inf  # nearest robot further along; of those, not homeward
+        for j, (dx, dy, seen) in loc.neighbours.items():
+            if f.tick - seen > NEIGHBOUR_MAX_AGE:
+                continue
             if dx > AHEAD_DX and x + dx > 0.0:  # in the zone, collision avoidance suffices
                 d2 = dx * dx + dy * dy
                 if d2 < ahead2:
                     ahead2 = d2
+                p = peers.get(j)
+                if d2 < ahead2_out and (p is None or p.state not in HOMEWARD):
+                    ahead2_out = d2
         limit = P.SPACING_DISTANCE + (SPACING_RELEASE_M if self._spacing_hold else SPACING_MARGIN_M)
-        spacing = self._spacing_hold = ahead2 < limit * limit and x >= MOUTH_X
+        near = ahead2 < limit * limit and x >= MOUTH_X  # the rule as the paper words it
+        if near:
+            self._spacing_ticks += 1
+            self._spacing_free = 0
+        else:
+            self._spacing_free += 1  # a receipt missed for a step or two is not the end of it
+            if self._spacing_free > SPACING_GAP_TICKS:
+                self._spacing_ticks = 0
+        if self._patience and self._spacing_ticks > self._patience:
+            # Held this long, robots coming home stop counting until nobody is ahead: one that
+            # waits at the zone's mouth for the aisle (that robots behind me block), or that I
+            # face in one lane, waits for me as I wait for it. It passes in its own lane, or I
+            # go round it (a blocked robot switches lanes).
+            near = ahead2_out < limit * limit and x >= MOUTH_X
+        spacing = self._spacing_hold = near
         chain = task == TO_FACE and loc.upstream_m >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
         self.hold = "spacing" if spacing else ("chain" if chain else "")
         if task == LEAVE_ZONE and not self._departed:

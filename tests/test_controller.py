@@ -293,6 +293,42 @@ def test_spacing_rule_waits_behind_a_robot_08m_ahead():
     assert b.controller.hold == "" and forward(out.act) > 0.05
 
 
+def test_a_robot_waiting_to_come_home_holds_an_outgoing_one_only_for_a_while():
+    """The spacing rule's deadlock: robot 2, returning, waits in its lane at the zone's mouth for
+    the aisle; robots leaving the zone wait behind robot 1; robot 1 waits for robot 2. After
+    SPACING_PATIENCE_TICKS robots heading home stop counting, so robot 1 passes in its lane
+    (missed receipts do not restart the count); a robot ahead on its way out still holds."""
+    from robot_agent.controller import SPACING_GAP_TICKS
+
+    SPACING_PATIENCE_TICKS = 1000
+    cfg = RunConfig(spacing_patience_s=SPACING_PATIENCE_TICKS * P.DT)
+    xy, other = (0.17, -0.2), (0.39, 0.21)
+    a = agent_at(xy, config=cfg)
+    run(a, xy, 3)
+    homeward = {2: peer(2, other, state="return")}
+    tick = 3
+    while tick < 3 + SPACING_PATIENCE_TICKS - 50:
+        gap = tick % 200 == 0  # now and then a receipt is missed
+        out = run(a, xy, 1, tick0=tick, others={} if gap else {2: other}, peers=homeward)
+        assert gap or a.controller.hold == "spacing", tick
+        tick += 1
+    assert forward(out.act) <= 1e-9
+    out = run(a, xy, 100, tick0=tick, others={2: other}, peers=homeward)
+    assert a.controller.hold == "" and forward(out.act) > 0.05
+    # without patience (the paper's rule, the default) it waits for good
+    c = agent_at(xy)
+    run(c, xy, 3)
+    out = run(c, xy, SPACING_PATIENCE_TICKS + 200, tick0=3, others={2: other}, peers=homeward)
+    assert c.controller.hold == "spacing" and forward(out.act) <= 1e-9
+    # the same wait behind a robot on its way out lasts as long as it stays there
+    b = agent_at(xy, config=cfg)
+    run(b, xy, 3)
+    outward = {2: peer(2, other, state="to_face")}
+    out = run(b, xy, SPACING_PATIENCE_TICKS + 2 * SPACING_GAP_TICKS, tick0=3, others={2: other},
+              peers=outward)  # fmt: skip
+    assert b.controller.hold == "spacing" and forward(out.act) <= 1e-9
+
+
 def test_chain_rule_holds_at_the_edge_of_the_nearest_link():
     xy = (1.9, -0.2)  # 1.91 m from the beacon, its only link to the reference
     a = agent_at(xy)

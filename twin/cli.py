@@ -435,7 +435,8 @@ def cmd_up(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         return supervisor.main(args.deploy, log_level=args.log_level)
     config = RunConfig(scenario=args.scenario, robots=args.robots, seed=args.seed,
                        speed=args.speed, duration=args.duration, run_id=args.run_id,
-                       clock="realtime", maintenance="operator", pfddr=True)
+                       clock="realtime", maintenance="operator", pfddr=True,
+                       spacing_patience_s=args.spacing_patience_s)
     return serve_up(config, host=args.host, port=args.port, listen=args.listen,
                     operator_token=args.token, log_level=args.log_level, demo=args.demo)
 
@@ -464,6 +465,10 @@ def _add_dashboard_parsers(sub) -> None:
     up.add_argument("--run-id", default="default", type=_typed("run_id"))
     up.add_argument("--listen", default=None, metavar="ENDPOINT",
                     help="zenoh router endpoint (default: tcp/127.0.0.1:7447 if free)")
+    up.add_argument("--spacing-patience-s", type=_typed("spacing_patience_s"), default=10.0,
+                    metavar="SECONDS", help="a spacing hold this long stops counting robots that "
+                    "head home, so the live swarm never gridlocks (0: the paper's rule; default: "
+                    "10)")  # fmt: skip
     up.add_argument("--demo", action="store_true",
                     help="demo mode: the operator may raise a robot's degradation (default: off)")
     add_dashboard_args(up)

@@ -40,6 +40,7 @@ _RULES: dict[str, tuple[str, Any]] = {
     "detector": ("choice", ("median", "reactive", "trend")),
     "run_id": ("str", 64),
     "diagnostics": ("choice", ("off", "periodic")),
+    "spacing_patience_s": ("float", (0.0, 3600.0)),
 }
 
 
@@ -82,6 +83,10 @@ class RunConfig:
         diagnostics: ``periodic`` self-diagnosis: a robot regularly runs a short check of the
             actuators it uses rarely (the dig tool, while charging) into the same arrays;
             ``off`` as in the paper.
+        spacing_patience_s: after a spacing hold this long, robots heading home stop holding an
+            outgoing robot (they pass in their own lane): breaks a wait-for cycle at the zone's
+            mouth (docs/model.md); 0 (default) keeps the paper's rule as worded, and every
+            stored run; ``swarm-twin up`` uses 10.
     """
 
     scenario: str = "ideal"
@@ -103,6 +108,7 @@ class RunConfig:
     detector: str = "median"
     run_id: str = "default"
     diagnostics: str = "off"
+    spacing_patience_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
