@@ -303,16 +303,7 @@ class TrendPfddr:
         self._arrays.observe(frame, wheel_cmd_prev)
         t = self._t = frame.t
         power = frame.power
-        fresh = False
-        if frame.excavating:
-            acc = self._exc
-            acc[0] += power[3]
-            acc[1] += 1
-            if acc[1] == P.RECORD_EVERY:
-                p = acc[0] / (P.RECORD_EVERY * P.EXCAVATION_POWER)
-                self.channels["excavation"].record(t, dc_of_multiplier(p))
-                acc[0], acc[1] = 0.0, 0
-                fresh = True
+        fresh = self._excavation_draw(t, power[3]) if frame.excavating else False
         norm = P.V_MAX / (1.0 + frame.payload)
         for w, name in ((0, "motor_left"), (1, "motor_right")):
             c = wheel_cmd_prev[w]
@@ -338,6 +329,28 @@ class TrendPfddr:
             self._last_visit = t
         if fresh or visit:
             self._decide(visit)
+
+    def tool_check(self, frame: SenseFrame) -> None:
+        """A self-diagnosis run of the dig tool (``diagnostics`` periodic): its draw is an
+        excavation state like a dig's (see :meth:`Pfddr.tool_check`)."""
+        check = getattr(self._arrays, "tool_check", None)
+        if check is not None:
+            check(frame)
+        pe = frame.power[3]
+        if pe > 0.0 and not frame.excavating and self._excavation_draw(frame.t, pe):
+            self._decide(False)
+
+    def _excavation_draw(self, t: float, pe: float) -> bool:
+        """Accumulate one excavation draw; True when it completed a state."""
+        acc = self._exc
+        acc[0] += pe
+        acc[1] += 1
+        if acc[1] < P.RECORD_EVERY:
+            return False
+        p = acc[0] / (P.RECORD_EVERY * P.EXCAVATION_POWER)
+        self.channels["excavation"].record(t, dc_of_multiplier(p))
+        acc[0], acc[1] = 0.0, 0
+        return True
 
     def handshake(self, frame: SenseFrame, peers: Mapping[int, Peer]) -> None:
         """Censored observations of this robot's emitter range (see the module docstring)."""

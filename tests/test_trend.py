@@ -153,6 +153,17 @@ def test_visit_schedules_what_the_next_visit_would_see_too_late():
     assert slope == pytest.approx(1e-3, rel=0.15)
 
 
+def test_tool_check_draws_feed_the_excavation_estimate():
+    """Periodic self-diagnosis runs the tool without soil: its draws count like a dig's."""
+    tp = TrendPfddr(1, RunConfig(pfddr=False))
+    rng = np.random.default_rng(2)
+    for k in range(300):
+        pe = model.excavation_power(0.2, float(rng.standard_normal()))
+        tp.tool_check(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe]))
+    dc, _ = tp.estimate("excavation")
+    assert dc == pytest.approx(0.2, abs=0.03)
+
+
 def _mean_dc(result, subsystem):
     dcs = [d["dc"] for d in result["detections"] if d["subsystem"] == subsystem]
     return (sum(dcs) / len(dcs) if dcs else None), len(dcs)
