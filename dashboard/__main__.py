@@ -88,6 +88,8 @@ def serve_up(
                     flush=True,
                 )
                 print(f"dashboard: {app.url}", flush=True)
+                # a browser drawing in software (no GPU) keeps up better with a quarter the pixels
+                print(f"  (no GPU? {app.url.rstrip('/')}/?fixedDpr=0.5)", flush=True)
                 if app.require_token:
                     print(f"operator token: {app.token}", flush=True)
                 _wait_forever(world)

@@ -317,4 +317,8 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
     assert twin.wait(lambda: twin.latest().t < t_before, 30.0), "the world did not reset"
     expect(page.get_by_text(re.compile(r"ideal · seed 3 ·"))).to_be_visible()
     expect(page.get_by_role("button", name="Recall robot 1")).to_be_visible()  # recalls cleared
+    # and the new world's swarm digs again (it once froze at the zone's mouth after a reset)
+    assert twin.wait(lambda: twin.latest().metrics["blocks_excavated"] >= 2, 420.0), (
+        f"no digging after the reset: {twin.latest().metrics}"
+    )
     page.context.close()
