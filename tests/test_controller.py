@@ -9,6 +9,7 @@ import pytest
 
 from robot_agent import AgentOutput, RobotAgent
 from robot_agent.controller import STATES, wheels_from
+from tests.frames import sense_frame
 from twin import geometry
 from twin import params as P
 from twin.config import RunConfig
@@ -28,29 +29,7 @@ def frame(tick: int, xy, heading: float = 0.0, others=None, **kw) -> SenseFrame:
         dx, dy = ox - xy[0], oy - xy[1]
         b = math.atan2(dy, dx) - heading
         rb.append([j, math.hypot(dx, dy), (b + math.pi) % (2.0 * math.pi) - math.pi])
-    d = dict(
-        tick=tick,
-        t=tick * P.DT,
-        robot=1,
-        alive=True,
-        proximity_m=[1.0] * 7,
-        heading_rad=heading,
-        wheel_mps=[0.0, 0.0],
-        battery=1.0,
-        payload=0.0,
-        tool_contact=False,
-        excavating=False,
-        power=[0.0, 0.0, P.SENSING_POWER, 0.0],
-        rb=rb,
-        charging=False,
-        maintenance=[],
-        serviced=[],
-        waiting_operator=False,
-        recall=False,
-        peers_expected=[],
-    )
-    d.update(kw)
-    return SenseFrame(**d)
+    return sense_frame(tick, heading_rad=heading, rb=rb, **kw)
 
 
 def peer(robot: int, xy, state: str = "to_face", hops: int = 1) -> Peer:

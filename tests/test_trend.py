@@ -12,6 +12,7 @@ from robot_agent.trend import (
     TrendPfddr,
     dc_of_multiplier,
 )
+from tests.frames import sense_frame
 from twin import model
 from twin import params as P
 from twin.config import RunConfig
@@ -22,29 +23,7 @@ VMAX = P.V_MAX
 
 
 def frame(tick: int, **kw) -> SenseFrame:
-    d = dict(
-        tick=tick,
-        t=tick * P.DT,
-        robot=1,
-        alive=True,
-        proximity_m=[1.0] * 7,
-        heading_rad=0.0,
-        wheel_mps=[0.0, 0.0],
-        battery=1.0,
-        payload=0.0,
-        tool_contact=False,
-        excavating=False,
-        power=[0.0, 0.0, P.SENSING_POWER, 0.0],
-        rb=[],
-        charging=False,
-        maintenance=[],
-        serviced=[],
-        waiting_operator=False,
-        recall=False,
-        peers_expected=[],
-    )
-    d.update(kw)
-    return SenseFrame(**d)
+    return sense_frame(tick, **kw)
 
 
 def drive(tp: TrendPfddr, rng, ticks: range, dc_of_t, cmd=(VMAX, VMAX), load=0.0, **kw) -> None:
