@@ -84,6 +84,25 @@ def thresholds(config: RunConfig) -> dict[str, float]:
     return out
 
 
+def handshake_state(
+    me: int, frame: SenseFrame, peers: Mapping[int, Peer], within_m: float, since_tick: int
+) -> float | None:
+    """The handshake over the neighbours detected within ``within_m``: 1.0 if one of them does
+    not list ``me`` in its ``heard``, 0.0 if all do, None if none is near. A neighbour's
+    ``heard`` list older than ``since_tick`` (my last sensor service) is about my old emitter."""
+    near = False
+    for emitter, range_m, _bearing in frame.rb:
+        if emitter == P.BEACON_ID or emitter == me or range_m >= within_m:
+            continue
+        peer = peers.get(emitter)
+        if peer is None or peer.state == "dead" or peer.tick < since_tick:
+            continue
+        near = True
+        if me not in peer.heard:
+            return 1.0
+    return 0.0 if near else None
+
+
 class DetectionArray:
     """The last ``ARRAY_LENGTH`` recorded states of one fault category and their median.
 
@@ -214,22 +233,9 @@ class Pfddr:
 
     def handshake(self, frame: SenseFrame, peers: Mapping[int, Peer]) -> None:
         """One sensing-handshake state, at a peer tick (see the module docstring)."""
-        me = self.robot_id
-        near = False
-        unconfirmed = False
-        for emitter, range_m, _bearing in frame.rb:
-            if emitter == P.BEACON_ID or emitter == me or range_m >= P.CHAIN_DISTANCE:
-                continue
-            peer = peers.get(emitter)
-            # A 'heard' list older than my last sensor service is about my old emitter.
-            if peer is None or peer.state == "dead" or peer.tick < self._sensor_since:
-                continue
-            near = True
-            if me not in peer.heard:
-                unconfirmed = True
-                break
-        if near:
-            self._record(self.arrays[SENSOR_ARRAY], 1.0 if unconfirmed else 0.0)
+        state = handshake_state(self.robot_id, frame, peers, P.CHAIN_DISTANCE, self._sensor_since)
+        if state is not None:
+            self._record(self.arrays[SENSOR_ARRAY], state)
 
     def _record(self, array: DetectionArray, state: float) -> None:
         array.record(state)

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from robot_agent.pfddr import DetectionArray
+from robot_agent.pfddr import DetectionArray, handshake_state
 from twin import params as P
 from twin.config import RunConfig
 from twin.wire import Peer, SenseFrame
@@ -135,21 +135,9 @@ class ReactiveFddr:
 
     def handshake(self, frame: SenseFrame, peers: Mapping[int, Peer]) -> None:
         """PFDDR's handshake, only for neighbours within ``UNHEARD_M``."""
-        me = self.robot_id
-        near = False
-        unconfirmed = False
-        for emitter, range_m, _bearing in frame.rb:
-            if emitter == P.BEACON_ID or emitter == me or range_m >= UNHEARD_M:
-                continue
-            peer = peers.get(emitter)
-            if peer is None or peer.state == "dead" or peer.tick < self._sensor_since:
-                continue
-            near = True
-            if me not in peer.heard:
-                unconfirmed = True
-                break
-        if near:
-            self._record(self.arrays[HEARD_ARRAY], 1.0 if unconfirmed else 0.0)
+        state = handshake_state(self.robot_id, frame, peers, UNHEARD_M, self._sensor_since)
+        if state is not None:
+            self._record(self.arrays[HEARD_ARRAY], state)
 
     def _record(self, array: DetectionArray, state: float) -> None:
         array.record(state)
