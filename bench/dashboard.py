@@ -290,7 +290,8 @@ def feed(
         pw = sync_playwright().start()
         b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
             "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-            "--disable-background-networking", "--no-first-run", "--disable-quic"])  # fmt: skip
+            "--disable-background-networking", "--no-first-run", "--disable-quic",
+            "--js-flags=--expose-gc"])  # fmt: skip
         page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
         page.add_init_script(RENDERS_JS)
         page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
@@ -306,7 +307,7 @@ def feed(
         profiler.send("Profiler.enable")
         profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
         profiler.send("Profiler.start")
-    rss = []
+    rss, heap = [], []
     t_end = time.monotonic() + seconds
     warm = time.monotonic() + min(10.0, seconds / 4)  # scene built, caches warm
     f0 = None
@@ -319,6 +320,9 @@ def feed(
                       len(refreshes), page.evaluate("window.__frames") if page else 0,
                       page.evaluate("window.__renders") if page else 0)  # fmt: skip
             rss.append(_rss_mb())
+            if page is not None:  # the page's own JavaScript heap (Chromium's performance.memory)
+                # after a full collection: what the page retains, not its garbage
+                heap.append(page.evaluate("(gc(), performance.memory.usedJSHeapSize)") / 2**20)
     now = time.monotonic()
     n_frames = (client.frames if client else page.evaluate("window.__updates")) - f0[1]
     fps = (page.evaluate("window.__frames") - f0[3]) / (now - f0[0]) if page else float("nan")
@@ -335,6 +339,7 @@ def feed(
         if page
         else float("nan"),
         "rss_mb": rss,
+        "js_heap_mb": heap,
         "world_ticks_per_s": info["world_tps"],
     }
     if profiler is not None:
@@ -446,6 +451,13 @@ def main(argv: list[str] | None = None) -> int:
         f"RSS                       {rss[0]:8.1f} MB first, {last:.1f} MB last; peak of the "
         f"second half - peak of the first: {last - first:+.1f} MB"
     )
+    heap = f.get("js_heap_mb") or []
+    if heap:  # the page's JavaScript heap after a full collection, sampled once a second
+        h = len(heap) // 2
+        print(
+            f"page JS heap              {heap[0]:8.1f} MB first, {heap[-1]:.1f} MB last; peak "
+            f"of the second half - peak of the first: {max(heap[h:]) - max(heap[:h]):+.1f} MB"
+        )
     ceiling = f["world_ticks_per_s"] / 10
     ok = f["refresh_hz"] >= 0.9 * min(10.0, ceiling) and last - first < 20.0
     print(
