@@ -36,49 +36,9 @@ import sys
 import threading
 import time
 
+from bench.browser_probe import COUNT_JS, RENDERS_JS, print_js_profile
+
 CHROMIUM = "/usr/bin/chromium"
-COUNT_JS = """() => {
-  // textContent of one cached node (no layout); found again if React replaced it
-  const find = () =>
-    [...document.querySelectorAll("p")].find(p => /^t = [0-9.]+ s/.test(p.textContent));
-  window.__updates = 0; window.__frames = 0; let el = null, last = "";
-  const frame = () => { window.__frames += 1; requestAnimationFrame(frame); };
-  requestAnimationFrame(frame);
-  setInterval(() => {
-    if (!el || !el.isConnected) el = find();
-    const text = el ? el.textContent.slice(0, 16) : "";
-    if (text !== last) { last = text; window.__updates += 1; }
-  }, 5);
-}"""
-
-
-#: Before the page loads: count the scene's renders (three.js clears the canvas once per render;
-#: viser renders on demand, and for a few frames after each change).
-RENDERS_JS = """
-window.__renders = 0;
-for (const C of [window.WebGLRenderingContext, window.WebGL2RenderingContext]) {
-  if (!C) continue;
-  const clear = C.prototype.clear;
-  C.prototype.clear = function (mask) {
-    if (mask & this.COLOR_BUFFER_BIT && this.canvas.isConnected) window.__renders += 1;
-    return clear.call(this, mask);
-  };
-}
-"""
-
-
-def _print_js_profile(profile: dict, top: int = 25) -> None:
-    """Self time per function of a CDP CPU profile, to stderr (``SWARM_TWIN_PROFILE_JS=1``)."""
-    from collections import Counter
-
-    hits: Counter = Counter()
-    for node in profile["nodes"]:
-        f = node["callFrame"]
-        where = f"{f['functionName'] or '(anon)'} {f['url'].rsplit('/', 1)[-1]}:{f['lineNumber']}"
-        hits[where] += node.get("hitCount", 0)
-    total = sum(hits.values()) or 1
-    for where, n in hits.most_common(top):
-        print(f"{100 * n / total:5.1f} %  {where}", file=sys.stderr)
 
 
 def _rss_mb() -> float:
@@ -343,7 +303,7 @@ def feed(
         "world_ticks_per_s": info["world_tps"],
     }
     if profiler is not None:
-        _print_js_profile(profiler.send("Profiler.stop")["profile"])
+        print_js_profile(profiler.send("Profiler.stop")["profile"])
     stop.set()
     pub.join(timeout=5.0)
     if page is not None:
