@@ -33,6 +33,7 @@ from twin.degradation import (
     scenario_rates,
 )
 from twin.metrics import Metrics, chain_connected, snapshot
+from twin.stalls import TRAVELLING, StallWatch
 from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
 from twin.wire import Act, Event, SenseFrame, WorldState
 
@@ -129,6 +130,8 @@ class World:
         self.alive, self.responsive = [True] * n, [True] * n
         self._request: list[tuple[str, ...]] = [()] * n  # flagged subsystems, agent's order
         self._localised = [True] * n
+        self._state = [""] * n  # the controller state each agent last reported
+        self.deadlocks, self.unlocalised_stalls = StallWatch(), StallWatch()
         self._charging, self._waiting, self._moving = [False] * n, [False] * n, [False] * n
         self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
         self.recall = [False] * n  # operator recall: the robot goes home and stays
@@ -161,6 +164,7 @@ class World:
         frames = self._frames(z)
         if self.tick % P.PEER_EVERY == 0:  # as often as the agents share state: cheap enough
             self._count_chain_breaks()
+            self._watch_stalls()
         return frames
 
     # --- one robot's control step --------------------------------------------------------------
@@ -170,6 +174,7 @@ class World:
         if act is None or not self.responsive[i]:
             vl = vr = 0.0
             dig = deposit = charge = False
+            self._state[i] = ""
         else:
             vl, vr = act.wheel_mps
             vl = _V_MAX if vl > _V_MAX else -_V_MAX if vl < -_V_MAX else vl
@@ -180,6 +185,7 @@ class World:
             if self._localised[i] and not act.localised:
                 self.metrics.localisation_losses[i] += 1
             self._localised[i] = act.localised
+            self._state[i] = act.state
         if not self._localised[i]:
             self.metrics.time_unlocalised[i] += 1
         x, y = self._x[i], self._y[i]
@@ -298,6 +304,20 @@ class World:
             if old[i] and not new[i] and alive[i] and resp[i]:
                 breaks[i] += 1
         self._chain = new
+
+    def _watch_stalls(self) -> None:
+        """Feed the deadlock watches (twin.stalls): robots that want to move, localised or not."""
+        moving, lost, queue = {}, {}, self.maintenance.queue
+        for i in range(self.n):
+            state = self._state[i]
+            if not self.alive[i] or self._charging[i] or queue[i] or self._waiting[i]:
+                continue
+            if state == "lost" or (state in TRAVELLING and not self._localised[i]):
+                lost[i] = (self._x[i], self._y[i])
+            elif state in TRAVELLING:
+                moving[i] = (self._x[i], self._y[i])
+        self.deadlocks.observe(self.t, moving)
+        self.unlocalised_stalls.observe(self.t, lost)
 
     # --- soil ---------------------------------------------------------------------------------
 
@@ -500,4 +520,6 @@ class World:
             self.config, self.seed, self.tick, final_dc, self.tunnel_depth_m()
         )
         out["tunnel_max_depth_m"] = self.tunnel_max_depth_m()
+        out["deadlocks"], out["deadlocked_s"] = self.deadlocks.totals()
+        out["unlocalised_stalls"], out["unlocalised_stalled_s"] = self.unlocalised_stalls.totals()
         return out
