@@ -306,14 +306,14 @@ def test_figures_and_report_for_the_papers_campaign_in_small(tmp_path, capsys):
         assert f"](figures/{stem}.png)" in md and f"(figures/{stem}.svg)" in md
     groups = outcomes.group([json.loads(p.read_text()) for p in (out / "runs").glob("*.json")])
     found = outcomes.checks(groups)
-    assert len(found) == 8  # MODEL_NOTES' seven reported outcomes, and the thresholds'
-    for o in found:  # every outcome stated with a verdict (every group is here; sensor flags
-        # take longer than 30 s, so the sensor-dc claim alone may be unmeasured)
+    assert len(found) == len(outcomes.checks({}))  # every outcome, measured or not
+    for o in found:  # every outcome stated with a verdict: every group is here but the
+        # 1-faulty motor one, so only the detections (few in 30 s), the 15-minute recharges
+        # and the deadlock fields (older runs lack them) may be unmeasured
         assert f"| {o.statement} |" in md
-        assert o.status.split(" (")[0] in ("yes", "no", "partly"), o
-        assert o.status == "yes" or f"| {o.statement} | {o.status} |" in md or \
-            f"| {o.statement} | **no** |" in md
-    assert sum("not measured" in o.figure for o in found) <= 1
+        assert f"| {o.statement} | {o.status} |" in md or f"| {o.statement} | **no** |" in md
+        if not o.statement.startswith(("Detection", "(Twin)")):
+            assert o.status.split(" (")[0] in ("yes", "no", "partly"), o
     assert "| scenario | faulty | pfddr |" in md  # the table of every configuration
 
     # regenerated from the stored runs, running nothing: the same report

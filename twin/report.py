@@ -119,9 +119,11 @@ def render(out_dir: str | Path, rows: list[dict], name: str) -> str:
                                  f"{r.get('error', '')[:200]}" for r in failed[:20]) + "\n")
     parts.append("## The paper's outcomes\n\n"
                  "Each outcome the paper reports (MODEL_NOTES, last section), checked on this "
-                 "campaign's runs of the headline experiments (isolation: all 5 robots faulty). "
-                 "`reproduced`: yes if every claim holds, partly if some do, no if none; a "
-                 "claim the campaign has no runs for is not measured.\n\n"
+                 "campaign's runs of the headline experiments (isolation: all 5 robots faulty, "
+                 "and motor with 1 faulty robot). Each claim is judged against the tolerance in "
+                 "the last column (reasons: docs/model.md, section 5). `reproduced`: yes if "
+                 "every claim holds, partly if some do, no if none; a claim the campaign has no "
+                 "runs (or no results field) for is not measured.\n\n"
                  + outcomes.outcome_table(outcomes.group(results)) + "\n")
     if groups:
         parts.append("## The headline experiments\n\n" + outcomes.table(groups) + "\n")
