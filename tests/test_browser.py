@@ -247,41 +247,80 @@ def test_overview_with_the_charts(twin, browser, shots):
     page.context.close()
 
 
+def _status(page: Page) -> tuple[int, int, int]:
+    """The status line's ``blocks B · remaining R of M``: (B, R, M)."""
+    text = page.get_by_text(re.compile(r"blocks \d+ · remaining \d+ of \d+")).first.inner_text()
+    m = re.search(r"blocks (\d+) · remaining (\d+) of (\d+)", text)
+    return int(m.group(1)), int(m.group(2)), int(m.group(3))
+
+
+def _choose(page: Page, label: str, option: str) -> None:
+    """Pick ``option`` in the viser dropdown labelled ``label``."""
+    _field(page, label).click(no_wait_after=True)
+    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True)
+    expect(_field(page, label)).to_have_value(option)
+
+
+def _recall(page: Page, robot: int) -> None:
+    """Recall ``robot`` home with the operator panel's recall button."""
+    _choose(page, "robot", str(robot))
+    page.get_by_role("button", name=f"Recall robot {robot}", exact=True).click(no_wait_after=True)
+    expect(page.get_by_text(f"robot {robot} recalled").first).to_be_visible(timeout=15_000)
+    expect(page.get_by_role("button", name=f"Release robot {robot}")).to_be_visible(timeout=15_000)
+
+
 def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, browser, shots):
+    """Robot 1 is put in the operator's queue on purpose, not by waiting for it to reach the
+    soil face through the swarm's traffic: the operator recalls robots 5 and 1 to their slots
+    (1.6 m apart, within PFDDR's 2 m handshake distance) and raises robot 1's sensor dc to 1,
+    which shrinks its range to 0.77 m. Robot 5 no longer hears robot 1, so once both are
+    parked robot 1's handshake fails at every peer tick, it flags its sensor and waits in the
+    zone for the operator, however busy the rest of the swarm is."""
     page = _open(browser, twin.url)
     _field(page, "operator token").fill(TOKEN)
     page.get_by_role("button", name="Unlock operator controls").click(no_wait_after=True)
     expect(page.get_by_role("button", name="Pause")).to_be_visible(timeout=15_000)
     expect(page.get_by_role("button", name="Recall robot 1")).to_be_visible()
 
-    # blocks disappear as they are dug: on the page, and in the world's ground truth
-    start = _remaining(page)
-    assert twin.wait(lambda: _remaining(page) < start or _remaining(page) < 100, 120.0), (
-        "no block was dug"
-    )
-    assert twin.latest() is not None and twin.latest().metrics["blocks_excavated"] > 0
+    # the page's totals are the world's ground truth, however many blocks are dug so far
+    def page_shows_the_truth() -> bool:
+        s, (blocks, left, total) = twin.latest(), _status(page)
+        return s is not None and blocks == s.metrics["blocks_excavated"] and left + blocks == total
 
-    # demo mode: raise robot 1's excavation dc through the page (robot 1 digs first; its dig
-    # power is what PFDDR reads, recorded only while it digs, so the flag comes within seconds)
+    assert twin.wait(page_shows_the_truth, 60.0), (
+        f"page {_status(page)}, world {twin.latest() and twin.latest().metrics}"
+    )
+
+    # the recall buttons order robots 5 and 1 home; their labels then offer to release them
+    _recall(page, 5)
+    _recall(page, 1)
+
+    # demo mode: raise robot 1's sensor dc through the page, to 1 (the most the control allows)
     raise_dc = page.get_by_role("button", name="Raise dc (demo)")
     expect(raise_dc).to_be_visible(timeout=10_000)
-    _field(page, "subsystem").click(no_wait_after=True)
-    page.get_by_role("option", name="excavation", exact=True).click(no_wait_after=True)
-    _field(page, "dc +").fill("0.5")
-    expect(_field(page, "subsystem")).to_have_value("excavation")
+    _choose(page, "subsystem", "sensor")
+    _field(page, "dc +").fill("1")
+    expect(_field(page, "dc +")).to_have_value("1")
     raise_dc.click(no_wait_after=True)
-    expect(page.get_by_text(re.compile(r"last command done"))).to_be_visible(timeout=15_000)
+    expect(page.get_by_text("robot 1 sensor dc now 1.00").first).to_be_visible(timeout=15_000)
     assert twin.wait(
-        lambda: (s := twin.latest()) is not None and s.robots[0]["dc"]["excavation"] >= 0.5, 10.0
-    ), "the world did not raise robot 1's excavation dc"
+        lambda: (s := twin.latest()) is not None and s.robots[0]["dc"]["sensor"] == 1.0, 10.0
+    ), "the world did not raise robot 1's sensor dc to 1"
+    raised_t, raised_wall = twin.latest().t, time.monotonic()
 
-    # PFDDR flags it, the robot comes home and waits in the operator's queue
+    # PFDDR flags it, and the robot waits at its slot in the operator's queue
     waits = twin.wait(
-        lambda: (s := twin.latest()) is not None and s.robots[0]["waiting_operator"], 240.0
+        lambda: (s := twin.latest()) is not None and s.robots[0]["waiting_operator"], 300.0
     )
-    assert waits, f"robot 1 never waited: {twin.latest().robots[0]}, agent {twin.agent1}"
-    expect(page.get_by_text(re.compile(r"robot 1 waits: flagged"))).to_be_visible()
-    service = page.get_by_role("button", name=re.compile(r"^Service robot 1\b"))
+    s = twin.latest()
+    assert waits, f"robot 1 never waited: {s.robots[0]}, robot 5 {s.robots[4]}, agent {twin.agent1}"
+    assert s.robots[0]["in_zone"]
+    print(
+        f"robot 1 waits for the operator {s.t - raised_t:.1f} s (simulated) after the dc "
+        f"raise, {time.monotonic() - raised_wall:.1f} s of wall clock"
+    )
+    expect(page.get_by_text("robot 1 waits: flagged sensor")).to_be_visible()
+    service = page.get_by_role("button", name=re.compile(r"^Service robot 1 \(sensor\)"))
     expect(service).to_be_visible(timeout=10_000)
     _screenshot(page, shots / "dashboard-operator.png")
     before = twin.latest().tick
@@ -301,13 +340,14 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
         return any(all(s.robots[0]["dc"][c] == 0.0 for c in coeffs) for s in after)
 
     assert twin.wait(dc_back_to_zero, 90.0), f"robot 1's dc not reset: {twin.latest().robots[0]}"
+    assert "sensor" in serviced, serviced
     done = page.get_by_role("listitem").filter(has_text=re.compile(r"R1 maintenance_done"))
     expect(done.first).to_be_visible()  # the event log
 
-    # the recall button orders the robot home; its label then offers to release it
-    page.get_by_role("button", name=re.compile(r"^Recall robot 1$")).click(no_wait_after=True)
-    expect(page.get_by_text("robot 1 recalled").first).to_be_visible(timeout=15_000)
-    expect(page.get_by_role("button", name="Release robot 1")).to_be_visible(timeout=15_000)
+    # the release button lets robot 1 go; its label then offers to recall it again
+    page.get_by_role("button", name="Release robot 1").click(no_wait_after=True)
+    expect(page.get_by_text("robot 1 released").first).to_be_visible(timeout=15_000)
+    expect(page.get_by_role("button", name="Recall robot 1", exact=True)).to_be_visible()
 
     # reset with a seed: the world starts again at t = 0 (on the bus) with that seed (on the page)
     assert twin.wait(lambda: twin.latest() is not None and twin.latest().t > 5.0, 60.0)
@@ -316,7 +356,8 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
     page.get_by_role("button", name="Reset run").click(no_wait_after=True)
     assert twin.wait(lambda: twin.latest().t < t_before, 30.0), "the world did not reset"
     expect(page.get_by_text(re.compile(r"ideal · seed 3 ·"))).to_be_visible()
-    expect(page.get_by_role("button", name="Recall robot 1")).to_be_visible()  # recalls cleared
+    _choose(page, "robot", "5")
+    expect(page.get_by_role("button", name="Recall robot 5", exact=True)).to_be_visible()  # cleared
     # and the new world's swarm digs again (it once froze at the zone's mouth after a reset)
     assert twin.wait(lambda: twin.latest().metrics["blocks_excavated"] >= 2, 420.0), (
         f"no digging after the reset: {twin.latest().metrics}"

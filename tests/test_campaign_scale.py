@@ -131,17 +131,24 @@ def test_a_bad_scheduler_address_names_the_flag(tmp_path, capsys):
     assert "PORT in 1..65535" in capsys.readouterr().err
 
 
-def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
     import socket
 
     with socket.socket() as s:  # a loopback port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     path = _write(tmp_path, "tiny.toml", TINY)
-    t0 = time.monotonic()
+    tries = []  # each Dask client the campaign opens: one try, bounded by its timeout, no retry
+    real_client = distributed.Client
+
+    def client(*args, **kwargs):
+        tries.append(kwargs.get("timeout"))
+        return real_client(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "Client", client)
     code = C.main(str(path), str(tmp_path / "o"), 1, scheduler=f"tcp://127.0.0.1:{port}",
                   connect_timeout=2.0)
-    assert code == 2 and time.monotonic() - t0 < 60
+    assert code == 2 and tries == [2.0]
     err = capsys.readouterr().err
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot connect within 2 s" in err
     assert not list((tmp_path / "o").glob("runs/*.json"))  # nothing ran

@@ -6,6 +6,7 @@ transport may change, the model never.
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 import threading
@@ -16,6 +17,7 @@ import pytest
 import zenoh
 
 from robot_agent.node import AgentNode
+from tests.test_world_commands import WorldClock
 from twin.config import RunConfig
 from twin.results import dumps_result
 from twin.runner import run_direct, run_in_process, run_multiprocess
@@ -207,16 +209,27 @@ def test_operator_maintenance_over_the_bus(run_id):
     assert result["robots"][0]["maintenance_visits"] >= 1
 
 
-def test_realtime_world_does_not_wait_for_a_missing_agent(run_id):
+def test_realtime_world_does_not_wait_for_a_missing_agent(run_id, monkeypatch, caplog):
     """Realtime: the world keeps the wall clock even when one of its agents never comes."""
     config = RunConfig(scenario="ideal", robots=2, duration=3.0, clock="realtime", speed=3.0,
                        run_id=run_id, seed=1)
+    # the world's clock starts as its first tick does; from then on only its sleeps move it
+    clock = WorldClock(monkeypatch, started=False)
+    wait_for_agents = WorldNode._wait_for_agents
+
+    def wait_then_start_the_clock(self) -> None:
+        wait_for_agents(self)
+        clock.start()
+
+    monkeypatch.setattr(WorldNode, "_wait_for_agents", wait_then_start_the_clock)
+    lockstep_waits = []
+    monkeypatch.setattr(WorldNode, "_collect", lambda self, tick: lockstep_waits.append(tick))
+    caplog.set_level(logging.WARNING, logger="twin.world")
     with zenoh.open(in_memory_config()) as session:
         node = WorldNode(session, config, agent_wait_s=0.5)
         agent = AgentNode(session, 1, config)
         t = threading.Thread(target=agent.run, daemon=True)
         t.start()
-        t0 = time.monotonic()
         try:
             result = node.run()
         finally:
@@ -224,8 +237,13 @@ def test_realtime_world_does_not_wait_for_a_missing_agent(run_id):
             agent.stop()
             t.join(timeout=5)
             agent.close()
-    wall = time.monotonic() - t0
     assert result["ticks"] == 300
-    assert wall < 0.5 + 3.0 / 3.0 + 2.0  # paced by the clock, not stalled by robot 2
+    # it waited for robot 2 once, up to agent_wait_s, then started without it ...
+    assert "starting without agents [2]" in caplog.messages
+    # ... and was paced by its clock, not by the agents: never a wait for acts, one sleep
+    # before each tick, and the run took its 1 s on the clock (3 s simulated at 3x), no more
+    assert lockstep_waits == []
+    assert len(clock.sleeps) == 300
+    assert sum(clock.sleeps) == pytest.approx(3.0 / 3.0)
     moved = result["robots"][0]["energy_pct"] > result["robots"][1]["energy_pct"]
     assert moved  # robot 1's agent drove it; robot 2 held still

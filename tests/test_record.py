@@ -17,6 +17,7 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
+import twin.replay
 from twin import wire
 from twin.record import LIVELINESS, wire_class
 from twin.replay import Recording, Replay, ReplayError
@@ -219,7 +220,23 @@ def test_replayed_run_has_the_recorded_final_metrics(recorded):
     assert (f"{root}/alive/world", True) in alive and (f"{root}/alive/world", False) in alive
 
 
-def test_pause_resume_and_speed_over_the_control_key(recorded):
+class HandClock:
+    """``twin.replay``'s clock (``monotonic``, ``monotonic_ns``), moved only by the test."""
+
+    def __init__(self):
+        self.now_ns = time.monotonic_ns()
+
+    def monotonic_ns(self) -> int:
+        return self.now_ns
+
+    def monotonic(self) -> float:
+        return self.now_ns / 1e9
+
+    def advance(self, seconds: float) -> None:
+        self.now_ns += round(seconds * 1e9)
+
+
+def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
     mcap, results, run_id = recorded
     recording = Recording(mcap)
     endpoint = free_tcp_endpoint()
@@ -249,18 +266,27 @@ def test_pause_resume_and_speed_over_the_control_key(recorded):
         assert still.paused and still.position_s == paused.position_s
         assert still.messages - paused.messages <= 1  # the one being sent when it paused
 
-        # speed: the recording's clock runs at speed x the wall clock
+        # speed: the recording's clock runs at speed x the wall clock; the replay's wall clock
+        # is moved by hand here, so that the machine's load cannot stretch or squeeze it
+        clock = HandClock()
+        monkeypatch.setattr(twin.replay, "time", clock)
         listener.command("speed", speed=0.5)
-        t0 = time.monotonic()
         a = listener.command("resume")
-        time.sleep(1.0)
+        clock.advance(1.0)
         b = listener.command("status")
-        wall = time.monotonic() - t0
         assert b.speed == 0.5 and not b.paused
-        assert 0.5 * 0.8 <= b.position_s - a.position_s <= 0.5 * wall + 0.05
-        assert b.messages > a.messages
+        assert b.position_s - a.position_s == pytest.approx(0.5, abs=1e-6)
+        deadline = time.monotonic() + 30  # (only stops a hung replay)
+        while b.messages == a.messages and time.monotonic() < deadline:
+            time.sleep(0.05)
+            b = listener.command("status")
+        assert b.messages > a.messages  # it sends what those 0.5 s of recording hold
+        assert b.position_s - a.position_s == pytest.approx(0.5, abs=1e-6)  # (still 0.5 s)
+        listener.command("pause")
+        monkeypatch.setattr(twin.replay, "time", time)
 
         listener.command("speed", speed=0.0)  # as fast as possible to the end
+        listener.command("resume")
         thread.join(timeout=180)
         assert not thread.is_alive()
         assert replay.sent == recording.total

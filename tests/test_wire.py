@@ -9,8 +9,9 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import re
+import sys
 import threading
-import time
 import tracemalloc
 from dataclasses import MISSING, fields
 
@@ -777,20 +778,46 @@ def test_trailing_bytes_are_rejected(cls):
         W.decode(cls, sample(cls).to_msgpack() + b"\xc0")
 
 
-def guarded(payload: bytes, *, max_seconds: float = 1.0, max_bytes: int = 16 << 20) -> None:
-    """Every class rejects ``payload`` with WireError, quickly and without a big allocation."""
+def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int]:
+    """``decode(cls, payload)``'s WireError (None if it decoded) and how many function calls,
+    Python or C, it made: a measure of its work that does not depend on the machine's load."""
+    calls = 0
+
+    def count(frame, event, arg) -> None:
+        nonlocal calls
+        if event in ("call", "c_call"):
+            calls += 1
+
+    sys.setprofile(count)
+    try:
+        W.decode(cls, payload)
+    except W.WireError as e:
+        return e, calls
+    finally:
+        sys.setprofile(None)
+    return None, calls
+
+
+def guarded(payload: bytes, cause: str, *, max_calls: int = 50, max_bytes: int = 16 << 20) -> None:
+    """Every class rejects ``payload`` with WireError because msgpack's own limit (``cause``, a
+    regex on the msgpack error the WireError was raised from) stopped the decoder, in bounded
+    work: a few calls per message, never one per level or item, and no big allocation."""
     for cls in MESSAGE_CLASSES:
         tracemalloc.start()
-        t0 = time.perf_counter()
         try:
-            with pytest.raises(W.WireError):
-                W.decode(cls, payload)
+            error, calls = _decode_counting_calls(cls, payload)
         finally:
-            elapsed = time.perf_counter() - t0
             _, peak = tracemalloc.get_traced_memory()
             tracemalloc.stop()
-        assert elapsed < max_seconds, f"{cls.__name__}: {elapsed:.2f} s"
+        assert error is not None, f"{cls.__name__} decoded {payload[:16]!r}..."
+        assert str(error).startswith("not valid msgpack:"), f"{cls.__name__}: {error}"
+        origin = error.__context__  # (``raise ... from None`` hides it, but keeps it)
+        assert re.search(cause, f"{type(origin).__name__}: {origin}"), f"{cls.__name__}: {origin!r}"
+        assert calls <= max_calls, f"{cls.__name__}: {calls} calls"
         assert peak < max_bytes, f"{cls.__name__}: peak {peak / 1e6:.1f} MB"
+
+
+DEPTH_LIMIT = "^StackError"  # msgpack's unpacker stops at 1024 levels, however deep it goes
 
 
 @pytest.mark.timeout(60)
@@ -805,37 +832,44 @@ def guarded(payload: bytes, *, max_seconds: float = 1.0, max_bytes: int = 16 << 
     ids=["array", "array-in-map", "map", "array16"],
 )
 def test_deeply_nested_payload(payload):
-    guarded(payload)
+    guarded(payload, DEPTH_LIMIT)
+
+
+ARRAY_CAP = r"exceeds max_array_len\(1024\)"
+MAP_CAP = r"exceeds max_map_len\(4096\)"
+# a str or bin longer than the payload, or than the cap: refused before reading it
+STR_REFUSED = r"incomplete input|exceeds max_str_len\(65536\)"
+BIN_REFUSED = r"incomplete input|exceeds max_bin_len\(65536\)"
 
 
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize(
-    "payload",
+    ("payload", "cause"),
     [
-        b"\xdd\xff\xff\xff\xff",  # array32 of 4G items
-        b"\xdd\xff\xff\xff\xff" + b"\xc0" * 1000,
-        b"\xdf\xff\xff\xff\xff",  # map32 of 4G pairs
-        b"\xdf\xff\xff\xff\xff" + b"\xa1a\xc0" * 100,
-        b"\xdb\xff\xff\xff\xff",  # str32 of 4 GB
-        b"\xdb\xff\xff\xff\xff" + b"a" * 1000,
-        b"\xc6\xff\xff\xff\xff",  # bin32 of 4 GB
-        b"\xc6\xff\xff\xff\xff" + b"\x00" * 1000,
-        b"\xc9\xff\xff\xff\xff\x05",  # ext32 of 4 GB
-        b"\xdc\xff\xff",  # array16 of 65535 items
-        b"\xde\xff\xff",  # map16 of 65535 pairs
-        b"\xda\xff\xff",  # str16 of 65535 bytes
-        b"\x81\xa1v\xdd\xff\xff\xff\xff",  # huge array as a field value
-        b"\x81\xa1v\xdb\xff\xff\xff\xff",  # huge str as a field value
-        b"\x91" * 1000 + b"\xdd\xff\xff\xff\xff",  # huge array at depth
+        (b"\xdd\xff\xff\xff\xff", ARRAY_CAP),  # array32 of 4G items
+        (b"\xdd\xff\xff\xff\xff" + b"\xc0" * 1000, ARRAY_CAP),
+        (b"\xdf\xff\xff\xff\xff", MAP_CAP),  # map32 of 4G pairs
+        (b"\xdf\xff\xff\xff\xff" + b"\xa1a\xc0" * 100, MAP_CAP),
+        (b"\xdb\xff\xff\xff\xff", STR_REFUSED),  # str32 of 4 GB
+        (b"\xdb\xff\xff\xff\xff" + b"a" * 1000, STR_REFUSED),
+        (b"\xc6\xff\xff\xff\xff", BIN_REFUSED),  # bin32 of 4 GB
+        (b"\xc6\xff\xff\xff\xff" + b"\x00" * 1000, BIN_REFUSED),
+        (b"\xc9\xff\xff\xff\xff\x05", r"exceeds max_ext_len\(0\)"),  # ext32 of 4 GB
+        (b"\xdc\xff\xff", ARRAY_CAP),  # array16 of 65535 items
+        (b"\xde\xff\xff", MAP_CAP),  # map16 of 65535 pairs
+        (b"\xda\xff\xff", STR_REFUSED),  # str16 of 65535 bytes
+        (b"\x81\xa1v\xdd\xff\xff\xff\xff", ARRAY_CAP),  # huge array as a field value
+        (b"\x81\xa1v\xdb\xff\xff\xff\xff", STR_REFUSED),  # huge str as a field value
+        (b"\x91" * 1000 + b"\xdd\xff\xff\xff\xff", ARRAY_CAP),  # huge array at depth
     ],
 )
-def test_huge_declared_length(payload):
-    guarded(payload)
+def test_huge_declared_length(payload, cause):
+    guarded(payload, cause)
 
 
 @pytest.mark.timeout(60)
 def test_nested_max_length_arrays_do_not_amplify_memory():
-    guarded(b"\xdc\x40\x00" * 1100)
+    guarded(b"\xdc\x40\x00" * 1100, ARRAY_CAP)
 
 
 @pytest.mark.parametrize(

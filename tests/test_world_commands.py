@@ -8,7 +8,9 @@ import time
 import pytest
 import zenoh
 
+import twin.world_node
 from tests.test_world import act, run, world
+from twin import params as P
 from twin.config import RunConfig
 from twin.transport import in_memory_config
 from twin.wire import CommandReply, ControlCommand, Event, Keys, RunInfo, WorldState, decode
@@ -117,6 +119,46 @@ class Operator:
             s.undeclare()
 
 
+class WorldClock:
+    """The world node's clock, moved only by the node's own pacing sleeps (and by the test).
+
+    Installed as ``twin.world_node.time``. Once started, the time the node computes between two
+    sleeps costs nothing on this clock, so what the node does per second of its clock (ticks
+    stepped, sleeps taken) is the same on an idle machine and on a loaded one. The sleeps still
+    take their time for real, so agents on the bus keep up as with the real clock. Until
+    :meth:`start` (``started=False``) it is the real clock.
+    """
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, *, started: bool = True):
+        self._lock = threading.Lock()
+        self.now = time.monotonic()
+        self.started = started
+        self.sleeps: list[float] = []  # the node's pacing sleeps since the start
+        monkeypatch.setattr(twin.world_node, "time", self)
+
+    def start(self) -> None:
+        with self._lock:
+            self.now, self.started = time.monotonic(), True
+
+    def monotonic(self) -> float:
+        if not self.started:
+            return time.monotonic()
+        with self._lock:
+            return self.now
+
+    def sleep(self, seconds: float) -> None:
+        if self.started:
+            with self._lock:
+                self.now += seconds
+                self.sleeps.append(seconds)
+        time.sleep(seconds)
+
+    def advance(self, seconds: float) -> None:
+        """Time passes on the node's clock without the node (e.g. a long pause)."""
+        with self._lock:
+            self.now += seconds
+
+
 @pytest.fixture
 def node(run_id):
     """A realtime world of 2 robots (no agents: its robots hold still) on an in-memory bus."""
@@ -143,33 +185,41 @@ def node(run_id):
     session.close()
 
 
-def test_pause_holds_the_clock_resume_does_not_sprint(node):
+def test_pause_holds_the_clock_resume_does_not_sprint(node, monkeypatch):
     w, op = node()
+    clock = WorldClock(monkeypatch)
     assert op.send("pause").ok
     assert op.wait(lambda o: o.run.status == "paused")
     t0 = w.world.t
     time.sleep(0.5)
     assert w.world.t == t0  # held
     assert op.send("pause").reason == "already paused"
-    wall = time.monotonic()
+    clock.advance(100.0)  # a long pause on the world's clock: 200 s of ticks to sprint through
     assert op.send("resume").ok
+    v0 = clock.now
     assert op.wait(lambda o: o.run.status == "running")
-    time.sleep(0.5)
-    rate = (w.world.t - t0) / (time.monotonic() - wall)
-    assert rate < 2.0 * 1.5, f"resumed at {rate:.1f} sim-s per s: sprinting after the pause"
+    assert op.wait(lambda o: w.world.t >= t0 + 1.0)
+    ran, on_clock = w.world.t - t0, clock.now - v0
+    # 2x its clock (give or take the tick running as it was read), however long it was paused
+    assert ran <= 2.0 * on_clock + 2 * P.DT, (
+        f"resumed: {ran:.2f} sim-s in {on_clock:.3f} s of its clock: sprinting after the pause"
+    )
     kinds = [(e.kind, e.detail.split(":")[0]) for e in op.events]
     assert ("command_accepted", "pause") in kinds and ("command_accepted", "resume") in kinds
 
 
-def test_speed_recall_maintenance_reset_and_refusals(node):
+def test_speed_recall_maintenance_reset_and_refusals(node, monkeypatch):
     w, op = node()
+    clock = WorldClock(monkeypatch)
     r = op.send("speed", value=100.0)
     assert not r.ok and "[0.1, 50]" in r.reason
     assert op.send("speed", value=8.0).ok
     assert op.wait(lambda o: o.run.config["speed"] == 8.0)
-    t0, wall = w.world.t, time.monotonic()
-    time.sleep(1.0)
-    assert (w.world.t - t0) / (time.monotonic() - wall) > 3.0  # faster than the 2x it started at
+    t0, v0 = w.world.t, clock.now
+    assert op.wait(lambda o: w.world.t >= t0 + 2.0)
+    ran, on_clock = w.world.t - t0, clock.now - v0
+    # 8x its clock, not the 2x it started at (give or take a tick at either end)
+    assert abs(ran - 8.0 * on_clock) <= 3 * P.DT, f"{ran:.2f} sim-s in {on_clock:.3f} s"
     assert op.send("recall", robot=2, on=True).ok
     assert op.wait(lambda o: o.run.recalled == [2])
     assert not op.send("recall", robot=7, on=True).ok
