@@ -18,9 +18,9 @@ maintenance area when needed will take priority over the basic excavation algori
    forward speed (stop ``STOP_GAP`` short), hits ahead or brushing a side add a repulsive
    heading offset. Walls parallel to the corridor (always within 0.5 m of the +-90 rays in a
    0.8 m corridor) are neither in the swept width nor close enough to repel;
-4. comm chain rule (``to_face``): the robot holds when the nearest reference it localises from
-   (the beacon, or a localised neighbour nearer the beacon) is ``CHAIN_DISTANCE -
-   CHAIN_MARGIN_M`` away, since moving on could break its link;
+4. comm chain rule (``to_face``): the robot holds when its nearest neighbour with an unbroken
+   link to the reference (the beacon, or a localised neighbour nearer the beacon), judged on the
+   positions robots share, is ``CHAIN_DISTANCE - CHAIN_MARGIN_M`` away (:func:`chain_gap_m`);
 5. spacing rule (``leave_zone``, ``to_face``): the robot waits while it detects a robot further
    along the tunnel (world-frame dx > 0 from heading and bearing) within ``SPACING_DISTANCE``
    (plus a margin for the 10 % range error, with hysteresis);
@@ -46,9 +46,19 @@ from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
+    K_HEADING,
     ZONE_STOP_GAP,
     Motion,
     wheels_from,
+)
+from robot_agent.traffic import (
+    YIELD_M,
+    YIELD_RELEASE_M,
+    chain_gap_m,
+    dead_in_lane,
+    homeward_ahead,
+    outgoing_close_ahead,
+    rear_clear,
 )
 from twin import geometry
 from twin import params as P
@@ -77,6 +87,7 @@ STATES = (
     DEAD,
 )
 HOMEWARD = (RETURN, LOST)  # states of a robot on its way back to the zone
+AISLE_USERS = (RETURN, LOST, LEAVE_ZONE)  # robots on their way through the zone's aisle
 
 # --- navigation ---------------------------------------------------------------------------------
 LANE_Y = 0.2  # lanes at -LANE_Y (out) and +LANE_Y (return); nearer the axis in narrow corridors
@@ -87,6 +98,8 @@ MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
 ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
 LOOKAHEAD_M = 0.35
+AXIS_Y = 0.0  # the tunnel axis: a robot heading to the face approaches along it
+NOTCH_DY_M = 0.1  # in the dug area a robot heading home steers across no steeper than this
 FACE_LEAD_M = 0.6
 CLEAR_AHEAD_M = 2.0
 V_CRUISE = P.V_MAX
@@ -97,6 +110,13 @@ WAYPOINT_TOL_M = 0.08
 HOME_TOL_M = 0.04
 # --- rules ---------------------------------------------------------------------------------------
 CHAIN_MARGIN_M = 0.15
+# A yielding robot backs no deeper than YIELD_MIN_X into the mouth, and past YIELD_MOUTH_X only
+# to reach its lane: the aisle is the homeward robot's way in.
+YIELD_MIN_X = ZONE_ENTRY_X
+YIELD_MOUTH_X = MOUTH_X + 0.1
+V_REVERSE = 0.3 * P.V_MAX
+REVERSE_TURN_RAD = 0.6
+REVERSE_K = 3.0  # rad per m of lateral offset while reversing
 SPACING_MARGIN_M = 0.10
 SPACING_RELEASE_M = 0.15
 AHEAD_DX = 0.05
@@ -132,11 +152,12 @@ class Controller(Motion):
         self.need_charge = False
         self.hold = ""  # why forward motion was held this step: "spacing", "chain" or ""
         self.at_home = False
-        self.face_y = self._draw_face_y()
+        self.face_y = AXIS_Y
         self._goal = 0
         self._wps: list[tuple[float, float]] | None = None
         self._wp_i = 0
         self._spacing_hold = False
+        self._yielding = False  # backing out of a homeward robot's path (robot_agent.traffic)
         # Steps a spacing hold lasts before robots heading home stop counting for it (0: never;
         # a robot passing home in the other lane holds an outgoing one ~5 s).
         self._patience = round(config.spacing_patience_s / P.DT)
@@ -213,7 +234,7 @@ class Controller(Motion):
 
     def _begin(self, task: str) -> str:
         if task == LEAVE_ZONE:
-            self.face_y = self._draw_face_y()
+            self.face_y = AXIS_Y  # "head along the tunnel axis [...] until it encounters a soil face"
             self._departed = False
             self._waited = 0
             self._leave_key = None
@@ -337,8 +358,29 @@ class Controller(Motion):
             # go round it (a blocked robot switches lanes).
             near = ahead2_out < limit * limit and x >= MOUTH_X
         spacing = self._spacing_hold = near
-        chain = task == TO_FACE and loc.upstream_m >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
+        chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
         self.hold = "spacing" if spacing else ("chain" if chain else "")
+        if task == TO_FACE:
+            # right of way: a robot heading home goes first; this one backs out of its path
+            other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
+            self._yielding = other is not None
+            if other is not None:
+                self.hold = "yield"
+                self._update_blocked(f, loc, 0.0, True, False)
+                # the homeward lane is +y: give way towards -y unless it comes the other way
+                y_t = -self.lane if other.y > -0.5 * self.lane else self.lane
+                room = x > YIELD_MIN_X and (x > YIELD_MOUTH_X or abs(y - y_t) > 0.05)
+                if room and rear_clear(loc, peers):
+                    return self._reverse(loc, y_t)
+                return 0.0, 0.0
+            ahead = outgoing_close_ahead(loc, peers)
+            if ahead and x > YIELD_MIN_X and rear_clear(loc, peers):
+                # "maintain a distance greater than 1m": a robot that has come this close (one it
+                # could not hear, a degraded emitter) backs off, making room if the one ahead
+                # must give way
+                self.hold = "spacing"
+                self._update_blocked(f, loc, 0.0, True, False)
+                return self._reverse(loc, -self.lane)
         if task == LEAVE_ZONE and not self._departed:
             self._waited += 1
             # wait at the slot, turned towards the aisle, with fresh peer messages in hand
@@ -358,14 +400,26 @@ class Controller(Motion):
             y_t = self.face_y
         else:
             y_t = self.lane if self._bypass_m > 0.0 else -self.lane
+            if dead_in_lane(x, y_t, 1.0, peers):  # pass a dead robot in the other lane
+                y_t = -y_t
         face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
 
+    def _reverse(self, loc, y_t: float) -> tuple[float, float]:
+        """Back away along the corridor, drifting towards the lane at ``y_t`` (a robot facing
+        the face that backs up with its nose turned to +y moves towards -y)."""
+        want = max(-REVERSE_TURN_RAD, min(REVERSE_TURN_RAD, REVERSE_K * (loc.y - y_t)))
+        e = (want - loc.heading + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(e) > 0.5 * math.pi:  # facing the zone: driving forward backs away from the face
+            return wheels_from(V_REVERSE, K_HEADING * ((math.pi - loc.heading + math.pi)
+                                                      % (2.0 * math.pi) - math.pi))
+        return wheels_from(-V_REVERSE, K_HEADING * e)
+
     def _aisle_taken(self, peers) -> bool:
         """Another robot is in the zone off its slot (in the aisle or the mouth)."""
-        for p in peers.values():
-            if PARKED_X < p.x < ZONE_ENTRY_X and p.state != DEAD:
+        for p in peers.values():  # an outgoing robot there is giving way, not taking the aisle
+            if PARKED_X < p.x < ZONE_ENTRY_X and p.state in AISLE_USERS:
                 return True
         return False
 
@@ -375,8 +429,15 @@ class Controller(Motion):
             self._goal = _HOME
             self._wps = None
         if self._wps is None and x > ZONE_ENTRY_X:
-            y_t = -self.lane if self._bypass_m > 0.0 else self.lane
-            desired = _atan2(y_t - y, -LOOKAHEAD_M)
+            # right of way: a robot heading home keeps its lane (others yield), except to pass
+            # a dead robot
+            y_t = self.lane
+            if dead_in_lane(x, y_t, -1.0, peers):
+                y_t = -y_t
+            dy = y_t - y
+            if x > self.layout.x_soil - P.BLOCK_SIZE:  # out of the dug notch first, then across
+                dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))
+            desired = _atan2(dy, -LOOKAHEAD_M)
             # one robot at a time in the zone's aisle: wait at the mouth while it is taken
             hold = x < ENTRY_WAIT_X and self._aisle_taken(peers)
             self.hold = "zone" if hold else ""

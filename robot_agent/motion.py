@@ -29,6 +29,7 @@ FACE_STOP_GAP = 0.04  # < TOOL_REACH: the soil face must be reachable
 SWEEP_HALF = P.ROBOT_RADIUS + 0.01
 SIDE_GAP = 0.06
 AVOID_TURN_RAD = 0.6
+CORNER_PY = 0.03  # a blocking hit further off the robot's axis than this is at a corner
 SIDE_TURN_RAD = 0.3
 BLOCKED_S = 3.0
 BLOCKED_MOVE_M = 0.12  # more than the estimate's jitter far from the beacon
@@ -83,9 +84,13 @@ class Motion:
             gap = FACE_STOP_GAP
         v_lim = P.V_MAX * max(0.0, min(1.0, (clear - gap) / (P.AVOID_DISTANCE - gap)))
         if v_lim > 0.0 and clear < P.AVOID_DISTANCE and not face_mode:
-            # steer round while moving; a robot that cannot advance just turns to its goal
+            # steer round while moving
             k = AVOID_TURN_RAD * (1.0 - clear / P.AVOID_DISTANCE)
             offset += k if block_py < -0.01 else -k  # keep right unless blocked on the right
+        elif v_lim <= 0.0 and not hold and not face_mode and abs(block_py) > CORNER_PY:
+            # cannot advance, the obstacle off to one side (a soil corner, a robot's flank):
+            # turn away from it; one dead ahead is a robot the traffic rules move
+            offset += AVOID_TURN_RAD if block_py < 0.0 else -AVOID_TURN_RAD
         v = 0.0 if hold else min(v_goal, v_lim)
         e = (desired + offset - loc.heading + _PI) % _TAU - _PI
         ae = e if e >= 0.0 else -e
