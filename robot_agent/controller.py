@@ -55,7 +55,7 @@ from robot_agent.traffic import (
     YIELD_M,
     YIELD_RELEASE_M,
     chain_gap_m,
-    dead_in_lane,
+    passing_y,
     homeward_ahead,
     outgoing_close_ahead,
     rear_clear,
@@ -102,25 +102,21 @@ AXIS_Y = 0.0  # the tunnel axis: a robot heading to the face approaches along it
 NOTCH_DY_M = 0.1  # in the dug area a robot heading home steers across no steeper than this
 FACE_LEAD_M = 0.6
 CLEAR_AHEAD_M = 2.0
-V_CRUISE = P.V_MAX
-V_ZONE = 0.8 * P.V_MAX
-V_LOST = 0.5 * P.V_MAX
+V_CRUISE = P.CRUISE_MPS  # calibrated (twin.params)
+V_ZONE = P.CRUISE_MPS
+V_LOST = 0.5 * P.CRUISE_MPS
 V_APPROACH_MIN = 0.03
 WAYPOINT_TOL_M = 0.08
 HOME_TOL_M = 0.04
 # --- rules ---------------------------------------------------------------------------------------
 CHAIN_MARGIN_M = 0.15
-# A yielding robot backs no deeper than YIELD_MIN_X into the mouth, and past YIELD_MOUTH_X only
-# to reach its lane: the aisle is the homeward robot's way in.
-YIELD_MIN_X = ZONE_ENTRY_X
-YIELD_MOUTH_X = MOUTH_X + 0.1
+YIELD_MIN_X = -0.1  # a yielding robot backs no deeper into the zone's mouth than this
 V_REVERSE = 0.3 * P.V_MAX
 REVERSE_TURN_RAD = 0.6
 REVERSE_K = 3.0  # rad per m of lateral offset while reversing
 SPACING_MARGIN_M = 0.10
 SPACING_RELEASE_M = 0.15
 AHEAD_DX = 0.05
-SPACING_GAP_TICKS = 100  # a release shorter than this does not end a hold (noisy receipts)
 NEIGHBOUR_MAX_AGE = 2  # steps a range-and-bearing receipt stays a current neighbour
 FULL = 1.0 - 1e-6  # the world removes a block only once all its mass is dug
 EMPTY = 0.01
@@ -158,11 +154,6 @@ class Controller(Motion):
         self._wp_i = 0
         self._spacing_hold = False
         self._yielding = False  # backing out of a homeward robot's path (robot_agent.traffic)
-        # Steps a spacing hold lasts before robots heading home stop counting for it (0: never;
-        # a robot passing home in the other lane holds an outgoing one ~5 s).
-        self._patience = round(config.spacing_patience_s / P.DT)
-        self._spacing_ticks = 0  # steps of the current spacing hold
-        self._spacing_free = 0  # steps since the spacing rule last held
         self._blocked = 0
         self._anchor = (0.0, 0.0)
         self._block_limit = self._draw_block_limit()
@@ -343,20 +334,11 @@ class Controller(Motion):
                 if d2 < ahead2_out and (p is None or p.state not in HOMEWARD):
                     ahead2_out = d2
         limit = P.SPACING_DISTANCE + (SPACING_RELEASE_M if self._spacing_hold else SPACING_MARGIN_M)
-        near = ahead2 < limit * limit and x >= MOUTH_X  # the rule as the paper words it
-        if near:
-            self._spacing_ticks += 1
-            self._spacing_free = 0
-        else:
-            self._spacing_free += 1  # a receipt missed for a step or two is not the end of it
-            if self._spacing_free > SPACING_GAP_TICKS:
-                self._spacing_ticks = 0
-        if self._patience and self._spacing_ticks > self._patience:
-            # Held this long, robots coming home stop counting until nobody is ahead: one that
-            # waits at the zone's mouth for the aisle (that robots behind me block), or that I
-            # face in one lane, waits for me as I wait for it. It passes in its own lane, or I
-            # go round it (a blocked robot switches lanes).
-            near = ahead2_out < limit * limit and x >= MOUTH_X
+        # A robot heading home is not one this robot follows: it comes towards it and passes,
+        # and the right of way decides their meeting (below). Holding for it too is what made a
+        # wait-for cycle at the zone's mouth: it waits for the aisle, which robots leaving behind
+        # this one block.
+        near = ahead2_out < limit * limit and x >= MOUTH_X
         spacing = self._spacing_hold = near
         chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
         self.hold = "spacing" if spacing else ("chain" if chain else "")
@@ -369,8 +351,7 @@ class Controller(Motion):
                 self._update_blocked(f, loc, 0.0, True, False)
                 # the homeward lane is +y: give way towards -y unless it comes the other way
                 y_t = -self.lane if other.y > -0.5 * self.lane else self.lane
-                room = x > YIELD_MIN_X and (x > YIELD_MOUTH_X or abs(y - y_t) > 0.05)
-                if room and rear_clear(loc, peers):
+                if x > YIELD_MIN_X and rear_clear(loc, peers):
                     return self._reverse(loc, y_t)
                 return 0.0, 0.0
             ahead = outgoing_close_ahead(loc, peers)
@@ -397,11 +378,12 @@ class Controller(Motion):
             return self._move(f, loc, desired, v_goal, bool(self.hold), False, ZONE_STOP_GAP)
         x_soil = self.layout.x_soil
         if x >= x_soil - FACE_LEAD_M and ahead2 > CLEAR_AHEAD_M * CLEAR_AHEAD_M:
+            # a dead robot barring the way along the axis: dig an outer row instead
+            self.face_y = passing_y(x, self.face_y, 1.0, self.face_half, peers)
             y_t = self.face_y
         else:
             y_t = self.lane if self._bypass_m > 0.0 else -self.lane
-            if dead_in_lane(x, y_t, 1.0, peers):  # pass a dead robot in the other lane
-                y_t = -y_t
+            y_t = passing_y(x, y_t, 1.0, self.face_half, peers)  # pass a dead robot
         face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
@@ -432,8 +414,7 @@ class Controller(Motion):
             # right of way: a robot heading home keeps its lane (others yield), except to pass
             # a dead robot
             y_t = self.lane
-            if dead_in_lane(x, y_t, -1.0, peers):
-                y_t = -y_t
+            y_t = passing_y(x, y_t, -1.0, self.face_half, peers)
             dy = y_t - y
             if x > self.layout.x_soil - P.BLOCK_SIZE:  # out of the dug notch first, then across
                 dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))

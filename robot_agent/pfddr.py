@@ -20,19 +20,23 @@ Detection arrays (``ARRAY_NAMES``) and what one recorded state is:
   whether the robot is using one or both wheels, and whether it is carrying a payload". A wheel
   is in use when its command of the previous step (the draw of frame t comes from the act of
   t-1) is at least ``WHEEL_ACTIVE_SHARE`` of ``V_MAX``; loaded means ``payload >=
-  LOADED_FRACTION``. The per-step value is the largest, over the wheels in use, of
-  ``power_w / (share_w * (1 + payload))``: the draw normalised to full command and no load,
-  whose model expectation is ``p(dc) * WHEEL_POWER``. A state is the mean of 10 consecutive
+  LOADED_FRACTION``. The per-step value is the locomotion draw of the wheels in use over
+  their commanded shares and ``1 + payload``, ``sum(power_w) / (sum(share_w) (1 + payload))``:
+  the draw normalised to full command and no load, whose model expectation is ``p(dc) *
+  WHEEL_POWER`` (both wheels degrade at one rate in the paper's experiments; a fault of one
+  wheel alone shows fully in the one-wheel arrays). A state is the mean of 10 consecutive
   steps of one category (a step of another category, or with no wheel in use, restarts it).
 
 Thresholds (:func:`thresholds`), derived from the model (``twin.model``): the paper chose them
 "with respect to the equations [...] and the rates of power consumption observed [...] for
-dc < 0.3". We take the expected normalised draw at ``dc = config.threshold_dc`` (0.15 by
-default, where the power multiplier is 1.53; the physical effects start near dc 0.3):
+dc < 0.3". We take the expected normalised draw at ``dc = config.threshold_dc``: by default
+``twin.params.THRESHOLD_DC`` = 0.21, the dc at which a robot flagged at the deepest face still
+reaches its slot and is serviced before the paper's worst case, dc 0.3, at the fastest published
+degradation rate (docs/model.md, "Thresholds"); the power multiplier there is 1.65:
 
-* every motor array: ``WHEEL_POWER * power_multiplier(threshold_dc)`` (3.36e-3 P0/s at 0.15;
-  ideal 2.2e-3 with a 10-step noise of 7e-5, so ideal runs stay 16 sigma below);
-* excavation: ``EXCAVATION_POWER * power_multiplier(threshold_dc)`` (0.0306 P0/s; ideal 0.02,
+* every motor array: ``WHEEL_POWER * power_multiplier(threshold_dc)`` (3.63e-3 P0/s at 0.21;
+  ideal 2.2e-3 with a 10-step noise of about 7e-5, so ideal runs stay 20 sigma below);
+* excavation: ``EXCAVATION_POWER * power_multiplier(threshold_dc)`` (0.0330 P0/s; ideal 0.02,
   10-step noise 6e-4);
 * sensor: 0 ("If the median value of the sensing array is greater than 0").
 
@@ -198,12 +202,11 @@ class Pfddr:
             self._loco_n = 0
             return
         load = frame.payload
-        norm = P.V_MAX / (1.0 + load)  # power / (share * (1 + load)) = power * norm / |v_cmd|
-        value = power[0] * norm / cl if use_l else 0.0
-        if use_r:
-            vr = power[1] * norm / cr
-            if vr > value:
-                value = vr
+        # The draw of the wheels in use over their commanded shares and (1 + load): unbiased (the
+        # larger of two noisy draws would sit ~0.56 sigma, 1.2e-4 P0/s, above the model).
+        share = (cl if use_l else 0.0) + (cr if use_r else 0.0)
+        drawn = (power[0] if use_l else 0.0) + (power[1] if use_r else 0.0)
+        value = drawn * P.V_MAX / (share * (1.0 + load))
         cat = (2 if (use_l and use_r) else 0) + (1 if load >= P.LOADED_FRACTION else 0)
         if cat != self._loco_cat or self._loco_n == 0:
             self._loco_cat = cat

@@ -10,7 +10,7 @@ says why they cannot deadlock:
   neighbour with an unbroken communication link to the tunnel reference";
 * right of way (:func:`homeward_ahead`): a robot heading home goes first; a robot heading out
   that meets one in its path yields by reversing (:func:`rear_clear` says whether it may);
-* dead robots are obstacles the others pass where there is room (:func:`dead_in_lane`).
+* dead robots are obstacles the others pass where there is room (:func:`passing_y`).
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ YIELD_DY_M = 0.3
 CLOSE_AHEAD_M = 0.45
 #: Reversing stops when a robot is this close behind (no rear proximity sensors: shared positions).
 REAR_CLEAR_M = 0.35
-#: A dead robot this far ahead (or nearer) and this near a lane's line blocks that lane.
+#: A dead robot this far ahead (or nearer) and nearer a line than two bodies (plus 2 cm) bars it.
 DEAD_AHEAD_M = 1.0
-DEAD_LANE_DY_M = 0.25
+PASS_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.02
 
 _BX, _BY = P.BEACON_XY
 
@@ -100,13 +100,18 @@ def rear_clear(loc, peers: Mapping[int, Peer]) -> bool:
     return True
 
 
-def dead_in_lane(x: float, lane_y: float, direction: float, peers: Mapping[int, Peer]) -> bool:
-    """A dead robot lies in the lane at ``lane_y`` within ``DEAD_AHEAD_M`` ahead of ``x`` in
-    ``direction`` (+1 towards the face, -1 towards the zone)."""
+def passing_y(x: float, y_t: float, direction: float, half_m: float,
+              peers: Mapping[int, Peer]) -> float:
+    """The lateral line to drive along instead of ``y_t`` to pass the dead robots within
+    ``DEAD_AHEAD_M`` ahead of ``x`` in ``direction`` (+1 towards the face, -1 towards the zone):
+    ``y_t`` itself when no dead robot is on it, else the corridor's edge (``+-half_m``, the
+    centre line nearest a wall) on the side of the dead robot with more room."""
     for p in peers.values():
         if p.state != DEAD:
             continue
         ahead = (p.x - x) * direction
-        if -P.ROBOT_RADIUS < ahead <= DEAD_AHEAD_M and abs(p.y - lane_y) < DEAD_LANE_DY_M:
-            return True
-    return False
+        if -P.ROBOT_RADIUS < ahead <= DEAD_AHEAD_M and abs(p.y - y_t) < PASS_CLEAR_M:
+            y_t = -half_m if p.y > 0.0 else half_m
+            if abs(p.y - y_t) < PASS_CLEAR_M:  # no room that side: the other, or none
+                y_t = -y_t
+    return y_t

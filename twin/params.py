@@ -26,6 +26,13 @@ DEGRADE_EVERY = CONTROL_HZ
 ROBOT_RADIUS = 0.105  # MODEL_NOTES: "radius about 0.105 m"
 WHEEL_BASE = 0.16  # MODEL_NOTES: "wheel base 0.16 m"
 V_MAX = 0.22  # symbol table: "Maximum linear velocity of TurtleBot3 wheel, 0.22 m/s"
+#: Calibrated (docs/model.md, "Calibration"): the speed robots drive at, as a share of V_MAX. The
+#: paper gives only the maximum; 0.3 makes an ideal robot recharge once in 15 minutes ("an
+#: average robot operating in ideal conditions only needs to replenish its power once in 15
+#: minutes of simulated time") with the tunnel's deepest point at 1.6 m ("excavated tunnel depth
+#: only ever reaching a maximum 1.6m"), measured on ideal runs, seeds 0-9.
+CRUISE_FRACTION = 0.3
+CRUISE_MPS = CRUISE_FRACTION * V_MAX
 ROBOT_MASS_KG = 1.0  # pymunk body mass; the model's M_R is unitless (= 1)
 
 # --- environment ---------------------------------------------------------------------------------
@@ -77,7 +84,21 @@ DC_NOISE = 0.1  # n(dc) ~ N(0, 0.1 dc)
 # --- PFDDR -----------------------------------------------------------------------------------
 ARRAY_LENGTH = 50  # "Each array can contain up to 50 states"
 MAINTENANCE_S = 5.0  # "Performing maintenance on a sensor/actuator takes 5 seconds"
-THRESHOLD_DC = 0.15  # our choice: power thresholds are the model's draw at dc = 0.15 (model.md)
+#: "As a worst-case scenario, the system should therefore aim to detect degradation on
+#: excavating and motor hardware before dc_E, dc_l,r > 0.3."
+WORST_CASE_DC = 0.3
+#: The longest trip home (docs/model.md, "Thresholds"): from the deepest face the paper reports
+#: (1.5 m + 1.6 m, the robot's centre a body radius short of it) back to the mouth, then the zone's
+#: route to the farthest home slot (aisle 0.15 m, across 0.8 m, in 0.25 m).
+LONGEST_TRIP_HOME_M = EXCAVATION_ZONE_START + 1.6 - ROBOT_RADIUS + 0.15 + 0.8 + 0.25
+#: Power thresholds sit at the model's draw for this dc: a robot flagged there reaches its slot
+#: and is serviced before dc passes the worst case even when it degrades at the fastest rate the
+#: paper publishes (0.01 with probability 0.15 per second): 0.3 - 0.0015 (4.1 m / 0.077 m/s + 5 s)
+#: = 0.21. "Each constant is selected with respect to the equations given in Table 1 and the rates
+#: of power consumption observed during experiments for dc < 0.3" (Fig. 3's caption).
+THRESHOLD_DC = round(
+    WORST_CASE_DC - DC_STEP * FAULT_RATE * (LONGEST_TRIP_HOME_M / CRUISE_MPS + MAINTENANCE_S), 2
+)
 WHEEL_ACTIVE_SHARE = 0.05  # a wheel commanded above 5 % of v_max counts as "in use"
 LOADED_FRACTION = 0.5  # a payload of at least half a block counts as "carrying a payload"
 FALSE_ALARM_DC = 0.05  # a detection with true dc below this is counted a false alarm
