@@ -376,7 +376,7 @@ def test_digest_ignores_run_id_clock_and_speed_together():
         {"fault_rate": 0.16},
         {"dc_step": 0.02},
         {"combined_rate_max": 0.2},
-        {"threshold_dc": 0.2},
+        {"threshold_dc": 0.25},
         {"maintenance": "operator"},
         {"tunnel_width_m": 1.0},
         {"soil_length_m": 4.0},
@@ -406,10 +406,11 @@ def test_allowed_describes_each_field():
 
 
 def test_digests_and_derived_seeds_are_pinned():
-    # Stored campaign runs are found by digest: a new option must not move existing digests.
+    # Stored campaign runs are found by digest: a new option must not move existing digests (a
+    # new model version does, on purpose: twin.params.MODEL_VERSION).
     from twin.campaign import derive_seed
 
     c = RunConfig()
-    assert (c.digest(), derive_seed(0, c, 0)) == ("b7106c6684dee498", 1083954380437506563)
+    assert (c.digest(), derive_seed(0, c, 0)) == ("3b06fc31502ea041", 292458246946133436)
     c = RunConfig(scenario="motor", faulty=3, pfddr=False, seed=7)
-    assert (c.digest(), derive_seed(1, c, 2)) == ("8a6d826db3129e3e", 641147164491171081)
+    assert (c.digest(), derive_seed(1, c, 2)) == ("e30ed298faeeac12", 75999302670107103)

@@ -123,7 +123,7 @@ def test_leaves_the_zone_for_the_soil_face():
     a.localisation.reset_pose(0.5, -0.2)
     out = run(a, (0.5, -0.2), 2, tick0=30)
     assert out.act.state == "to_face"
-    assert forward(out.act) > 0.1
+    assert forward(out.act) > 0.5 * P.CRUISE_MPS
 
 
 def test_at_the_face_with_tool_contact_it_excavates_until_full_then_returns():
@@ -159,7 +159,7 @@ def test_returns_deposits_and_leaves_again():
     a = agent_at((0.8, 0.2), heading=math.pi)
     a.controller.task = "return"
     out = run(a, (0.8, 0.2), 2, heading=math.pi, payload=1.0)
-    assert out.act.state == "return" and forward(out.act) > 0.1
+    assert out.act.state == "return" and forward(out.act) > 0.5 * P.CRUISE_MPS
     a.localisation.reset_pose(*HOME1)
     states = [
         a.step(frame(10 + k, HOME1, math.pi, payload=1.0 if k < 3 else 0.0), {}).act
@@ -272,40 +272,22 @@ def test_spacing_rule_waits_behind_a_robot_08m_ahead():
     assert b.controller.hold == "" and forward(out.act) > 0.05
 
 
-def test_a_robot_waiting_to_come_home_holds_an_outgoing_one_only_for_a_while():
-    """The spacing rule's deadlock: robot 2, returning, waits in its lane at the zone's mouth for
-    the aisle; robots leaving the zone wait behind robot 1; robot 1 waits for robot 2. After
-    SPACING_PATIENCE_TICKS robots heading home stop counting, so robot 1 passes in its lane
-    (missed receipts do not restart the count); a robot ahead on its way out still holds."""
-    from robot_agent.controller import SPACING_GAP_TICKS
-
-    SPACING_PATIENCE_TICKS = 1000
-    cfg = RunConfig(spacing_patience_s=SPACING_PATIENCE_TICKS * P.DT)
+def test_a_robot_coming_home_never_holds_an_outgoing_one_by_the_spacing_rule():
+    """The zone mouth's wait-for cycle, by rule: robot 2, returning, waits in its lane at the
+    mouth for the aisle that robots leaving behind robot 1 block; robot 1 must not wait for robot
+    2 (it is not one robot 1 follows: it passes in its own lane), while a robot ahead on its way
+    out still holds it."""
     xy, other = (0.17, -0.2), (0.39, 0.21)
-    a = agent_at(xy, config=cfg)
+    a = agent_at(xy)
     run(a, xy, 3)
     homeward = {2: peer(2, other, state="return")}
-    tick = 3
-    while tick < 3 + SPACING_PATIENCE_TICKS - 50:
-        gap = tick % 200 == 0  # now and then a receipt is missed
-        out = run(a, xy, 1, tick0=tick, others={} if gap else {2: other}, peers=homeward)
-        assert gap or a.controller.hold == "spacing", tick
-        tick += 1
-    assert forward(out.act) <= 1e-9
-    out = run(a, xy, 100, tick0=tick, others={2: other}, peers=homeward)
+    out = run(a, xy, 200, tick0=3, others={2: other}, peers=homeward)
     assert a.controller.hold == "" and forward(out.act) > 0.05
-    # without patience (the paper's rule, the default) it waits for good
     c = agent_at(xy)
     run(c, xy, 3)
-    out = run(c, xy, SPACING_PATIENCE_TICKS + 200, tick0=3, others={2: other}, peers=homeward)
+    outgoing = {2: peer(2, other, state="to_face")}
+    out = run(c, xy, 200, tick0=3, others={2: other}, peers=outgoing)
     assert c.controller.hold == "spacing" and forward(out.act) <= 1e-9
-    # the same wait behind a robot on its way out lasts as long as it stays there
-    b = agent_at(xy, config=cfg)
-    run(b, xy, 3)
-    outward = {2: peer(2, other, state="to_face")}
-    out = run(b, xy, SPACING_PATIENCE_TICKS + 2 * SPACING_GAP_TICKS, tick0=3, others={2: other},
-              peers=outward)  # fmt: skip
-    assert b.controller.hold == "spacing" and forward(out.act) <= 1e-9
 
 
 def test_chain_rule_holds_at_the_edge_of_the_nearest_link():
@@ -334,7 +316,7 @@ def test_collision_avoidance_never_drives_into_an_obstacle_ahead():
     walls = [0.095, 0.126, 0.295, 1.0, 1.0, 0.5, 0.495]
     free = run(a, xy, 2, tick0=6, proximity_m=walls)
     slow = run(a, xy, 2, tick0=8, proximity_m=walls[:3] + [0.3] + walls[4:])
-    assert forward(free.act) == pytest.approx(P.V_MAX, rel=0.05)
+    assert forward(free.act) == pytest.approx(P.CRUISE_MPS, rel=0.05)
     assert 0.0 < forward(slow.act) < 0.6 * P.V_MAX
 
 

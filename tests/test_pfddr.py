@@ -118,14 +118,36 @@ def test_category_change_restarts_the_average():
     assert sum(pf.fill().values()) == 0
 
 
-def test_one_degraded_wheel_at_dc_02_flags_motor_within_50_records():
+def test_wheels_at_dc_025_flag_motor_within_50_records():
     rng = np.random.default_rng(4)
     pf = Pfddr(1, RunConfig())
     assert drive(pf, rng, 50 * P.RECORD_EVERY, (VMAX, VMAX)) == -1  # a full array of ideal states
-    steps = drive(pf, rng, 100 * P.RECORD_EVERY, (VMAX, VMAX), dc=(0.2, 0.0))
-    assert steps > 0, "motor degradation at dc 0.2 was not detected"
+    steps = drive(pf, rng, 100 * P.RECORD_EVERY, (VMAX, VMAX), dc=(0.25, 0.25))
+    assert steps > 0, "motor degradation at dc 0.25 was not detected"
     assert steps <= 50 * P.RECORD_EVERY
     assert pf.flags == ["motor"]
+
+
+def test_one_degraded_wheel_shows_in_the_one_wheel_arrays():
+    """Both wheels' arrays record the mean draw of the wheels in use (unbiased); a wheel that
+    degrades alone is caught when it turns the robot by itself (a pivot)."""
+    rng = np.random.default_rng(5)
+    pf = Pfddr(1, RunConfig())
+    assert drive(pf, rng, 100 * P.RECORD_EVERY, (VMAX, VMAX), dc=(0.25, 0.0)) == -1
+    steps = drive(pf, rng, 100 * P.RECORD_EVERY, (VMAX, 0.0), dc=(0.25, 0.0))
+    assert 0 < steps <= 50 * P.RECORD_EVERY
+    assert pf.flags == ["motor"]
+
+
+def test_the_both_wheels_state_is_unbiased():
+    """The larger of two noisy wheel draws sat ~0.56 sigma above the model; the mean does not."""
+    rng = np.random.default_rng(6)
+    pf = Pfddr(1, RunConfig())
+    pf.enabled = False
+    drive(pf, rng, 50 * P.RECORD_EVERY, (VMAX, VMAX))
+    states = list(pf.arrays["motor_both_empty"].states)
+    mean = sum(states) / len(states)
+    assert abs(mean - P.WHEEL_POWER) < 3e-5  # one state's noise is ~5e-5; 50 of them: ~7e-6
 
 
 def test_single_wheel_pivots_detect_too():

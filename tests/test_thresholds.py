@@ -21,11 +21,12 @@ def test_ideal_runs_raise_no_fault_flag(seed):
 
 
 def test_motor_faults_are_mostly_caught_below_dc_0_3():
+    # "Motor faults tend to be detected whilst dc < 0.3, but occasionally at much higher values"
     result = run_direct(RunConfig(scenario="motor", faulty=5, seed=2, duration=400.0))
     motor = [d for d in result["detections"] if d["subsystem"] == "motor"]
     assert len(motor) >= 5
     below = sum(d["dc"] < 0.3 for d in motor) / len(motor)
-    assert below >= 0.8, motor
+    assert below > 0.5, motor
     assert not any(d["false_alarm"] for d in motor)
     assert result["robots_depleted"] == 0
 

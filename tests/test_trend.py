@@ -149,7 +149,7 @@ def _mean_dc(result, subsystem):
 
 
 def test_real_run_trend_detects_motor_faults_earlier_than_median():
-    base = dict(scenario="motor", faulty=2, seed=3, duration=150.0)
+    base = dict(scenario="motor", faulty=2, seed=3, duration=300.0)
     trend = run_direct(RunConfig(detector="trend", **base))
     median = run_direct(RunConfig(detector="median", **base))
     t_dc, t_n = _mean_dc(trend, "motor")

@@ -148,10 +148,12 @@ class RunConfig:
         return d
 
     def digest(self) -> str:
-        """Stable hash of the model-relevant config (run_id, clock and speed excluded)."""
+        """Stable hash of the model-relevant config (run_id, clock and speed excluded) and of
+        the model's version: a campaign never resumes from runs an older model made."""
         d = self.stable_dict()
         for k in ("run_id", "clock", "speed"):
             d.pop(k)
+        d["model_version"] = P.MODEL_VERSION
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
