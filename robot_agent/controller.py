@@ -97,6 +97,7 @@ PARKED_X = -0.3  # a robot behind this line (x < -0.3) in the zone is at its slo
 MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a departure
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
 ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
+QUEUE_TIE_M = 0.05  # two robots waiting at the mouth this close in x go by id
 LOOKAHEAD_M = 0.35
 AXIS_Y = 0.0  # the tunnel axis: a robot heading to the face approaches along it
 NOTCH_DY_M = 0.1  # in the dug area a robot heading home steers across no steeper than this
@@ -111,6 +112,7 @@ HOME_TOL_M = 0.04
 # --- rules ---------------------------------------------------------------------------------------
 CHAIN_MARGIN_M = 0.15
 YIELD_MIN_X = -0.1  # a yielding robot backs no deeper into the zone's mouth than this
+ASIDE_Y = 0.6  # and then steps aside along the aisle to here, clear of the mouth
 V_REVERSE = 0.3 * P.V_MAX
 REVERSE_TURN_RAD = 0.6
 REVERSE_K = 3.0  # rad per m of lateral offset while reversing
@@ -342,7 +344,7 @@ class Controller(Motion):
         spacing = self._spacing_hold = near
         chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
         self.hold = "spacing" if spacing else ("chain" if chain else "")
-        if task == TO_FACE:
+        if task == TO_FACE or (self._departed and x > ZONE_ENTRY_X):
             # right of way: a robot heading home goes first; this one backs out of its path
             other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
             self._yielding = other is not None
@@ -353,15 +355,19 @@ class Controller(Motion):
                 y_t = -self.lane if other.y > -0.5 * self.lane else self.lane
                 if x > YIELD_MIN_X and rear_clear(loc, peers):
                     return self._reverse(loc, y_t)
+                if x < MOUTH_X:
+                    return self._step_aside(f, loc, other)
                 return 0.0, 0.0
             ahead = outgoing_close_ahead(loc, peers)
-            if ahead and x > YIELD_MIN_X and rear_clear(loc, peers):
+            if ahead is not None and rear_clear(loc, peers):
                 # "maintain a distance greater than 1m": a robot that has come this close (one it
                 # could not hear, a degraded emitter) backs off, making room if the one ahead
                 # must give way
                 self.hold = "spacing"
                 self._update_blocked(f, loc, 0.0, True, False)
-                return self._reverse(loc, -self.lane)
+                if x > YIELD_MIN_X:
+                    return self._reverse(loc, -self.lane)
+                return self._step_aside(f, loc, ahead)
         if task == LEAVE_ZONE and not self._departed:
             self._waited += 1
             # wait at the slot, turned towards the aisle, with fresh peer messages in hand
@@ -388,6 +394,15 @@ class Controller(Motion):
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
 
+    def _step_aside(self, f, loc, other) -> tuple[float, float]:
+        """Backed into the mouth and still in the way of ``other``: step aside along the aisle,
+        away from its line, then leave again by the zone's route."""
+        x, y = loc.x, loc.y
+        self._goal = 0
+        ty = -ASIDE_Y if other.y >= y else ASIDE_Y
+        desired = _atan2(ty - y, AISLE_X - x)
+        return self._move(f, loc, desired, V_ZONE, False, False, ZONE_STOP_GAP)
+
     def _reverse(self, loc, y_t: float) -> tuple[float, float]:
         """Back away along the corridor, drifting towards the lane at ``y_t`` (a robot facing
         the face that backs up with its nose turned to +y moves towards -y)."""
@@ -398,10 +413,17 @@ class Controller(Motion):
                                                       % (2.0 * math.pi) - math.pi))
         return wheels_from(-V_REVERSE, K_HEADING * e)
 
-    def _aisle_taken(self, peers) -> bool:
-        """Another robot is in the zone off its slot (in the aisle or the mouth)."""
-        for p in peers.values():  # an outgoing robot there is giving way, not taking the aisle
+    def _aisle_taken(self, loc, peers) -> bool:
+        """Another robot is in the zone off its slot (in the aisle or the mouth) on its way
+        through, or another robot coming home is ahead of this one at the mouth (nearer the zone
+        by ``QUEUE_TIE_M``; within it, the lower id): one robot at a time in the aisle."""
+        x, me = loc.x, self.robot_id
+        for j, p in peers.items():  # an outgoing robot there is giving way, not taking the aisle
             if PARKED_X < p.x < ZONE_ENTRY_X and p.state in AISLE_USERS:
+                return True
+            if p.state in HOMEWARD and ZONE_ENTRY_X <= p.x < ENTRY_WAIT_X and (
+                p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
+            ):
                 return True
         return False
 
@@ -420,7 +442,7 @@ class Controller(Motion):
                 dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))
             desired = _atan2(dy, -LOOKAHEAD_M)
             # one robot at a time in the zone's aisle: wait at the mouth while it is taken
-            hold = x < ENTRY_WAIT_X and self._aisle_taken(peers)
+            hold = x < ENTRY_WAIT_X and self._aisle_taken(loc, peers)
             self.hold = "zone" if hold else ""
             return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)
         if self._wps is None:

@@ -77,17 +77,18 @@ def homeward_ahead(loc, peers: Mapping[int, Peer], within_m: float = YIELD_M) ->
     return best
 
 
-def outgoing_close_ahead(loc, peers: Mapping[int, Peer], within_m: float = CLOSE_AHEAD_M) -> bool:
-    """A living robot that is not heading home is within ``within_m`` ahead, in this robot's
-    line: closer than the spacing rule allows by far."""
+def outgoing_close_ahead(loc, peers: Mapping[int, Peer],
+                         within_m: float = CLOSE_AHEAD_M) -> Peer | None:
+    """A living robot that is not heading home within ``within_m`` ahead, in this robot's line
+    (closer than the spacing rule allows by far); None if there is none."""
     x, y = loc.x, loc.y
     for p in peers.values():
         if p.state in HOMEWARD or p.state == DEAD:
             continue
         dx = p.x - x
         if 0.0 < dx <= within_m and abs(p.y - y) < YIELD_DY_M:
-            return True
-    return False
+            return p
+    return None
 
 
 def rear_clear(loc, peers: Mapping[int, Peer]) -> bool:

@@ -465,10 +465,9 @@ def _add_dashboard_parsers(sub) -> None:
     up.add_argument("--run-id", default="default", type=_typed("run_id"))
     up.add_argument("--listen", default=None, metavar="ENDPOINT",
                     help="zenoh router endpoint (default: tcp/127.0.0.1:7447 if free)")
-    up.add_argument("--spacing-patience-s", type=_typed("spacing_patience_s"), default=10.0,
-                    metavar="SECONDS", help="a spacing hold this long stops counting robots that "
-                    "head home, so the live swarm never gridlocks (0: the paper's rule; default: "
-                    "10)")  # fmt: skip
+    up.add_argument("--spacing-patience-s", type=_typed("spacing_patience_s"), default=0.0,
+                    metavar="SECONDS", help="no longer has any effect (kept for scripts): robots "
+                    "heading home never hold an outgoing one, by rule (docs/model.md, Traffic)")
     up.add_argument("--demo", action="store_true",
                     help="demo mode: the operator may raise a robot's degradation (default: off)")
     add_dashboard_args(up)

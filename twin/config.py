@@ -83,10 +83,9 @@ class RunConfig:
         diagnostics: ``periodic`` self-diagnosis: a robot regularly runs a short check of the
             actuators it uses rarely (the dig tool, while charging) into the same arrays;
             ``off`` as in the paper.
-        spacing_patience_s: after a spacing hold this long, robots heading home stop holding an
-            outgoing robot (they pass in their own lane): breaks a wait-for cycle at the zone's
-            mouth (docs/model.md); 0 (default) keeps the paper's rule as worded, and every
-            stored run; ``swarm-twin up`` uses 10.
+        spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
+            still load): since model version 2 robots heading home never hold an outgoing robot
+            by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
     """
 
     scenario: str = "ideal"
