@@ -258,12 +258,12 @@ def test_a_killed_local_worker_costs_a_retry_not_a_run(tmp_path):
     assert json.loads((out / "campaign.json").read_text())["sessions"][-1]["executed"] == total
 
 
-# the paper's campaign in small: every group, faults 6x faster so PFDDR flags within 30 s
+# the paper's campaign in small: every group, faults 6x faster so PFDDR flags within 60 s (a calibrated robot digs its first block after ~40 s)
 SMALL_ISOLATION = """
 name = "small-paper"
 [base]
 robots = 5
-duration = 30
+duration = 60
 fault_rate = 0.9
 [grid]
 scenario = ["sensor", "excavation", "motor"]
@@ -273,7 +273,7 @@ pfddr = [false, true]
 SMALL_COMBINATION = """
 [base]
 robots = 5
-duration = 30
+duration = 60
 combined_rate_min = 0.5
 combined_rate_max = 0.9
 [grid]
@@ -283,7 +283,7 @@ pfddr = [false, true]
 SMALL_IDEAL = """
 [base]
 robots = 5
-duration = 30
+duration = 60
 [grid]
 scenario = ["ideal"]
 pfddr = [false]
@@ -315,7 +315,7 @@ def test_figures_and_report_for_the_papers_campaign_in_small(tmp_path, capsys):
     found = outcomes.checks(groups)
     assert len(found) == len(outcomes.checks({}))  # every outcome, measured or not
     for o in found:  # every outcome stated with a verdict: every group is here but the
-        # 1-faulty motor one, so only the detections (few in 30 s), the 15-minute recharges
+        # 1-faulty motor one, so only the detections (few in 60 s), the 15-minute recharges
         # and the deadlock fields (older runs lack them) may be unmeasured
         assert f"| {o.statement} |" in md
         assert f"| {o.statement} | {o.status} |" in md or f"| {o.statement} | **no** |" in md

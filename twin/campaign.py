@@ -303,7 +303,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
                "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
                "where": where or (f"{workers} local worker processes" if own else "executor"),
                "to_run": len(todo), "executed": 0, "failed": 0, "wall_s": 0.0,
-               "interrupted": False}
+               "interrupted": False, "code": code_version()}
     t0 = time.monotonic()
     _record_session(campaign, out, session, start=True)
     try:
@@ -349,6 +349,26 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
         session["wall_s"] = round(time.monotonic() - t0, 3)
         _record_session(campaign, out, session)
     return collect(campaign, out)
+
+
+def code_version() -> str:
+    """The code that runs a session: its git commit (``-dirty`` with uncommitted changes) and
+    the model's version, so that a results page names what made its runs."""
+    import subprocess
+
+    from twin import params
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "twin", "robot_agent"], capture_output=True, text=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        head, dirty = "", ""
+    commit = (head + ("-dirty" if dirty else "")) if head else "unknown commit"
+    return f"{commit}, model version {params.MODEL_VERSION}"
 
 
 def _record_session(campaign: Campaign, out: Path, session: dict, start: bool = False) -> None:

@@ -90,9 +90,11 @@ def _sessions(out_dir: Path) -> tuple[str | None, str]:
     wall = sum(float(s.get("wall_s", 0.0)) for s in sessions)
     executed = sum(int(s.get("executed", 0)) for s in sessions)
     where = sorted({str(s.get("where", "?")) for s in sessions if s.get("executed")})
+    codes = sorted({str(s["code"]) for s in sessions if s.get("executed") and s.get("code")})
     return meta.get("name"), (
         f"wall time: {wall:.0f} s over {len(sessions)} session(s), {executed} runs executed"
-        + (f" ({'; '.join(where)})" if where else ""))
+        + (f" ({'; '.join(where)})" if where else "")
+        + (f"; made by the code at {' and '.join(codes)}" if codes else ""))
 
 
 def render(out_dir: str | Path, rows: list[dict], name: str) -> str:
