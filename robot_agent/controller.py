@@ -55,9 +55,9 @@ from robot_agent.traffic import (
     YIELD_M,
     YIELD_RELEASE_M,
     chain_gap_m,
-    passing_y,
     homeward_ahead,
     outgoing_close_ahead,
+    passing_y,
     rear_clear,
 )
 from twin import geometry
@@ -227,7 +227,8 @@ class Controller(Motion):
 
     def _begin(self, task: str) -> str:
         if task == LEAVE_ZONE:
-            self.face_y = AXIS_Y  # "head along the tunnel axis [...] until it encounters a soil face"
+            self.face_y = AXIS_Y  # "head along the tunnel axis [...] until it encounters a soil
+            # face"
             self._departed = False
             self._waited = 0
             self._leave_key = None

@@ -258,7 +258,8 @@ def test_a_killed_local_worker_costs_a_retry_not_a_run(tmp_path):
     assert json.loads((out / "campaign.json").read_text())["sessions"][-1]["executed"] == total
 
 
-# the paper's campaign in small: every group, faults 6x faster so PFDDR flags within 60 s (a calibrated robot digs its first block after ~40 s)
+# the paper's campaign in small: every group, faults 6x faster so PFDDR flags within 60 s (a
+# calibrated robot digs its first block after ~40 s)
 SMALL_ISOLATION = """
 name = "small-paper"
 [base]

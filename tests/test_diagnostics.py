@@ -100,9 +100,10 @@ def _excavation_dcs(config: RunConfig) -> list[float]:
     return [d["dc"] for d in run_direct(config)["detections"] if d["subsystem"] == "excavation"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11's calibrated model (MODEL_VERSION 2): at fault_rate "
-                   "0.3 the checks every 120 s no longer raise the share caught before dc 0.3 "
-                   "(pooled seeds 7, 8: 4 of 33 against 4 of 29); to re-measure and re-tune")
+@pytest.mark.xfail(strict=True, reason="issue 11's calibrated model (MODEL_VERSION 2): at "
+                   "fault_rate 0.3 the checks every 120 s no longer raise the share caught "
+                   "before dc 0.3 (pooled seeds 7, 8: 4 of 33 against 4 of 29); to re-measure "
+                   "and re-tune")
 def test_checks_catch_more_excavation_faults_before_dc_03():
     on, off = [], []
     for seed in (7, 8):  # pooled: a share over ~15 detections a run swings by a detection or two

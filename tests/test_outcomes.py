@@ -48,7 +48,7 @@ def paper_like() -> dict[str, list[dict]]:
             rb["time_unlocalised_s"] = 60.0
     for i, r in enumerate(g["combined, no PFDDR"]):  # 9 depleted in 10 runs, as the paper
         r["robots_depleted"] = 1 if i < 9 else 0
-    for i, r in enumerate(g["combined, PFDDR"]):
+    for r in g["combined, PFDDR"]:
         r["detections"] = [{"subsystem": s, "dc": dc} for s, xs in DCS.items() for dc in xs]
     g["combined, PFDDR"][-1]["detections"][-4]["dc"] = 0.5  # one motor detection "much higher"
     return g

@@ -33,8 +33,8 @@ from twin.degradation import (
     scenario_rates,
 )
 from twin.metrics import Metrics, chain_connected, snapshot
-from twin.stalls import TRAVELLING, StallWatch
 from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
+from twin.stalls import TRAVELLING, StallWatch
 from twin.wire import Act, Event, SenseFrame, WorldState
 
 #: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
