@@ -28,10 +28,12 @@ maintenance area when needed will take priority over the basic excavation algori
    the zone on odometry until it re-acquires the chain.
 
 Navigation (our choices): lanes keep outgoing robots at y = -0.2 and returning ones at y = +0.2
-so they pass without a head-on deadlock; in the zone the route runs along an aisle in front of
-the home slots (``AISLE_X``) to the slot. From ``FACE_LEAD_M`` before the excavation zone a
-``to_face`` robot with nobody ahead within ``CLEAR_AHEAD_M`` drives at a lateral target across
-the face rows drawn once per trip, so that all rows get dug from the first column on. Heading
+so they pass; in the zone the route runs along an aisle in front of the home slots (``AISLE_X``)
+to the slot. From ``FACE_LEAD_M`` before the excavation zone a ``to_face`` robot with nobody
+ahead within ``CLEAR_AHEAD_M`` steers to the tunnel axis ("head along the tunnel axis [...] until
+it encounters a soil face"), or to an outer row when a dead robot bars the axis. The traffic
+rules between robots (right of way, yielding, dead robots, the chain rule on shared positions)
+are ``robot_agent.traffic``'s; docs/model.md, "Traffic", says why they avoid deadlock. Heading
 errors above ``SPIN_RAD`` are turned in place (both wheels), moderate ones by a pivot on one
 wheel, small ones while driving both wheels. A robot
 that makes no progress for a few seconds switches lanes for ``BYPASS_M`` (or back; at the face

@@ -20,7 +20,8 @@ than this robot's own estimate by ``POTENTIAL_MARGIN_M``. Distance to the beacon
 potential that strictly decreases along every link in use, so two robots can never localise off
 each other (no count-to-infinity), whatever the order in which they lose the beacon. In a
 straight tunnel the chain grows outwards from the entrance anyway. The references used also give
-``upstream_m``, the distance to the nearest one: the comm chain rule of the controller.
+``upstream_m``, the distance to the nearest one heard (telemetry; the controller's comm chain
+rule judges shared positions instead: ``robot_agent.traffic.chain_gap_m``).
 
 The module also keeps a smoothed world-frame offset to every robot heard (``neighbours``), for
 the spacing rule: single readings carry 10 % range and ~0.1 rad bearing noise.
