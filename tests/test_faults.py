@@ -183,7 +183,8 @@ def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
 def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
     """SIGKILL robot 3's agent, start a new ``swarm-twin agent --id 3``: the world announces it
     rejoined, its AgentState says localised again and its robot moves again."""
-    config = RunConfig(scenario="ideal", duration=120.0, seed=2, run_id=run_id)
+    # long enough for robot 3 to get its turn to leave the zone at the calibrated cruise speed
+    config = RunConfig(scenario="ideal", duration=300.0, seed=2, run_id=run_id)
     with live_run(config, start_tick=500) as live:
         killed_at = time.monotonic()
         os.kill(live.procs[2].pid, signal.SIGKILL)
@@ -212,8 +213,8 @@ def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
           f"later; states after: {sorted(set(states_after))}")
     assert localised is not None, "the restarted agent never reported itself localised"
     assert moved is not None, "robot 3 never moved after its agent rejoined"
-    assert result is not None and result["ticks"] == 12000
-    assert tick_rejoined < 12000
+    assert result is not None and result["ticks"] == 30000
+    assert tick_rejoined < 30000
     assert set(states_after) - {"lost", "dead"}  # it works again, not just stands
 
 
