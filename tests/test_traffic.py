@@ -78,12 +78,9 @@ def test_the_chain_rule_is_judged_on_shared_positions_not_on_what_is_heard():
     # robot 2 at 1.5 m is localised and upstream: robot 1 at 3.3 m is 1.8 m from it, heard or not
     peers = {2: peer(2, (1.5, 0.0))}
     assert chain_gap_m(_Loc(3.3, 0.0), peers) == pytest.approx(1.8)
-    unlinked = {2: peer(2, (1.5, 0.0)).replace(localised=False)} if hasattr(
-        peer(2, (1.5, 0.0)), "replace") else None
-    if unlinked is None:
-        p = peer(2, (1.5, 0.0))
-        p.localised = False
-        unlinked = {2: p}
+    lost = peer(2, (1.5, 0.0))
+    lost.localised = False
+    unlinked = {2: lost}
     assert chain_gap_m(_Loc(3.3, 0.0), unlinked) == pytest.approx(3.3)  # only the beacon
     assert rear_clear(_Loc(1.0, 0.0), {2: peer(2, (0.8, 0.05))}) is False
     assert rear_clear(_Loc(1.0, 0.0), {2: peer(2, (0.5, 0.05))}) is True
