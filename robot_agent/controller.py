@@ -53,6 +53,7 @@ from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API
     Motion,
     wheels_from,
 )
+from robot_agent import zone_route
 from robot_agent.traffic import (
     YIELD_M,
     YIELD_RELEASE_M,
@@ -99,6 +100,9 @@ PARKED_X = -0.3  # a robot behind this line (x < -0.3) in the zone is at its slo
 MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a departure
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
 ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
+#: A returning robot plans its way in from here when a dead robot lies in the mouth or the aisle
+ENTRY_PLAN_X = 0.7
+AT_SLOT_M = 0.06  # a dead robot this near its own home slot is parked, out of everyone's way
 QUEUE_TIE_M = 0.05  # two robots waiting at the mouth this close in x go by id
 LOOKAHEAD_M = 0.35
 AXIS_Y = 0.0  # the tunnel axis: a robot heading to the face approaches along it
@@ -168,6 +172,7 @@ class Controller(Motion):
         self._waited = 0
         self._leave_key: int | None = None
         self._leaving_since: dict[int, int] = {}
+        self._route_dead: frozenset[int] = frozenset()  # dead robots the zone route avoids
         # periodic self-diagnosis: a dig-tool check at the slot (robot_agent.diagnostics)
         self.check = ToolCheck() if config.diagnostics == "periodic" else None
         self.checking = False  # this step's excavate command is a tool check
@@ -310,11 +315,14 @@ class Controller(Motion):
         a robot that has waited longer (ties: lower id) is also parked waiting to leave."""
         mine = (self._leave_key, self.robot_id)
         since = self._leaving_since
+        # a dead robot in the mouth or the aisle leaves one way through: wait for those coming
+        # home that wait for it too (one robot at a time between the slots and MOUTH_CLEAR_X)
+        clear_x = ENTRY_PLAN_X + 0.15 if self._blocking_dead(peers) else MOUTH_CLEAR_X
         for j, p in peers.items():
             if p.state == DEAD:
                 continue
             x = p.x
-            if PARKED_X < x < MOUTH_CLEAR_X and abs(p.y) <= self._zone_y + 0.2:
+            if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2:
                 return False
             if x <= PARKED_X and j in since and (since[j], j) < mine:
                 return False
@@ -325,7 +333,7 @@ class Controller(Motion):
         if self._goal != _OUT:
             self._goal = _OUT
             self._wp_i = 0
-            self._wps = self._route_out(x, y)
+            self._wps = self._route_out(x, y, peers)
             self.at_home = False
         ahead2 = ahead2_out = math.inf  # nearest robot further along; of those, not homeward
         for j, (dx, dy, seen) in loc.neighbours.items():
@@ -350,6 +358,8 @@ class Controller(Motion):
         if task == TO_FACE or (self._departed and x > ZONE_ENTRY_X):
             # right of way: a robot heading home goes first; this one backs out of its path
             other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
+            if other is not None and other.x >= MOUTH_CLEAR_X > x and self._blocking_dead(peers):
+                other = None  # it waits outside the one-way mouth for this robot to come out
             self._yielding = other is not None
             if other is not None:
                 self.hold = "yield"
@@ -380,6 +390,8 @@ class Controller(Motion):
                 self._departed = True
         if self._wps and x > MOUTH_X:  # already in the corridor (e.g. pushed there)
             self._wps = None
+        if self._wps and self._blocking_dead(peers) != self._route_dead:
+            self._wps, self._wp_i = self._route_out(x, y, peers), 0  # one died on the way
         if self._wps:
             desired, v_goal, done = self._follow(x, y, WAYPOINT_TOL_M)
             if done:
@@ -402,7 +414,9 @@ class Controller(Motion):
         away from its line, then leave again by the zone's route."""
         x, y = loc.x, loc.y
         self._goal = 0
-        ty = -ASIDE_Y if other.y >= y else ASIDE_Y
+        # away from the line it takes to its slot along the aisle
+        hy = self.layout.home_slot(other.robot)[1]
+        ty = (-ASIDE_Y if other.y >= y else ASIDE_Y) if hy == 0.0 else math.copysign(ASIDE_Y, -hy)
         desired = _atan2(ty - y, AISLE_X - x)
         return self._move(f, loc, desired, V_ZONE, False, False, ZONE_STOP_GAP)
 
@@ -415,6 +429,22 @@ class Controller(Motion):
             return wheels_from(V_REVERSE, K_HEADING * ((math.pi - loc.heading + math.pi)
                                                       % (2.0 * math.pi) - math.pi))
         return wheels_from(-V_REVERSE, K_HEADING * e)
+
+    def _mouth_taken(self, loc, peers) -> bool:
+        """With a dead robot in the mouth or the aisle: another living robot is between the
+        slots and ``MOUTH_CLEAR_X`` (off its slot), or another robot coming home waits nearer
+        the mouth (ties by id): one robot at a time through the one-way mouth."""
+        x, me = loc.x, self.robot_id
+        for j, p in peers.items():
+            if p.state == DEAD:
+                continue
+            if PARKED_X < p.x < MOUTH_CLEAR_X:
+                return True
+            if p.state in HOMEWARD and MOUTH_CLEAR_X <= p.x < ENTRY_PLAN_X + 0.15 and (
+                p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
+            ):
+                return True
+        return False
 
     def _aisle_taken(self, loc, peers) -> bool:
         """Another robot is in the zone off its slot (in the aisle or the mouth) on its way
@@ -435,7 +465,9 @@ class Controller(Motion):
         if self._goal != _HOME:
             self._goal = _HOME
             self._wps = None
-        if self._wps is None and x > ZONE_ENTRY_X:
+        dead = self._blocking_dead(peers)
+        entry_x = ZONE_ENTRY_X if not dead or x > ENTRY_PLAN_X + 0.1 else ENTRY_PLAN_X
+        if self._wps is None and x > entry_x:
             # right of way: a robot heading home keeps its lane (others yield), except to pass
             # a dead robot
             y_t = self.lane
@@ -448,19 +480,55 @@ class Controller(Motion):
             hold = x < ENTRY_WAIT_X and self._aisle_taken(loc, peers)
             self.hold = "zone" if hold else ""
             return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)
-        if self._wps is None:
-            self._wps = self._route_in(x, y)
+        if self._wps is None or dead != self._route_dead:
+            self._wps = self._route_in(x, y, peers)
             self._wp_i = 0
         desired, v_goal, done = self._follow(x, y, HOME_TOL_M)
         if done:
             self.at_home = True
             self._blocked = 0
             return 0.0, 0.0
-        return self._move(f, loc, desired, v_goal, False, False, ZONE_STOP_GAP)
+        # planned in early round a dead robot: one robot at a time through the mouth
+        hold = MOUTH_CLEAR_X <= x and self._mouth_taken(loc, peers) if dead else False
+        self.hold = "zone" if hold else ""
+        return self._move(f, loc, desired, v_goal, hold, False, ZONE_STOP_GAP)
 
-    def _route_out(self, x: float, y: float) -> list[tuple[float, float]]:
+    def _blocking_dead(self, peers) -> frozenset[int]:
+        """Dead robots in the zone or its mouth (up to ``MOUTH_CLEAR_X`` into the corridor),
+        other than those parked at their own slot."""
+        lay, out = self.layout, []
+        for j, p in peers.items():
+            if p.state != DEAD or p.x > MOUTH_CLEAR_X:
+                continue
+            hx, hy = lay.home_slot(j)
+            if (p.x - hx) ** 2 + (p.y - hy) ** 2 > AT_SLOT_M * AT_SLOT_M:
+                out.append(j)
+        return frozenset(out)
+
+    def _planned(self, x, y, goals, peers, side) -> list[tuple[float, float]] | None:
+        """A route to the first reachable of ``goals`` round the dead robots and the robots
+        parked at their slots (robot_agent.zone_route); None when none is reachable."""
+        self._route_dead = dead = self._blocking_dead(peers)
+        if not dead:
+            return None
+        obstacles = [(p.x, p.y, zone_route.BODY_CLEAR_M if p.state == DEAD
+                      else zone_route.PARKED_CLEAR_M) for _, p in sorted(peers.items())
+                     if (p.state == DEAD and p.x < zone_route.CORRIDOR_REACH_M) or p.x < PARKED_X]
+        for goal in goals:
+            wps = zone_route.plan(self.layout, (x, y), goal, obstacles, side)
+            if wps is not None:
+                return wps
+        return None
+
+    def _route_out(self, x: float, y: float, peers) -> list[tuple[float, float]]:
         if x >= 0.0:
             return []
+        lane = self.lane
+        # out on its lane before those waiting to come in (robot_agent.zone_route)
+        goals = [(MOUTH_CLEAR_X - 0.15, -lane), (MOUTH_CLEAR_X - 0.15, 0.0), (MOUTH_X, lane)]
+        wps = self._planned(x, y, goals, peers, -1.0)
+        if wps is not None:
+            return wps
         wps = []
         if x < AISLE_X - 0.05:
             wps.append((AISLE_X, min(self._zone_y, max(-self._zone_y, y))))
@@ -469,8 +537,15 @@ class Controller(Motion):
         wps.append((MOUTH_X, -self.lane))
         return wps
 
-    def _route_in(self, x: float, y: float) -> list[tuple[float, float]]:
+    def _route_in(self, x: float, y: float, peers) -> list[tuple[float, float]]:
         hx, hy = self.home
+        # home, or else the slot of a robot that died away from it (charging works anywhere
+        # in the zone: the slot is where a robot parks, not a charger of its own)
+        goals = [self.home] + [self.layout.home_slot(j) for j in sorted(self._blocking_dead(peers))
+                               if j not in peers or peers[j].x > PARKED_X]
+        wps = self._planned(x, y, goals, peers, 1.0)
+        if wps is not None:
+            return wps
         if x < AISLE_X - 0.05 and abs(y - hy) < 0.15:
             return [(hx, hy)]
         return [(AISLE_X, min(self._zone_y, max(-self._zone_y, y))), (AISLE_X, hy), (hx, hy)]

@@ -1,0 +1,163 @@
+"""Routes through the zone and its mouth around robots that block the usual ones.
+
+The controller's zone routes are fixed lines (an aisle in front of the home slots, straight out
+of the mouth): enough while every robot moves. A robot that dies in the aisle or the mouth stays
+there for the rest of the run, a fixed obstacle, and the fixed lines then run through it. This
+module plans the way around it on the site map the agents hold (``twin.geometry``) and the
+positions the robots share, so "dead robots [are] obstacles the others pass where there is room"
+(issue 11) in the zone as in the corridor.
+
+A grid search (8-connected A* on ``CELL_M`` cells) over the zone and the corridor's first metre,
+then string-pulled into a few waypoints. Pure: no transport, no ground truth.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+
+from twin import params as P
+from twin.geometry import Layout
+
+CELL_M = 0.05
+#: A route keeps this far from walls (a body plus a little for the estimate's error) ...
+WALL_CLEAR_M = P.ROBOT_RADIUS + 0.015
+#: ... and from other robots' centres (two bodies plus room for the estimate's error; less
+#: beside a robot parked at its slot, which the zone's aisle passes 0.25 m from).
+BODY_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.03
+PARKED_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.005
+#: The planned region runs from the zone's back wall to this far into the corridor.
+CORRIDOR_REACH_M = 1.2
+WRONG_SIDE_COST = 3.0
+_SQRT2 = math.sqrt(2.0)
+
+
+def _free(lay: Layout, x: float, y: float,
+          obstacles: Sequence[tuple[float, float, float]]) -> bool:
+    c = WALL_CLEAR_M
+    if x < 0.0 + c and x > 0.0 - c:  # at the zone's front wall: only through the mouth
+        if abs(y) > lay.half_width - c:
+            return False
+    if x <= 0.0:
+        if x < lay.zone_x_min + c or abs(y) > lay.zone_half_width - c:
+            return False
+    elif abs(y) > lay.half_width - c or x > CORRIDOR_REACH_M:
+        return False
+    for ox, oy, clear in obstacles:
+        if (x - ox) ** 2 + (y - oy) ** 2 < clear * clear:
+            return False
+    return True
+
+
+def _wrong_side(x: float, y: float, side: float) -> bool:
+    return x > 0.5 * CELL_M and y * side < -CELL_M
+
+
+def _line_free(lay, a, b, obstacles, side: float = 0.0) -> bool:
+    """Clear all along, and (a shortcut of the grid's path) on ``side`` of the axis in the
+    corridor unless an end is already off it."""
+    keep_side = side != 0.0 and not (_wrong_side(*a, side) or _wrong_side(*b, side))
+    n = max(1, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.4 * CELL_M)))
+    for k in range(n + 1):
+        t = k / n
+        x, y = a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t
+        if not _free(lay, x, y, obstacles) or (keep_side and _wrong_side(x, y, side)):
+            return False
+    return True
+
+
+def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
+         obstacles: Sequence[tuple[float, float, float]],
+         side: float = 0.0) -> list[tuple[float, float]] | None:
+    """Waypoints from ``start`` to ``goal`` (the last one is ``goal``) keeping clear of the
+    walls and of ``obstacles`` (robot centres, each with the clearance it needs: a
+    ``BODY_CLEAR_M`` or ``PARKED_CLEAR_M``), or None when no such way exists. ``side`` (+1 or
+    -1) keeps the route in the corridor on that side of the axis where it can (the lanes: +1
+    coming home, -1 going out), at up to ``WRONG_SIDE_COST`` times the length.
+
+    The start may itself be too near an obstacle (a robot that stopped beside a dead one): the
+    search then starts from the free cells around it."""
+    if not _free(lay, goal[0], goal[1], obstacles):
+        return None
+    x0, y0 = lay.zone_x_min, -lay.zone_half_width
+    nx = int(math.ceil((CORRIDOR_REACH_M - x0) / CELL_M)) + 1
+    ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
+
+    def centre(i: int, j: int) -> tuple[float, float]:
+        return x0 + i * CELL_M, y0 + j * CELL_M
+
+    def cell(p) -> tuple[int, int]:
+        return (min(nx - 1, max(0, round((p[0] - x0) / CELL_M))),
+                min(ny - 1, max(0, round((p[1] - y0) / CELL_M))))
+
+    free: dict[tuple[int, int], bool] = {}
+
+    def is_free(c) -> bool:
+        v = free.get(c)
+        if v is None:
+            v = free[c] = _free(lay, *centre(*c), obstacles)
+        return v
+
+    gi, gj = cell(goal)
+    si, sj = cell(start)
+    starts = [(si, sj)] if is_free((si, sj)) else [
+        (si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
+        if 0 <= si + di < nx and 0 <= sj + dj < ny and is_free((si + di, sj + dj))
+    ]
+    if not starts:
+        return None
+
+    def h(c) -> float:
+        dx, dy = abs(c[0] - gi), abs(c[1] - gj)
+        return (dx + dy) + (_SQRT2 - 2.0) * min(dx, dy)
+
+    came: dict[tuple[int, int], tuple[int, int] | None] = {}
+    cost: dict[tuple[int, int], float] = {}
+    heap: list[tuple[float, float, tuple[int, int]]] = []
+    for c in starts:
+        g0 = math.hypot(*(a - b for a, b in zip(centre(*c), start, strict=True))) / CELL_M
+        cost[c], came[c] = g0, None
+        heapq.heappush(heap, (g0 + h(c), g0, c))
+    steps = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
+             (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2)]
+    found = None
+    while heap:
+        _, g, c = heapq.heappop(heap)
+        if g > cost[c]:
+            continue
+        if c == (gi, gj):
+            found = c
+            break
+        for di, dj, w in steps:
+            n = (c[0] + di, c[1] + dj)
+            if not (0 <= n[0] < nx and 0 <= n[1] < ny) or not is_free(n):
+                continue
+            if di and dj and not (is_free((c[0] + di, c[1])) and is_free((c[0], c[1] + dj))):
+                continue  # no corner cutting
+            nxc, nyc = centre(*n)
+            g2 = g + (w * WRONG_SIDE_COST if _wrong_side(nxc, nyc, side) else w)
+            if g2 < cost.get(n, math.inf):
+                cost[n], came[n] = g2, c
+                heapq.heappush(heap, (g2 + h(n), g2, n))
+    if found is None:
+        return None
+    cells = []
+    c: tuple[int, int] | None = found
+    while c is not None:
+        cells.append(c)
+        c = came[c]
+    cells.reverse()
+    pts = [centre(*c) for c in cells[:-1]] + [goal]
+    # string-pulling: from each kept point, on to the furthest one in plain sight
+    out: list[tuple[float, float]] = []
+    here, k = start, -1
+    while k < len(pts) - 1:
+        nxt = k + 1
+        for m in range(len(pts) - 1, k, -1):
+            if _line_free(lay, here, pts[m], obstacles, side):
+                nxt = m
+                break
+        out.append(pts[nxt])
+        here, k = pts[nxt], nxt
+    return out
