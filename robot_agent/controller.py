@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 
+from robot_agent import zone_route
 from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
@@ -53,13 +54,16 @@ from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API
     Motion,
     wheels_from,
 )
-from robot_agent import zone_route
 from robot_agent.traffic import (
+    PASSAGE_PAD_M,
+    PASSAGE_WAIT_M,
     YIELD_M,
     YIELD_RELEASE_M,
+    barred_x,
     chain_gap_m,
     homeward_ahead,
     outgoing_close_ahead,
+    passage_wait,
     passing_y,
     rear_clear,
 )
@@ -101,7 +105,6 @@ MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
 ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
 #: A returning robot plans its way in from here when a dead robot lies in the mouth or the aisle
-ENTRY_PLAN_X = 0.7
 AT_SLOT_M = 0.06  # a dead robot this near its own home slot is parked, out of everyone's way
 QUEUE_TIE_M = 0.05  # two robots waiting at the mouth this close in x go by id
 LOOKAHEAD_M = 0.35
@@ -173,6 +176,18 @@ class Controller(Motion):
         self._leave_key: int | None = None
         self._leaving_since: dict[int, int] = {}
         self._route_dead: frozenset[int] = frozenset()  # dead robots the zone route avoids
+        # Dead robots bar the corridor (robot_agent.traffic.barred_x): the trip is given up and
+        # the robot waits at its slot for a person to clear the tunnel; ``_stranded``: it
+        # cannot even get home, and waits where it is.
+        self.barred = False
+        self._stranded = False
+        self._peers: dict = {}
+        # dead robots in the zone's mouth or aisle (and those in the corridor next to them),
+        # and the end of the one-way passage they leave: one robot at a time through it
+        self._mouth_dead: frozenset[int] = frozenset()
+        self._mouth_hi = MOUTH_CLEAR_X
+        self._barred_key: frozenset[int] | None = None
+        self._barred_val = False
         # periodic self-diagnosis: a dig-tool check at the slot (robot_agent.diagnostics)
         self.check = ToolCheck() if config.diagnostics == "periodic" else None
         self.checking = False  # this step's excavate command is a tool check
@@ -201,7 +216,9 @@ class Controller(Motion):
             self._begin(RETURN)
         if f.battery <= P.LOW_BATTERY:
             self.need_charge = True
-        must_return = self.need_charge or bool(flags) or f.recall
+        self._peers = peers
+        self._mouth_dead, self._mouth_hi = self._mouth_passage(peers)
+        must_return = self.need_charge or bool(flags) or f.recall or self.barred
         task = self.task = self._transition(f, loc, flags, must_return)
         self.hold = ""
         self.checking = False
@@ -226,10 +243,13 @@ class Controller(Motion):
         if task == LEAVE_ZONE and self._leave_key is None:  # tick of my first such peer message
             self._leave_key = -(-f.tick // P.PEER_EVERY) * P.PEER_EVERY
         lost = not loc.localised and loc.x > 0.0
+        self._stranded = False
         if task == RETURN or lost:
             left, right = self._drive_home(f, loc, lost, peers)
         else:
             left, right = self._drive_out(f, loc, task, peers)
+        if self._stranded:
+            return 0.0, 0.0, False, False, False, WAIT_OPERATOR
         return left, right, False, False, False, LOST if lost else task
 
     def _begin(self, task: str) -> str:
@@ -293,6 +313,10 @@ class Controller(Motion):
             return WAIT_OPERATOR if f.waiting_operator else MAINTENANCE
         if f.recall:
             return WAIT_OPERATOR
+        if self.barred:
+            if barred_x(self._peers, self.face_half, 0.0, self.layout.x_end) is not None:
+                return WAIT_OPERATOR
+            self.barred = False  # cleared (a robot revived, say): back to work
         if self.check is not None and self.check.due(f.tick):
             return RECHARGE  # a tool check is due: run it at the slot, charging meanwhile
         return self._begin(LEAVE_ZONE)
@@ -315,14 +339,17 @@ class Controller(Motion):
         a robot that has waited longer (ties: lower id) is also parked waiting to leave."""
         mine = (self._leave_key, self.robot_id)
         since = self._leaving_since
-        # a dead robot in the mouth or the aisle leaves one way through: wait for those coming
-        # home that wait for it too (one robot at a time between the slots and MOUTH_CLEAR_X)
-        clear_x = ENTRY_PLAN_X + 0.15 if self._blocking_dead(peers) else MOUTH_CLEAR_X
+        # a dead robot in the mouth or the aisle leaves one way through: one robot at a time
+        # in it, and those coming home that wait at its end go first
+        degraded, hi = bool(self._mouth_dead), self._mouth_hi
+        clear_x = hi if degraded else MOUTH_CLEAR_X
         for j, p in peers.items():
             if p.state == DEAD:
                 continue
             x = p.x
             if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2:
+                return False
+            if degraded and p.state in HOMEWARD and hi <= x < hi + PASSAGE_WAIT_M + 0.15:
                 return False
             if x <= PARKED_X and j in since and (since[j], j) < mine:
                 return False
@@ -355,10 +382,16 @@ class Controller(Motion):
         spacing = self._spacing_hold = near
         chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
         self.hold = "spacing" if spacing else ("chain" if chain else "")
+        # one direction at a time beside dead robots (robot_agent.traffic.passage_wait)
+        passage = x > MOUTH_X and passage_wait(x, 1.0, self.face_half, self._mouth_hi, peers)
+        if passage:
+            self.hold = "passage"
         if task == TO_FACE or (self._departed and x > ZONE_ENTRY_X):
             # right of way: a robot heading home goes first; this one backs out of its path
             other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
-            if other is not None and other.x >= MOUTH_CLEAR_X > x and self._blocking_dead(peers):
+            hi = self._mouth_hi
+            if (other is not None and self._mouth_dead
+                    and hi - 0.1 <= other.x <= hi + PASSAGE_WAIT_M + 0.15):
                 other = None  # it waits outside the one-way mouth for this robot to come out
             self._yielding = other is not None
             if other is not None:
@@ -390,8 +423,12 @@ class Controller(Motion):
                 self._departed = True
         if self._wps and x > MOUTH_X:  # already in the corridor (e.g. pushed there)
             self._wps = None
-        if self._wps and self._blocking_dead(peers) != self._route_dead:
+        if (self._wps or x < 0.0) and self._mouth_dead != self._route_dead:
             self._wps, self._wp_i = self._route_out(x, y, peers), 0  # one died on the way
+        if self._mouth_dead and (x < 0.0 and not self._wps or x > 0.0 and self._mouth_barred()):
+            self._stranded = True  # dead robots bar the mouth: wait for a person
+            self.hold = "barred"
+            return 0.0, 0.0
         if self._wps:
             desired, v_goal, done = self._follow(x, y, WAYPOINT_TOL_M)
             if done:
@@ -400,14 +437,26 @@ class Controller(Motion):
         x_soil = self.layout.x_soil
         if x >= x_soil - FACE_LEAD_M and ahead2 > CLEAR_AHEAD_M * CLEAR_AHEAD_M:
             # a dead robot barring the way along the axis: dig an outer row instead
-            self.face_y = passing_y(x, self.face_y, 1.0, self.face_half, peers)
-            y_t = self.face_y
+            face_y = passing_y(x, self.face_y, 1.0, self.face_half, peers)
+            if face_y is None:
+                return self._give_up_trip()
+            y_t = self.face_y = face_y
         else:
             y_t = self.lane if self._bypass_m > 0.0 else -self.lane
-            y_t = passing_y(x, y_t, 1.0, self.face_half, peers)  # pass a dead robot
+            if not passage:  # waiting for a passage: on the lane, out of the way
+                y_t = passing_y(x, y_t, 1.0, self.face_half, peers)  # pass a dead robot
+            if y_t is None:
+                return self._give_up_trip()
         face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
+
+    def _give_up_trip(self) -> tuple[float, float]:
+        """Dead robots abreast leave no way to the face: go home and wait for a person."""
+        self.barred = True
+        self.hold = "barred"
+        self._begin(RETURN)
+        return 0.0, 0.0
 
     def _step_aside(self, f, loc, other) -> tuple[float, float]:
         """Backed into the mouth and still in the way of ``other``: step aside along the aisle,
@@ -434,13 +483,13 @@ class Controller(Motion):
         """With a dead robot in the mouth or the aisle: another living robot is between the
         slots and ``MOUTH_CLEAR_X`` (off its slot), or another robot coming home waits nearer
         the mouth (ties by id): one robot at a time through the one-way mouth."""
-        x, me = loc.x, self.robot_id
+        x, me, hi = loc.x, self.robot_id, self._mouth_hi
         for j, p in peers.items():
             if p.state == DEAD:
                 continue
-            if PARKED_X < p.x < MOUTH_CLEAR_X:
+            if PARKED_X < p.x < hi:
                 return True
-            if p.state in HOMEWARD and MOUTH_CLEAR_X <= p.x < ENTRY_PLAN_X + 0.15 and (
+            if p.state in HOMEWARD and hi <= p.x < hi + PASSAGE_WAIT_M + 0.15 and (
                 p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
             ):
                 return True
@@ -465,57 +514,100 @@ class Controller(Motion):
         if self._goal != _HOME:
             self._goal = _HOME
             self._wps = None
-        dead = self._blocking_dead(peers)
-        entry_x = ZONE_ENTRY_X if not dead or x > ENTRY_PLAN_X + 0.1 else ENTRY_PLAN_X
-        if self._wps is None and x > entry_x:
+        dead, wait_x = self._mouth_dead, self._mouth_hi + PASSAGE_WAIT_M
+        # A dead robot in the mouth or the aisle leaves one way through: wait on the lane,
+        # out of the way of those coming out, until the mouth is free, then take it.
+        waiting = bool(dead) and self._wps is None and self._mouth_hi < x <= wait_x + 0.1 \
+            and self._mouth_taken(loc, peers)  # (inside it already, it goes on)
+        entry_x = ZONE_ENTRY_X if not dead or x > wait_x + 0.1 else wait_x
+        if self._wps is None and (x > entry_x or waiting):
             # right of way: a robot heading home keeps its lane (others yield), except to pass
             # a dead robot
-            y_t = self.lane
-            y_t = passing_y(x, y_t, -1.0, self.face_half, peers)
+            passage = passage_wait(x, -1.0, self.face_half, self._mouth_hi, peers)
+            y_t = self.lane if passage else passing_y(x, self.lane, -1.0, self.face_half, peers)
+            if y_t is None:  # dead robots abreast bar the way home: wait here for a person
+                self._stranded = True
+                self.hold = "barred"
+                return 0.0, 0.0
             dy = y_t - y
             if x > self.layout.x_soil - P.BLOCK_SIZE:  # out of the dug notch first, then across
                 dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))
             desired = _atan2(dy, -LOOKAHEAD_M)
             # one robot at a time in the zone's aisle: wait at the mouth while it is taken
-            hold = x < ENTRY_WAIT_X and self._aisle_taken(loc, peers)
-            self.hold = "zone" if hold else ""
+            hold = (x < wait_x if waiting
+                    else x < ENTRY_WAIT_X and self._aisle_taken(loc, peers))
+            self.hold = "zone" if hold else "passage" if passage else ""
+            hold = hold or passage
             return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)
         if self._wps is None or dead != self._route_dead:
             self._wps = self._route_in(x, y, peers)
             self._wp_i = 0
+        if not self._wps:
+            self._stranded = True  # dead robots bar the mouth: wait here for a person
+            self.hold = "barred"
+            return 0.0, 0.0
         desired, v_goal, done = self._follow(x, y, HOME_TOL_M)
         if done:
             self.at_home = True
             self._blocked = 0
             return 0.0, 0.0
-        # planned in early round a dead robot: one robot at a time through the mouth
-        hold = MOUTH_CLEAR_X <= x and self._mouth_taken(loc, peers) if dead else False
-        self.hold = "zone" if hold else ""
-        return self._move(f, loc, desired, v_goal, hold, False, ZONE_STOP_GAP)
+        self.hold = ""
+        return self._move(f, loc, desired, v_goal, False, False, ZONE_STOP_GAP)
 
-    def _blocking_dead(self, peers) -> frozenset[int]:
+    def _mouth_barred(self) -> bool:
+        """No way into the zone past the dead robots in its mouth (cached per set of them): a
+        robot outside is cut off from home, and none inside can come out."""
+        key = self._mouth_dead
+        if self._barred_key != key:
+            self._barred_key = key
+            saved = self._route_dead
+            start = (self._mouth_hi + PASSAGE_WAIT_M, self.lane)
+            self._barred_val = self._route_in(start[0], start[1], self._peers) == []
+            self._route_dead = saved
+        return self._barred_val
+
+    def _mouth_passage(self, peers) -> tuple[frozenset[int], float]:
         """Dead robots in the zone or its mouth (up to ``MOUTH_CLEAR_X`` into the corridor),
-        other than those parked at their own slot."""
-        lay, out = self.layout, []
+        other than those parked at their own slot, with those in the corridor that continue
+        the narrow way they leave (each near enough the last that a robot waiting for one would
+        stand in the other: traffic.PASSAGE_WAIT_M); and the end of
+        that one-way passage (``MOUTH_CLEAR_X`` when there is none)."""
+        lay, out, hi = self.layout, [], MOUTH_CLEAR_X
+        rest = []
         for j, p in peers.items():
-            if p.state != DEAD or p.x > MOUTH_CLEAR_X:
+            if p.state != DEAD:
                 continue
             hx, hy = lay.home_slot(j)
-            if (p.x - hx) ** 2 + (p.y - hy) ** 2 > AT_SLOT_M * AT_SLOT_M:
+            if (p.x - hx) ** 2 + (p.y - hy) ** 2 <= AT_SLOT_M * AT_SLOT_M:
+                continue
+            if p.x <= MOUTH_CLEAR_X:
                 out.append(j)
-        return frozenset(out)
+            else:
+                rest.append((p.x, j))
+        if not out:
+            return frozenset(), hi
+        for px, j in sorted(rest):  # (a wait short of it inside the mouth's would be a cycle)
+            if px - PASSAGE_PAD_M > hi + PASSAGE_WAIT_M + 0.1:
+                break
+            out.append(j)
+            hi = max(hi, px + PASSAGE_PAD_M)
+        return frozenset(out), hi
 
     def _planned(self, x, y, goals, peers, side) -> list[tuple[float, float]] | None:
-        """A route to the first reachable of ``goals`` round the dead robots and the robots
-        parked at their slots (robot_agent.zone_route); None when none is reachable."""
-        self._route_dead = dead = self._blocking_dead(peers)
+        """A route to the first reachable of ``goals`` round the dead robots, keeping out of
+        every other home slot (a robot parked there now or on its way back to it: the route is
+        planned once) (robot_agent.zone_route); None when none is reachable."""
+        self._route_dead = dead = self._mouth_dead
         if not dead:
             return None
-        obstacles = [(p.x, p.y, zone_route.BODY_CLEAR_M if p.state == DEAD
-                      else zone_route.PARKED_CLEAR_M) for _, p in sorted(peers.items())
-                     if (p.state == DEAD and p.x < zone_route.CORRIDOR_REACH_M) or p.x < PARKED_X]
+        lay, n = self.layout, self.layout.n_robots
+        bodies = [(p.x, p.y, zone_route.BODY_CLEAR_M) for _, p in sorted(peers.items())
+                  if p.state == DEAD and p.x < zone_route.CORRIDOR_REACH_M]
+        slots = [lay.home_slot(j) for j in range(1, n + 1) if j != self.robot_id]
         for goal in goals:
-            wps = zone_route.plan(self.layout, (x, y), goal, obstacles, side)
+            obstacles = bodies + [(sx, sy, zone_route.PARKED_CLEAR_M) for sx, sy in slots
+                                  if (sx, sy) != goal]
+            wps = zone_route.plan(lay, (x, y), goal, obstacles, side)
             if wps is not None:
                 return wps
         return None
@@ -525,10 +617,13 @@ class Controller(Motion):
             return []
         lane = self.lane
         # out on its lane before those waiting to come in (robot_agent.zone_route)
-        goals = [(MOUTH_CLEAR_X - 0.15, -lane), (MOUTH_CLEAR_X - 0.15, 0.0), (MOUTH_X, lane)]
+        hi = self._mouth_hi
+        goals = [(hi + 0.3, -lane), (hi + 0.3, 0.0), (hi + 0.3, lane)]
         wps = self._planned(x, y, goals, peers, -1.0)
         if wps is not None:
             return wps
+        if self._mouth_dead:
+            return []  # no way out round them: the mouth is barred (_drive_out waits)
         wps = []
         if x < AISLE_X - 0.05:
             wps.append((AISLE_X, min(self._zone_y, max(-self._zone_y, y))))
@@ -541,11 +636,19 @@ class Controller(Motion):
         hx, hy = self.home
         # home, or else the slot of a robot that died away from it (charging works anywhere
         # in the zone: the slot is where a robot parks, not a charger of its own)
-        goals = [self.home] + [self.layout.home_slot(j) for j in sorted(self._blocking_dead(peers))
+        # the slot of a robot that died away from it, or a place in the aisle nearest home
+        # (parked there, a robot blocks the aisle only until it is charged and leaves)
+        goals = [self.home] + [self.layout.home_slot(j) for j in sorted(self._mouth_dead)
                                if j not in peers or peers[j].x > PARKED_X]
+        aisle = [(AISLE_X, k * 0.1) for k in range(-8, 9) if abs(k * 0.1) <= self._zone_y]
+        goals += sorted(aisle, key=lambda p: (abs(p[1] - hy), p[1]))
         wps = self._planned(x, y, goals, peers, 1.0)
         if wps is not None:
             return wps
+        if self._mouth_dead:
+            if self.layout.in_zone(x + 0.12, y):
+                return [(x, y)]  # nowhere to go round them: park (and charge) where it is
+            return []  # the mouth is barred: _drive_home waits
         if x < AISLE_X - 0.05 and abs(y - hy) < 0.15:
             return [(hx, hy)]
         return [(AISLE_X, min(self._zone_y, max(-self._zone_y, y))), (AISLE_X, hy), (hx, hy)]

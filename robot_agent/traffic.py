@@ -10,7 +10,8 @@ says why they cannot deadlock:
   neighbour with an unbroken communication link to the tunnel reference";
 * right of way (:func:`homeward_ahead`): a robot heading home goes first; a robot heading out
   that meets one in its path yields by reversing (:func:`rear_clear` says whether it may);
-* dead robots are obstacles the others pass where there is room (:func:`passing_y`).
+* dead robots are obstacles the others pass where there is room (:func:`passing_y`); where
+  there is none (:func:`barred_x`) the tunnel is barred and the robots wait for a person.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ REAR_CLEAR_M = 0.35
 #: A dead robot this far ahead (or nearer) and nearer a line than two bodies (plus 2 cm) bars it.
 DEAD_AHEAD_M = 1.0
 PASS_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.02
+#: Dead robots nearer each other than this along the corridor are abreast: passed together.
+ABREAST_M = 2.0 * P.ROBOT_RADIUS + 0.02
 
 _BX, _BY = P.BEACON_XY
 
@@ -101,18 +104,134 @@ def rear_clear(loc, peers: Mapping[int, Peer]) -> bool:
     return True
 
 
+def _cluster(dead: list[Peer], first: Peer) -> list[Peer]:
+    """The dead robots abreast of ``first`` (their bodies overlap it along the corridor)."""
+    return [p for p in dead if abs(p.x - first.x) < ABREAST_M]
+
+
+def _clears(y: float, cluster: list[Peer]) -> bool:
+    return all(abs(p.y - y) >= PASS_CLEAR_M for p in cluster)
+
+
+def _gap_lines(cluster: list[Peer], half_m: float) -> list[float]:
+    """Lines between and beside the bodies of ``cluster`` within ``+-half_m``, nearest the
+    axis first, that clear them all."""
+    ys = sorted(q.y for q in cluster)
+    cands = [0.5 * (a + b) for a, b in zip(ys, ys[1:], strict=False)]
+    cands += [q.y + PASS_CLEAR_M for q in cluster] + [q.y - PASS_CLEAR_M for q in cluster]
+    return sorted((y for y in cands if -half_m <= y <= half_m and _clears(y, cluster)),
+                  key=lambda y: (abs(y), y))
+
+
 def passing_y(x: float, y_t: float, direction: float, half_m: float,
-              peers: Mapping[int, Peer]) -> float:
+              peers: Mapping[int, Peer]) -> float | None:
     """The lateral line to drive along instead of ``y_t`` to pass the dead robots within
     ``DEAD_AHEAD_M`` ahead of ``x`` in ``direction`` (+1 towards the face, -1 towards the zone):
     ``y_t`` itself when no dead robot is on it, else the corridor's edge (``+-half_m``, the
-    centre line nearest a wall) on the side of the dead robot with more room."""
-    for p in peers.values():
-        if p.state != DEAD:
+    centre line nearest a wall) on the side of the nearest such robot with more room, clear of
+    every dead robot abreast of it. None when there is no such line: the corridor is barred
+    there (:func:`barred_x`)."""
+    dead = [p for p in peers.values() if p.state == DEAD]
+    ahead = sorted(
+        (p for p in dead if -P.ROBOT_RADIUS < (p.x - x) * direction <= DEAD_AHEAD_M),
+        key=lambda p: ((p.x - x) * direction, p.robot),
+    )
+    for p in ahead:
+        if abs(p.y - y_t) >= PASS_CLEAR_M:
             continue
-        ahead = (p.x - x) * direction
-        if -P.ROBOT_RADIUS < ahead <= DEAD_AHEAD_M and abs(p.y - y_t) < PASS_CLEAR_M:
-            y_t = -half_m if p.y > 0.0 else half_m
-            if abs(p.y - y_t) < PASS_CLEAR_M:  # no room that side: the other, or none
-                y_t = -y_t
+        cluster = _cluster(dead, p)
+        if _clears(y_t, cluster):
+            continue
+        first = -half_m if p.y > 0.0 else half_m
+        for y in (first, -first):
+            if _clears(y, cluster):
+                return y
+        lines = _gap_lines(cluster, half_m)
+        return lines[0] if lines else None
     return y_t
+
+
+def barred_x(peers: Mapping[int, Peer], half_m: float, x_from: float, x_to: float) -> float | None:
+    """The nearest ``x`` between ``x_from`` and ``x_to`` (either order) at which dead robots
+    abreast leave the corridor no line a living robot fits along (centre lines within
+    ``+-half_m``), or None. Beyond it the tunnel cannot be reached: only a person can clear it."""
+    dead = [p for p in peers.values() if p.state == DEAD and p.x > 0.0]
+    lo, hi = min(x_from, x_to), max(x_from, x_to)
+    found = []
+    for p in dead:
+        if not lo <= p.x <= hi:
+            continue
+        cluster = _cluster(dead, p)
+        if not (_clears(-half_m, cluster) or _clears(half_m, cluster)
+                or _gap_lines(cluster, half_m)):
+            found.append(p.x)
+    if not found:
+        return None
+    return min(found, key=lambda v: abs(v - x_from))
+
+
+#: A passage beside dead robots: this far before and after their bodies a passing robot is on
+#: its one line ...
+PASSAGE_PAD_M = 0.35
+#: ... and a robot waits its turn this far before the passage, on its own lane, so that one
+#: coming out has room to get back to its lane before they meet (lanes 0.4 m apart).
+PASSAGE_WAIT_M = 0.7
+PASSAGE_LOOK_M = 1.5
+OUTWARD = ("to_face", "leave_zone")
+
+
+def narrow_passages(peers: Mapping[int, Peer], half_m: float,
+                    x_min: float) -> list[tuple[float, float]]:
+    """``(x_lo, x_hi)`` of each stretch of corridor beyond ``x_min`` where dead robots leave
+    room for one line of traffic only (passable, :func:`passing_y`, but not two abreast),
+    padded by ``PASSAGE_PAD_M``; stretches merged where a robot waiting for one would stand
+    in the other (``PASSAGE_WAIT_M``): waits in a ring would be a cycle."""
+    dead = [p for p in peers.values() if p.state == DEAD and p.x > x_min]
+    spans = []
+    for p in dead:
+        cluster = _cluster(dead, p)
+        lines = [y for y in (-half_m, half_m) if _clears(y, cluster)] + _gap_lines(cluster, half_m)
+        if not lines:
+            continue  # barred, not narrow
+        if max(lines) - min(lines) >= 2.0 * P.ROBOT_RADIUS + 0.02:
+            continue  # two lines a body apart: room for two-way traffic
+        xs = [q.x for q in cluster]
+        spans.append((min(xs) - PASSAGE_PAD_M, max(xs) + PASSAGE_PAD_M))
+    spans.sort()
+    merged: list[tuple[float, float]] = []
+    for lo, hi in spans:
+        if merged and lo <= merged[-1][1] + PASSAGE_WAIT_M + 0.1:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], hi))
+        else:
+            merged.append((lo, hi))
+    return merged
+
+
+def passage_wait(x: float, direction: float, half_m: float, x_min: float,
+                 peers: Mapping[int, Peer]) -> bool:
+    """Must this robot, heading ``direction`` (+1 out, -1 home) at ``x``, wait before the next
+    one-line passage (:func:`narrow_passages`)? One direction at a time through it, robots
+    heading home first: a robot heading out waits while one heading home is inside or waiting
+    at the far end; one heading home waits only while one heading out is inside. Waiting
+    robots stand ``PASSAGE_WAIT_M`` short of it, so the one coming out passes them."""
+    for lo, hi in narrow_passages(peers, half_m, x_min):
+        start = lo if direction > 0.0 else hi
+        d = (start - x) * direction
+        if d < 0.0:
+            if lo <= x <= hi:
+                return False  # inside: carry on through
+            continue  # behind this robot
+        if d > PASSAGE_WAIT_M + 0.05:
+            return False  # not there yet
+        for p in peers.values():
+            if p.state == DEAD:
+                continue
+            inside = lo <= p.x <= hi
+            if direction > 0.0:
+                if p.state in HOMEWARD and (inside or hi < p.x <= hi + PASSAGE_LOOK_M):
+                    return True
+            elif inside and p.state in OUTWARD:
+                return True
+        return False
+    return False
+

@@ -7,7 +7,7 @@ module plans the way around it on the site map the agents hold (``twin.geometry`
 positions the robots share, so "dead robots [are] obstacles the others pass where there is room"
 (issue 11) in the zone as in the corridor.
 
-A grid search (8-connected A* on ``CELL_M`` cells) over the zone and the corridor's first metre,
+A grid search (8-connected A* on ``CELL_M`` cells) over the zone and the corridor's first metres,
 then string-pulled into a few waypoints. Pure: no transport, no ground truth.
 """
 
@@ -25,10 +25,10 @@ CELL_M = 0.05
 WALL_CLEAR_M = P.ROBOT_RADIUS + 0.015
 #: ... and from other robots' centres (two bodies plus room for the estimate's error; less
 #: beside a robot parked at its slot, which the zone's aisle passes 0.25 m from).
-BODY_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.03
+BODY_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.045  # > the avoidance's stop gap in the zone (0.03)
 PARKED_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.005
 #: The planned region runs from the zone's back wall to this far into the corridor.
-CORRIDOR_REACH_M = 1.2
+CORRIDOR_REACH_M = 3.0
 WRONG_SIDE_COST = 3.0
 _SQRT2 = math.sqrt(2.0)
 

@@ -6,8 +6,18 @@ from __future__ import annotations
 
 import pytest
 
-from robot_agent.traffic import chain_gap_m, homeward_ahead, passing_y, rear_clear
+from robot_agent import zone_route
+from robot_agent.traffic import (
+    barred_x,
+    chain_gap_m,
+    homeward_ahead,
+    narrow_passages,
+    passage_wait,
+    passing_y,
+    rear_clear,
+)
 from tests.test_controller import agent_at, forward, peer, run
+from twin import geometry
 from twin.config import RunConfig
 from twin.runner import run_direct
 
@@ -84,6 +94,91 @@ def test_the_chain_rule_is_judged_on_shared_positions_not_on_what_is_heard():
     assert chain_gap_m(_Loc(3.3, 0.0), unlinked) == pytest.approx(3.3)  # only the beacon
     assert rear_clear(_Loc(1.0, 0.0), {2: peer(2, (0.8, 0.05))}) is False
     assert rear_clear(_Loc(1.0, 0.0), {2: peer(2, (0.5, 0.05))}) is True
+
+
+def _dead(*xys):
+    return {10 + k: peer(10 + k, xy, state="dead") for k, xy in enumerate(xys)}
+
+
+def test_two_dead_robots_abreast_are_passed_through_the_room_they_leave_or_bar_the_way():
+    # abreast at -0.25 and +0.2: no edge line clears both, nor any gap between them
+    barred = _dead((1.3, -0.25), (1.32, 0.2))
+    assert passing_y(0.8, -0.2, 1.0, 0.275, barred) is None
+    assert barred_x(barred, 0.275, 0.0, 6.5) == pytest.approx(1.3)
+    # far enough apart across the corridor: the line between them (0.0) clears both
+    gap = _dead((1.3, -0.25), (1.32, 0.25))
+    assert passing_y(0.8, -0.2, 1.0, 0.275, gap) == pytest.approx(0.0)
+    assert barred_x(gap, 0.275, 0.0, 6.5) is None
+    # one behind the other (a slalom): each passed on its own, the nearer first
+    slalom = _dead((0.9, 0.15), (1.4, -0.15))
+    assert passing_y(0.5, 0.2, 1.0, 0.275, slalom) == -0.275
+    assert passing_y(1.0, -0.2, 1.0, 0.275, slalom) == 0.275
+    assert barred_x(slalom, 0.275, 0.0, 6.5) is None
+
+
+def test_a_robot_facing_a_barred_corridor_gives_up_the_trip_and_waits_for_a_person():
+    xy = (0.8, -0.2)
+    a = agent_at(xy)
+    run(a, xy, 3)
+    out = run(a, xy, 3, tick0=3, peers=_dead((1.3, -0.25), (1.32, 0.2)))
+    assert a.controller.barred and a.controller.task == "return"
+    assert out.act.state == "return"
+    # coming home behind a barrier, it waits where it is, in a state that is not travelling
+    b = agent_at((2.0, 0.2))
+    b.controller.task = "return"
+    b.controller.need_charge = True
+    out = run(b, (2.0, 0.2), 3, peers=_dead((1.3, -0.25), (1.32, 0.2)))
+    assert out.act.state == "wait_operator" and out.act.wheel_mps == [0.0, 0.0]
+
+
+def test_a_one_line_passage_beside_a_dead_robot_is_used_one_direction_at_a_time():
+    dead = _dead((1.5, 0.05))  # 0.8 m corridor: one line free each side, not two abreast
+    assert narrow_passages(dead, 0.275, 0.6) == [pytest.approx((1.15, 1.85))]
+    assert narrow_passages(_dead((1.5, 0.25)), 0.275, 0.6) == []  # room for two lines
+    going_out = {2: peer(2, (1.6, 0.3), state="return")} | dead  # coming home through it
+    assert passage_wait(0.6, 1.0, 0.275, 0.6, going_out) is True  # outgoing: wait
+    assert passage_wait(0.2, 1.0, 0.275, 0.6, going_out) is False  # not there yet
+    waiting = {2: peer(2, (2.3, 0.2), state="return")} | dead  # waiting beyond: still first
+    assert passage_wait(0.6, 1.0, 0.275, 0.6, waiting) is True
+    coming = {2: peer(2, (1.4, -0.25), state="to_face")} | dead  # heading out through it
+    assert passage_wait(2.4, -1.0, 0.275, 0.6, coming) is True  # homeward waits only for this
+    assert passage_wait(2.4, -1.0, 0.275, 0.6, dead) is False
+    inside = {2: peer(2, (1.6, 0.3), state="return")} | dead
+    assert passage_wait(1.3, 1.0, 0.275, 0.6, inside) is False  # already inside: carry on
+
+
+def test_zone_routes_go_round_a_dead_robot_in_the_aisle_or_report_none():
+    lay = geometry.layout()
+    slots = [(*lay.home_slot(j), zone_route.PARKED_CLEAR_M) for j in (1, 3, 4, 5)]
+    dead = [(-0.12, 0.01, zone_route.BODY_CLEAR_M)]  # in the aisle, in front of slot 3
+    wps = zone_route.plan(lay, (0.7, 0.2), lay.home_slot(2), dead + slots, side=1.0)
+    assert wps is not None and wps[-1] == lay.home_slot(2)
+    pts = [(0.7, 0.2)] + wps
+    for (ax, ay), (bx, by) in zip(pts, pts[1:], strict=False):
+        for k in range(51):  # every point of the route keeps clear of the dead robot and slots
+            t = k / 50
+            px, py = ax + (bx - ax) * t, ay + (by - ay) * t
+            for ox, oy, clear in dead + slots:
+                assert (px - ox) ** 2 + (py - oy) ** 2 >= clear ** 2 - 1e-9
+    # slot 3, between its neighbours' slots behind that robot: no way there (the controller
+    # then parks at the slot of a robot that died away from it)
+    others = [(*lay.home_slot(j), zone_route.PARKED_CLEAR_M) for j in (1, 2, 4, 5)]
+    assert zone_route.plan(lay, (0.7, 0.2), lay.home_slot(3), dead + others) is None
+
+
+def test_a_robot_leaving_round_a_dead_robot_in_the_mouth_plans_its_way_or_waits_if_barred():
+    lay = geometry.layout()
+    home = lay.home_slot(1)
+    a = agent_at(home)
+    out = run(a, home, 3, peers=_dead((-0.1, 0.1)))  # in the aisle, by the mouth
+    wps = a.controller._wps
+    assert out.act.state == "leave_zone" and wps and wps[-1][0] > 0.6
+    for wx, wy in wps:  # round it, not through it
+        assert (wx + 0.1) ** 2 + (wy - 0.1) ** 2 >= zone_route.BODY_CLEAR_M ** 2 - 1e-9
+    # two dead robots across the mouth: no way out; it waits for a person, not travelling
+    b = agent_at(home)
+    out = run(b, home, 3, peers=_dead((-0.02, -0.06), (0.10, 0.17)))
+    assert out.act.state == "wait_operator" and b.controller.hold == "barred"
 
 
 @pytest.mark.parametrize("config", [

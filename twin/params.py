@@ -14,7 +14,8 @@ import math
 #: Raised whenever the model's behaviour changes (a run's results for the same config and seed
 #: differ): it enters every run's digest, so stored runs of an older model are never resumed.
 #: 2: issue 11's calibration, traffic rules, chain rule and thresholds.
-MODEL_VERSION = 2
+#: 3: issue 11: traffic round dead robots (passages, barred corridor, zone routes).
+MODEL_VERSION = 3
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.
