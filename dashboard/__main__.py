@@ -128,6 +128,18 @@ def serve_dashboard(
     return 0
 
 
+def _port(text: str) -> int:
+    """A TCP port, checked at parse time: viser's server thread would otherwise raise an
+    OverflowError after the world and agents are up, leaving a twin with no dashboard."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number: [1, 65535]") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a port number: [1, 65535]")
+    return port
+
+
 def add_dashboard_args(p: argparse.ArgumentParser) -> None:
     """``--host``, ``--port`` and ``--token``, shared by ``up`` and ``dashboard``."""
     p.add_argument(
@@ -135,7 +147,8 @@ def add_dashboard_args(p: argparse.ArgumentParser) -> None:
         default="127.0.0.1",
         help="address the dashboard binds (default: 127.0.0.1, loopback only)",
     )
-    p.add_argument("--port", type=int, default=8080, help="dashboard port (default: 8080)")
+    p.add_argument("--port", type=_port, default=8080,
+                   help="dashboard port, [1, 65535] (default: 8080)")
     p.add_argument(
         "--token",
         default="",

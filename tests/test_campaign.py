@@ -44,6 +44,8 @@ def test_grid_times_replicates_with_derived_seeds():
     ("[grid]\nrobots = [0]", "robots"),
     ("replicates = 0", "replicates"),
     ("[grid", "TOML"),
+    ("", "no runs"),  # an empty file once ran one default 900 s experiment
+    ("name = 'x'\nreplicates = 2", "no runs"),
 ])
 def test_bad_campaign_files_name_the_key(text, where):
     with pytest.raises(C.CampaignError, match=where):

@@ -38,6 +38,50 @@ def test_bad_arguments_name_the_flag(args, flag, allowed):
     assert flag in r.stderr and allowed in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("port", ["99999", "0", "http"])
+def test_a_bad_dashboard_port_fails_before_anything_starts(port):
+    r = _run("up", "--port", port, timeout=60)
+    assert r.returncode == 2 and "--port" in r.stderr and "[1, 65535]" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("out, why", [
+    ("afile/x.json", "not a directory"),
+    (".", "is a directory"),
+])
+def test_an_unusable_out_fails_before_the_run(tmp_path, out, why):
+    (tmp_path / "afile").write_text("")
+    r = subprocess.run([*CLI, "run", "--in-process", "--transport", "direct", "--out", out],
+                       capture_output=True, text=True, timeout=60, cwd=tmp_path,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert r.returncode == 2 and "--out" in r.stderr and why in r.stderr, r.stderr
+    assert "blocks_excavated" not in r.stdout  # nothing ran
+
+
+def test_a_result_that_cannot_be_written_at_the_end_goes_to_a_fallback_file(tmp_path):
+    from twin.results import save_result
+
+    where = save_result(tmp_path / "gone" / "x.json", {"a": 1})  # the parent is created
+    assert where == tmp_path / "gone" / "x.json"
+    (tmp_path / "file").write_text("")
+    where = save_result(tmp_path / "file" / "x.json", {"a": 1})  # a file where a folder must be
+    assert where != tmp_path / "file" / "x.json" and json.loads(where.read_text()) == {"a": 1}
+    where.unlink()
+
+
+def test_a_sigterm_as_a_process_ends_prints_no_traceback():
+    # the signal lands while main is returning (seen from `up`: an agent's traceback from the
+    # final flush); the process still exits 130, quietly
+    code = ("import os, signal, twin.cli as c\n"
+            "def main(argv=None):\n"
+            "    signal.signal(signal.SIGTERM, c._terminate)\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    return 0\n"
+            "c.main = main\n"
+            "c.entry([])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
+
+
 def test_agent_id_is_checked():
     r = _run("agent", "--id", "0")
     assert r.returncode == 2 and "--id" in r.stderr

@@ -112,11 +112,32 @@ def _summary(result: dict) -> str:
             f"tunnel_depth_m={result['tunnel_depth_m']:.2f}")
 
 
+def _check_out(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``--out`` is checked before the run: a bad path fails at once, not after the work."""
+    from twin.results import unwritable
+
+    why = args.out and unwritable(args.out)
+    if why:
+        p.error(f"argument --out: {why}")
+
+
+def _write_out(args: argparse.Namespace, result: dict) -> int:
+    from twin.results import save_result
+
+    if not args.out:
+        return 0
+    where = save_result(args.out, result)
+    if str(where) != str(args.out):
+        print(f"could not write {args.out}; the result is in {where}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from twin import runner
-    from twin.results import write_result
 
     config = config_from_args(p, args)
+    _check_out(p, args)
     progress = _progress_printer(args.quiet)
     if args.record and args.in_process and args.transport == "direct":
         p.error("argument --record: --transport direct has no bus to record; use --in-process "
@@ -146,10 +167,9 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             config, listen=args.listen, connect=args.connect, config_file=args.config,
             prefix=args.prefix, progress=progress, log_level=args.log_level,
         )
-    if args.out:
-        write_result(args.out, result)
+    rc = _write_out(args, result)
     print(_summary(result))
-    return 0
+    return rc
 
 
 def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -216,11 +236,11 @@ def _replay_linger(text: str) -> float:
 def cmd_world(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import zenoh
 
-    from twin.results import write_result
     from twin.transport import config_from_args as zconf
     from twin.world_node import WorldNode
 
     config = config_from_args(p, args)
+    _check_out(p, args)
     if not args.listen and not args.connect and not args.config:
         args.listen = [DEFAULT_ENDPOINT]
     with zenoh.open(zconf(args)) as session:
@@ -231,10 +251,9 @@ def cmd_world(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             result = node.run()
         finally:
             node.close()
-    if args.out:
-        write_result(args.out, result)
+    rc = _write_out(args, result)
     print(_summary(result))
-    return 0
+    return rc
 
 
 def cmd_agent(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -294,6 +313,12 @@ def cmd_campaign(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                     "campaign's --out)")
     elif args.file is None or args.out is None:
         p.error("campaign: FILE.toml|paper and --out DIR are required (or --report-only DIR)")
+    else:
+        from twin.results import unwritable
+
+        why = unwritable(args.out, directory=True)
+        if why:
+            p.error(f"argument --out: {why}")
     return campaign.main(args.file, args.out, args.workers, scheduler=args.scheduler,
                          report_only=args.report_only, retry_failed=args.retry_failed)
 
@@ -529,6 +554,11 @@ def entry(argv: list[str] | None = None) -> None:
         code = main(argv)
     except SystemExit as e:  # argparse errors and --help
         code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except KeyboardInterrupt:  # a second SIGTERM / Ctrl-C while main was already unwinding
+        code = 130
+    # nothing is left to interrupt: a signal now must not print a traceback from a flush
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     sys.stdout.flush()
     sys.stderr.flush()
     logging.shutdown()

@@ -43,3 +43,41 @@ def dumps_result(result: dict[str, Any]) -> bytes:
 
 def write_result(path: str | os.PathLike, result: dict[str, Any]) -> None:
     atomic_write_bytes(path, dumps_result(result))
+
+
+def unwritable(path: str | os.PathLike, directory: bool = False) -> str | None:
+    """Why ``path`` (a file, or with ``directory`` a folder to fill) could not be written, or
+    None: checked before a run, so a bad ``--out`` fails at once instead of after the work."""
+    path = Path(path)
+    if path.exists():
+        if directory:
+            if not path.is_dir():
+                return f"{path} exists and is not a directory"
+            return None if os.access(path, os.W_OK | os.X_OK) else f"{path} is not writable"
+        if path.is_dir():
+            return f"{path} is a directory"
+    parent = path.parent if not (directory and path.exists()) else path
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a directory"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"cannot create files in {parent}"
+    return None
+
+
+def save_result(path: str | os.PathLike, result: dict[str, Any]) -> Path:
+    """Write ``result`` to ``path``; if that fails after all (the disk filled, a directory
+    vanished), to a fallback file in the temporary directory, so the run's work is not lost.
+    Returns where it went; raises only if neither can be written."""
+    try:
+        write_result(path, result)
+        return Path(path)
+    except OSError:
+        fd, fallback = tempfile.mkstemp(prefix="swarm-twin-result-", suffix=".json")
+        os.close(fd)
+        write_result(fallback, result)
+        return Path(fallback)
+
