@@ -135,11 +135,11 @@ def load(text: str) -> Campaign:
         raise CampaignError(f"replicates: must be an integer in [1, 10000], got {replicates!r}")
     if type(seed) is not int or seed < 0:
         raise CampaignError(f"seed: must be a non-negative integer, got {seed!r}")
+    paired = _paired(doc)
     if "grid" not in doc and "base" not in doc:
         # an empty (or truncated) file must not quietly run one default 900 s experiment
         raise CampaignError("no runs: give a [base] table and/or [grid] tables of run options "
                             "(see campaigns/*.toml)")
-    paired = _paired(doc)
     base = doc.get("base", {})
     _check_table("base", base)
     tables = _grid_tables(doc.get("grid", {}))
