@@ -181,6 +181,24 @@ def test_a_robot_leaving_round_a_dead_robot_in_the_mouth_plans_its_way_or_waits_
     assert out.act.state == "wait_operator" and b.controller.hold == "barred"
 
 
+def test_with_a_dead_robot_in_the_mouth_one_robot_at_a_time_goes_through_it_homeward_first():
+    dead = _dead((0.0, 0.16))  # in the mouth: the way in and out is one line
+    xy = (1.25, 0.2)
+    a = agent_at(xy)
+    a.controller.task = "return"
+    a.controller.need_charge = True
+    leaving = dead | {2: peer(2, (0.2, -0.2), state="to_face")}  # on its way out through it
+    run(a, xy, 3, peers=leaving)
+    assert a.controller.hold == "zone"  # waits on its lane, 0.7 m past the passage's end
+    out = run(a, xy, 3, tick0=3, peers=dead)  # the mouth is free: it takes it
+    assert a.controller.hold == "" and out.act.wheel_mps != [0.0, 0.0]  # turning to go in
+    # and a robot at its slot does not set off while one coming home waits at the mouth
+    b = agent_at(geometry.layout().home_slot(1))
+    waiting = dead | {2: peer(2, (1.25, 0.2), state="return")}
+    run(b, geometry.layout().home_slot(1), 30, peers=waiting)
+    assert b.controller.hold == "zone"
+
+
 @pytest.mark.parametrize("config", [
     RunConfig(scenario="ideal", seed=3, duration=600.0),
     RunConfig(scenario="sensor", faulty=5, pfddr=False, seed=1, duration=900.0),
