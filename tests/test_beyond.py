@@ -301,3 +301,23 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
     assert "reactive (combined, ideal)" in page  # the tiny campaign has no reactive runs
     assert (results / "figures" / "reactive_vs_pfddr.png").read_bytes()[:8] == PNG
     assert "](beyond/figures/reactive_vs_pfddr.png)" in page
+
+
+def test_the_page_names_the_code_of_each_campaign_and_flags_an_older_model(tmp_path):
+    import json as _json
+
+    from twin import params
+    from twin.beyond import made_by
+
+    def camp(code):
+        d = tmp_path / code.replace(" ", "_").replace(",", "")
+        d.mkdir()
+        (d / "campaign.json").write_text(_json.dumps(
+            {"sessions": [{"executed": 3, "code": code}, {"executed": 0, "code": "x"}]}))
+        return d
+
+    now = f"abc123, model version {params.MODEL_VERSION}"
+    assert made_by(camp(now)) == (now, True)
+    old = f"abc123, model version {params.MODEL_VERSION - 1}"
+    assert made_by(camp(old)) == (old, False)
+    assert made_by(tmp_path / "nothing")[1] is False  # before the code was recorded: stale

@@ -25,6 +25,7 @@ frame and tables ``beyond_markdown``.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -47,6 +48,23 @@ from twin.beyond_stats import unrepaired as unrepaired
 from twin.results import atomic_write_bytes
 
 
+def made_by(campaign_dir: Path) -> tuple[str, bool]:
+    """Which code made a campaign's stored runs (its ``campaign.json`` sessions), and whether
+    that is the current model version: runs of an older model describe another twin."""
+    from twin import params
+
+    try:
+        sessions = json.loads((campaign_dir / "campaign.json").read_text()).get("sessions", [])
+    except (OSError, ValueError, AttributeError):
+        sessions = []
+    codes = sorted({str(x["code"]) for x in sessions
+                    if isinstance(x, dict) and x.get("executed") and x.get("code")})
+    if not codes:
+        return "code not recorded (before model version 2)", False
+    current = f"model version {params.MODEL_VERSION}"
+    return " and ".join(codes), all(c.endswith(current) for c in codes)
+
+
 def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
     """The page's markdown (figures written on the way) and the list of what is missing."""
     results, out = Path(results), Path(out)
@@ -64,6 +82,12 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
             f"(`{page.cmd(DETECTORS_CMD)}`)",
         )
     section_scaling(page, sc_runs)
+    made = {name: made_by(results / name) for name in ("detectors", "scaling")}
+    rerun = {"detectors": DETECTORS_CMD, "scaling": SCALING_CMD}
+    for name, (code, current) in made.items():
+        if not current and (det_runs if name == "detectors" else sc_runs):
+            page.missing.insert(0, f"**{name}: stale**, its runs were made by {code}, not the "
+                                   f"current model: rerun it (`{page.cmd(rerun[name])}`)")
     for name, bad in (("detectors", det_bad), ("scaling", sc_bad)):
         if bad:
             page.missing.append(
@@ -90,6 +114,8 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
         "Statistics: a ± b is mean ± sd over seeds (a single run: its value); per-subsystem "
         "figures are averaged within a run first; shares are pooled over every detection; "
         "dc at detection leaves out false alarms (true dc < 0.05), which are counted apart.",
+        "",
+        "Made by: " + "; ".join(f"{name}, {code}" for name, (code, _) in made.items()) + ".",
     ]
     head += ["", "## Headline", ""]
     head += [f"- {h}" for h in page.headline] or ["- _No results yet._"]
