@@ -634,10 +634,9 @@ class Controller(Motion):
 
     def _route_in(self, x: float, y: float, peers) -> list[tuple[float, float]]:
         hx, hy = self.home
-        # home, or else the slot of a robot that died away from it (charging works anywhere
-        # in the zone: the slot is where a robot parks, not a charger of its own)
-        # the slot of a robot that died away from it, or a place in the aisle nearest home
-        # (parked there, a robot blocks the aisle only until it is charged and leaves)
+        # home, or else the slot of a robot that died away from it, or a place in the aisle
+        # nearest home (charging works anywhere in the zone; parked in the aisle, a robot
+        # blocks it only until it is charged and leaves)
         goals = [self.home] + [self.layout.home_slot(j) for j in sorted(self._mouth_dead)
                                if j not in peers or peers[j].x > PARKED_X]
         aisle = [(AISLE_X, k * 0.1) for k in range(-8, 9) if abs(k * 0.1) <= self._zone_y]
