@@ -43,9 +43,18 @@ def _run(scenario="combined", pfddr=True, detector="median", diagnostics="off", 
     return out
 
 
-def _store(root: Path, part: str, runs: list[dict]) -> None:
+def _store(root: Path, part: str, runs: list[dict], model: int | None = None) -> None:
+    """Runs as a campaign stores them, with the session record naming the code that made them
+    (the current model unless ``model`` says otherwise)."""
+    import json as _json
+
+    from twin import params
+
     for i, r in enumerate(runs):
         write_result(root / part / "runs" / f"{i:04d}{r['seed']:04d}.json", r)
+    version = params.MODEL_VERSION if model is None else model
+    (root / part / "campaign.json").write_text(_json.dumps(
+        {"sessions": [{"executed": len(runs), "code": f"abc123, model version {version}"}]}))
 
 
 def _good_dets(scale=1.0):
@@ -321,3 +330,14 @@ def test_the_page_names_the_code_of_each_campaign_and_flags_an_older_model(tmp_p
     old = f"abc123, model version {params.MODEL_VERSION - 1}"
     assert made_by(camp(old)) == (old, False)
     assert made_by(tmp_path / "nothing")[1] is False  # before the code was recorded: stale
+
+
+def test_the_page_lists_a_campaign_of_an_older_model_as_stale(tmp_path):
+    from twin import params
+
+    _store(tmp_path, "detectors", _detectors_set(1), model=params.MODEL_VERSION - 1)
+    out = tmp_path / "beyond.md"
+    assert cli(["beyond", "--results", str(tmp_path), "--out", str(out)]) == 0
+    missing = out.read_text().split("## Missing")[1].split("## 1.")[0]
+    assert "**detectors: stale**" in missing
+    assert f"model version {params.MODEL_VERSION - 1}" in missing
