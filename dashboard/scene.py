@@ -40,6 +40,7 @@ STATE_COLOURS: dict[str, tuple[int, int, int]] = {
     "wait_operator": (230, 40, 200),
     "lost": (220, 40, 40),
     "dead": (60, 60, 60),
+    "immobile": (120, 70, 40),
 }
 UNKNOWN_COLOUR = (200, 200, 200)
 LINK_OK = (40, 200, 90)

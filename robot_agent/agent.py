@@ -8,7 +8,8 @@ world: it knows its own :class:`~twin.wire.SenseFrame` and its neighbours'
 :class:`~twin.wire.Peer` messages, nothing else.
 
 Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
-handshake runs at peer ticks, completed maintenance clears flags, then the controller acts. At
+handshake runs at peer ticks, completed maintenance clears flags, the drive watch reads the
+encoders (``robot_agent.drive_watch``), then the controller acts. At
 peer ticks (``tick % PEER_EVERY == 0``) the agent also emits its peer message (self-estimated
 state, 10 Hz) and its telemetry.
 """
@@ -20,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_agent.controller import DEAD, Controller
+from robot_agent.controller import DEAD, IMMOBILE, MOVING, Controller
 from robot_agent.detectors import make_detector
+from robot_agent.drive_watch import DriveWatch
 from robot_agent.localisation import ChainLocaliser
 from twin import geometry
 from twin import params as P
@@ -67,6 +69,7 @@ class RobotAgent:
         self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)
         self._wheel_cmd = (0.0, 0.0)
+        self.drive = DriveWatch()  # do its own wheels still move it? (its encoders)
         self._tool_check = False  # the previous act ran the dig tool as a self-diagnosis check
         # optional detector hooks (robot_agent.detectors): the check's draws, the localiser
         self._record_check = getattr(self.pfddr, "tool_check", None)
@@ -100,7 +103,12 @@ class RobotAgent:
                 self._after_loc(loc)
             if peer_tick:
                 pf.handshake(sense, peers)
+            if any(s.startswith("motor") for s in sense.serviced):
+                self.drive.reset()  # its motors are as new
+            self.drive.observe(self._wheel_cmd, sense.wheel_mps)
         left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
+        if self.drive.immobile and state in MOVING:
+            state = IMMOBILE  # others pass it as an obstacle (robot_agent.drive_watch)
         self._wheel_cmd = (left, right)
         self._tool_check = self.controller.checking
         self._state = state

@@ -55,6 +55,8 @@ from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API
     wheels_from,
 )
 from robot_agent.traffic import (
+    IMMOBILE,
+    OBSTACLES,
     PASSAGE_PAD_M,
     PASSAGE_WAIT_M,
     YIELD_M,
@@ -81,6 +83,9 @@ MAINTENANCE = "maintenance"
 WAIT_OPERATOR = "wait_operator"
 LOST = "lost"
 DEAD = "dead"
+#: IMMOBILE (robot_agent.traffic) is reported instead of a travelling state by a robot whose
+#: wheels no longer move it (robot_agent.drive_watch): the others pass it as an obstacle
+MOVING = (LEAVE_ZONE, TO_FACE, RETURN, LOST)  # the states in which a robot drives somewhere
 STATES = (
     LEAVE_ZONE,
     TO_FACE,
@@ -92,8 +97,13 @@ STATES = (
     WAIT_OPERATOR,
     LOST,
     DEAD,
+    IMMOBILE,
 )
 HOMEWARD = (RETURN, LOST)  # states of a robot on its way back to the zone
+#: robots the spacing rule does not follow: those coming towards it, and obstacles it passes
+PASSED = (RETURN, LOST, DEAD, IMMOBILE)
+#: robots that will not come and extend the comm chain of a robot held by it
+STANDING = (DEAD, IMMOBILE, WAIT_OPERATOR)
 AISLE_USERS = (RETURN, LOST, LEAVE_ZONE)  # robots on their way through the zone's aisle
 
 # --- navigation ---------------------------------------------------------------------------------
@@ -107,6 +117,7 @@ ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
 #: A returning robot plans its way in from here when a dead robot lies in the mouth or the aisle
 AT_SLOT_M = 0.06  # a dead robot this near its own home slot is parked, out of everyone's way
 QUEUE_TIE_M = 0.05  # two robots waiting at the mouth this close in x go by id
+MEET_M = 0.5  # a robot leaving this near one coming home in the aisle goes back to its slot
 LOOKAHEAD_M = 0.35
 AXIS_Y = 0.0  # the tunnel axis: a robot heading to the face approaches along it
 NOTCH_DY_M = 0.1  # in the dug area a robot heading home steers across no steeper than this
@@ -169,8 +180,10 @@ class Controller(Motion):
         self._anchor = (0.0, 0.0)
         self._block_limit = self._draw_block_limit()
         self._bypass_m = 0.0
+        self._backoff_m = 0.0  # robot_agent.motion: backing off when blocked
         self._deposit_tick = -(10**9)
         self._departed = False
+        self._retreat = False  # back to the slot: one coming home met in the aisle goes first
         self._spin_dir = 0
         self._waited = 0
         self._leave_key: int | None = None
@@ -260,6 +273,7 @@ class Controller(Motion):
             self._waited = 0
             self._leave_key = None
         self.at_home = False
+        self._retreat = False
         self.task = task
         return task
 
@@ -333,23 +347,35 @@ class Controller(Motion):
             elif j in since:
                 del since[j]
 
-    def _zone_clear(self, peers) -> bool:
-        """May a robot parked at its slot set off? Not while another robot moves in the zone's
+    def _zone_clear(self, x0: float, y0: float, peers) -> bool:
+        """May a robot parked at ``(x0, y0)`` set off? Not while another robot moves in the zone's
         aisle or mouth, or is within ``MOUTH_CLEAR_X`` of the mouth in the corridor, or while
-        a robot that has waited longer (ties: lower id) is also parked waiting to leave."""
+        a robot that has waited longer (ties: lower id) is also parked waiting to leave. A robot
+        parked in the aisle (dead robots put its slot out of reach) stands in everyone's way:
+        it goes before the robots waiting to leave and before those waiting outside the one-way
+        mouth (they wait for it), after only those already on their way through."""
         mine = (self._leave_key, self.robot_id)
         since = self._leaving_since
+        in_aisle = x0 > PARKED_X
         # a dead robot in the mouth or the aisle leaves one way through: one robot at a time
         # in it, and those coming home that wait at its end go first
         degraded, hi = bool(self._mouth_dead), self._mouth_hi
         clear_x = hi if degraded else MOUTH_CLEAR_X
+        wait_x = hi + PASSAGE_WAIT_M
+        mouth_d = math.hypot(x0 - ZONE_ENTRY_X, y0)
         for j, p in peers.items():
-            if p.state == DEAD:
+            if p.state in OBSTACLES or (in_aisle and j in since):
                 continue
             x = p.x
+            if in_aisle and x < 0.0 and p.state not in HOMEWARD and (
+                math.hypot(x - ZONE_ENTRY_X, p.y) > mouth_d
+            ):
+                continue  # behind it in the aisle, on its way out: it waits for this one
             if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2:
                 return False
-            if degraded and p.state in HOMEWARD and hi <= x < hi + PASSAGE_WAIT_M + 0.15:
+            if degraded and p.state in HOMEWARD and hi <= x < wait_x + 0.15 and (
+                not in_aisle or x < wait_x - 0.1
+            ):
                 return False
             if x <= PARKED_X and j in since and (since[j], j) < mine:
                 return False
@@ -371,7 +397,7 @@ class Controller(Motion):
                 if d2 < ahead2:
                     ahead2 = d2
                 p = peers.get(j)
-                if d2 < ahead2_out and (p is None or p.state not in HOMEWARD):
+                if d2 < ahead2_out and (p is None or p.state not in PASSED):
                     ahead2_out = d2
         limit = P.SPACING_DISTANCE + (SPACING_RELEASE_M if self._spacing_hold else SPACING_MARGIN_M)
         # A robot heading home is not one this robot follows: it comes towards it and passes,
@@ -381,6 +407,10 @@ class Controller(Motion):
         near = ahead2_out < limit * limit and x >= MOUTH_X
         spacing = self._spacing_hold = near
         chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
+        if chain and self._all_standing(peers):
+            # held by the chain rule with no robot left that could come and extend the chain
+            # (all dead, immobile or waiting for a person): nothing more to dig from here
+            return self._give_up_trip()
         self.hold = "spacing" if spacing else ("chain" if chain else "")
         # one direction at a time beside dead robots (robot_agent.traffic.passage_wait)
         passage = x > MOUTH_X and passage_wait(x, 1.0, self.face_half, self._mouth_hi, peers)
@@ -389,10 +419,10 @@ class Controller(Motion):
         if task == TO_FACE or (self._departed and x > ZONE_ENTRY_X):
             # right of way: a robot heading home goes first; this one backs out of its path
             other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
-            hi = self._mouth_hi
-            if (other is not None and self._mouth_dead
-                    and hi - 0.1 <= other.x <= hi + PASSAGE_WAIT_M + 0.15):
+            if other is not None and self._mouth_dead and self._waits_at_mouth(loc, other, peers):
                 other = None  # it waits outside the one-way mouth for this robot to come out
+            if other is not None and self._waits_for_aisle(other, peers):
+                other = None  # it waits at the mouth for the aisle, which this robot frees
             self._yielding = other is not None
             if other is not None:
                 self.hold = "yield"
@@ -414,10 +444,28 @@ class Controller(Motion):
                 if x > YIELD_MIN_X:
                     return self._reverse(loc, -self.lane)
                 return self._step_aside(f, loc, ahead)
+        if (not self._retreat and (task == TO_FACE or self._departed) and x < ZONE_ENTRY_X
+                and self._homeward_in_aisle(x, y, peers)):
+            # set off as one coming home entered the aisle (each before seeing the other's
+            # message), or stepped aside into it: the one coming home has the right of way;
+            # back to the slot, out of the aisle, and leave again from there
+            wps = self._route_in(x, y, peers)
+            if wps:
+                self._begin(LEAVE_ZONE)
+                self._retreat, self._goal = True, _OUT
+                self._wps, self._wp_i = wps, 0
+        if self._retreat:
+            desired, v_goal, done = self._follow(x, y, HOME_TOL_M)
+            if not done:
+                self.hold = "zone"
+                return self._move(f, loc, desired, v_goal, False, False, ZONE_STOP_GAP)
+            self._retreat, self._goal, self._waited = False, 0, 0  # a new route out, later
+            return 0.0, 0.0
         if task == LEAVE_ZONE and not self._departed:
             self._waited += 1
             # wait at the slot, turned towards the aisle, with fresh peer messages in hand
-            if x < PARKED_X and (self._waited <= P.PEER_EVERY or not self._zone_clear(peers)):
+            # (wherever it parked: its slot, or a place in the aisle when dead robots took it)
+            if x < 0.0 and (self._waited <= P.PEER_EVERY or not self._zone_clear(x, y, peers)):
                 self.hold = "zone"
             else:
                 self._departed = True
@@ -450,6 +498,12 @@ class Controller(Motion):
         face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
+
+    def _all_standing(self, peers) -> bool:
+        """Is every other robot of the swarm known (by its last peer message) to be dead,
+        immobile or waiting for a person?"""
+        others = [j for j in range(1, self.layout.n_robots + 1) if j != self.robot_id]
+        return all(j in peers and peers[j].state in STANDING for j in others)
 
     def _give_up_trip(self) -> tuple[float, float]:
         """Dead robots abreast leave no way to the face: go home and wait for a person."""
@@ -485,13 +539,58 @@ class Controller(Motion):
         the mouth (ties by id): one robot at a time through the one-way mouth."""
         x, me, hi = loc.x, self.robot_id, self._mouth_hi
         for j, p in peers.items():
-            if p.state == DEAD:
+            if p.state in OBSTACLES:
                 continue
             if PARKED_X < p.x < hi:
                 return True
             if p.state in HOMEWARD and hi <= p.x < hi + PASSAGE_WAIT_M + 0.15 and (
                 p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
             ):
+                return True
+        return False
+
+    def _waits_at_mouth(self, loc, p, peers) -> bool:
+        """Does ``p``, coming home, wait outside the one-way mouth (``_mouth_taken`` as ``p``
+        sees it, this robot included)? One that does not has taken the mouth: it has the way."""
+        hi = self._mouth_hi
+        wait_x = hi + PASSAGE_WAIT_M
+        if not wait_x - 0.1 <= p.x <= wait_x + 0.15:
+            return False  # (nearer the mouth it is on its way through: it has taken the mouth)
+        if PARKED_X < loc.x < hi:
+            return True
+        for j, q in peers.items():
+            if j == p.robot or q.state in OBSTACLES:
+                continue
+            if PARKED_X < q.x < hi:
+                return True
+            if q.state in HOMEWARD and hi <= q.x < hi + PASSAGE_WAIT_M + 0.15 and (
+                q.x < p.x - QUEUE_TIE_M or (abs(q.x - p.x) <= QUEUE_TIE_M and j < p.robot)
+            ):
+                return True
+        return False
+
+    def _waits_for_aisle(self, p, peers) -> bool:
+        """Does ``p``, coming home, wait at the mouth for the aisle (``_aisle_taken`` as ``p``
+        sees it)? This robot does not count: heading out, it is no aisle user."""
+        if not ZONE_ENTRY_X - QUEUE_TIE_M <= p.x < ENTRY_WAIT_X + QUEUE_TIE_M:
+            return False
+        for j, q in peers.items():
+            if j == p.robot:
+                continue
+            if PARKED_X < q.x < ZONE_ENTRY_X and q.state in AISLE_USERS:
+                return True
+            if q.state in HOMEWARD and ZONE_ENTRY_X <= q.x < p.x - QUEUE_TIE_M:
+                return True
+        return False
+
+    def _homeward_in_aisle(self, x: float, y: float, peers) -> bool:
+        """A robot coming home is in the zone's aisle or mouth, off its slot, near this one and
+        between it and the mouth: they meet."""
+        mine = math.hypot(x - ZONE_ENTRY_X, y)
+        for p in peers.values():
+            if (p.state in HOMEWARD and PARKED_X < p.x < ZONE_ENTRY_X
+                    and math.hypot(p.x - x, p.y - y) < MEET_M
+                    and math.hypot(p.x - ZONE_ENTRY_X, p.y) <= mine + QUEUE_TIE_M):
                 return True
         return False
 
@@ -575,7 +674,7 @@ class Controller(Motion):
         lay, out, hi = self.layout, [], MOUTH_CLEAR_X
         rest = []
         for j, p in peers.items():
-            if p.state != DEAD:
+            if p.state not in OBSTACLES:
                 continue
             hx, hy = lay.home_slot(j)
             if (p.x - hx) ** 2 + (p.y - hy) ** 2 <= AT_SLOT_M * AT_SLOT_M:
@@ -602,7 +701,7 @@ class Controller(Motion):
             return None
         lay, n = self.layout, self.layout.n_robots
         bodies = [(p.x, p.y, zone_route.BODY_CLEAR_M) for _, p in sorted(peers.items())
-                  if p.state == DEAD and p.x < zone_route.CORRIDOR_REACH_M]
+                  if p.state in OBSTACLES and p.x < zone_route.CORRIDOR_REACH_M]
         slots = [lay.home_slot(j) for j in range(1, n + 1) if j != self.robot_id]
         for goal in goals:
             obstacles = bodies + [(sx, sy, zone_route.PARKED_CLEAR_M) for sx, sy in slots

@@ -5,7 +5,8 @@ within the robot's swept width ahead limit its forward speed (it stops ``STOP_GA
 ahead or brushing a side add a repulsive heading offset. Heading errors above ``SPIN_RAD`` are
 turned in place (both wheels), moderate ones by a pivot on one wheel, small ones while driving
 both wheels, so PFDDR's one-wheel and two-wheel arrays both see data. A robot that wants to move
-yet makes no progress for a few seconds is "blocked" and tries another lane or face target.
+yet makes no progress for a few seconds is "blocked" and tries another lane or face target,
+first backing off a little when something ahead leaves it no room to advance.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ SIDE_TURN_RAD = 0.3
 BLOCKED_S = 3.0
 BLOCKED_MOVE_M = 0.12  # more than the estimate's jitter far from the beacon
 BYPASS_M = 1.0
+BACKOFF_M = 0.15  # a blocked robot obstructed ahead backs off this far before it tries again
+BACKOFF_MPS = 0.3 * P.V_MAX
+REAR_FREE_M = 0.3  # and stops backing off with a robot this near behind it
 _RAYS = tuple((math.cos(a), math.sin(a), abs(a) <= math.radians(60.0)) for a in P.PROXIMITY_ANGLES)
 _R = P.ROBOT_RADIUS
 _R2 = _R * _R
@@ -91,12 +95,30 @@ class Motion:
             # cannot advance, the obstacle off to one side (a soil corner, a robot's flank):
             # turn away from it; one dead ahead is a robot the traffic rules move
             offset += AVOID_TURN_RAD if block_py < 0.0 else -AVOID_TURN_RAD
+        if self._backoff_m > 0.0:
+            wl, wr = f.wheel_mps
+            self._backoff_m -= abs(0.5 * (wl + wr)) * P.DT
+            if hold or not self._rear_free(loc):
+                self._backoff_m = 0.0
+            else:
+                self._update_blocked(f, loc, 0.0, True, face_mode)
+                return -BACKOFF_MPS, -BACKOFF_MPS
         v = 0.0 if hold else min(v_goal, v_lim)
         e = (desired + offset - loc.heading + _PI) % _TAU - _PI
         ae = e if e >= 0.0 else -e
         wheels = self._primitive(e, ae, v, v_lim, hold)
-        self._update_blocked(f, loc, v_goal, hold, face_mode)
+        self._update_blocked(f, loc, v_goal, hold, face_mode, v_lim <= 0.0)
         return wheels
+
+    def _rear_free(self, loc) -> bool:
+        """No robot (shared positions: no rear rays) within ``REAR_FREE_M`` behind the body."""
+        c, s = math.cos(loc.heading), math.sin(loc.heading)
+        for p in self._peers.values():
+            dx, dy = p.x - loc.x, p.y - loc.y
+            along = dx * c + dy * s
+            if -REAR_FREE_M < along < 0.0 and abs(dy * c - dx * s) < 2.0 * _R:
+                return False
+        return True
 
     def _primitive(self, e: float, ae: float, v: float, v_lim: float, hold: bool):
         if ae > SPIN_RAD:
@@ -115,10 +137,14 @@ class Motion:
             return 0.0, 0.0
         return wheels_from(v, K_HEADING * e)
 
-    def _update_blocked(self, f, loc, v_goal: float, hold: bool, face_mode: bool) -> None:
+    def _update_blocked(self, f, loc, v_goal: float, hold: bool, face_mode: bool,
+                        obstructed: bool = False) -> None:
         """Blocked: wanting to move, not held by a rule, yet no ``BLOCKED_MOVE_M`` of progress in
         ``BLOCKED_S`` (+ a random share, to break symmetric stand-offs). Then: at the face, try
-        another lateral target; in the corridor, switch lanes for ``BYPASS_M`` (or back)."""
+        another lateral target; in the corridor, switch lanes for ``BYPASS_M`` (or back); and,
+        ``obstructed`` (something ahead leaves no room to advance), first back off
+        ``BACKOFF_M``: wedged against a body or a soil corner, a robot cannot turn its way out
+        (the side rays' repulsion cancels the turn)."""
         wl, wr = f.wheel_mps
         if self._bypass_m > 0.0:
             self._bypass_m -= abs(0.5 * (wl + wr)) * P.DT
@@ -134,6 +160,8 @@ class Motion:
             self._anchor = (x, y)
             self._blocked = 0
             self._block_limit = self._draw_block_limit()
+            if obstructed:
+                self._backoff_m = BACKOFF_M
             if face_mode:
                 self.face_y = self._draw_face_y()
             else:

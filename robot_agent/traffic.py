@@ -11,7 +11,8 @@ says why they cannot deadlock:
 * right of way (:func:`homeward_ahead`): a robot heading home goes first; a robot heading out
   that meets one in its path yields by reversing (:func:`rear_clear` says whether it may);
 * dead robots are obstacles the others pass where there is room (:func:`passing_y`); where
-  there is none (:func:`barred_x`) the tunnel is barred and the robots wait for a person.
+  there is none (:func:`barred_x`) the tunnel is barred and the robots wait for a person. So are
+  living robots whose wheels no longer move them (``OBSTACLES``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ from twin import params as P
 from twin.wire import Peer
 
 DEAD = "dead"
+#: Robots that will not get out of anyone's way: dead ones, and living ones whose wheels no
+#: longer move them (state ``immobile``, robot_agent.drive_watch). "Dead robots" below means both.
+IMMOBILE = "immobile"
+OBSTACLES = frozenset((DEAD, IMMOBILE))
 HOMEWARD = ("return", "lost")  # states of a robot on its way back to the zone
 #: A robot heading home this far ahead (or nearer) and within ``YIELD_DY_M`` of this robot's
 #: line is in its path: two bodies (0.21 m) plus a little room to turn.
@@ -34,6 +39,8 @@ YIELD_DY_M = 0.3
 CLOSE_AHEAD_M = 0.45
 #: Reversing stops when a robot is this close behind (no rear proximity sensors: shared positions).
 REAR_CLEAR_M = 0.35
+#: An outgoing robot this near ahead in one's line that must give way makes this one give way too.
+QUEUE_M = REAR_CLEAR_M + 0.1
 #: A dead robot this far ahead (or nearer) and nearer a line than two bodies (plus 2 cm) bars it.
 DEAD_AHEAD_M = 1.0
 PASS_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.02
@@ -68,16 +75,32 @@ def chain_gap_m(loc, peers: Mapping[int, Peer]) -> float:
 
 def homeward_ahead(loc, peers: Mapping[int, Peer], within_m: float = YIELD_M) -> Peer | None:
     """The nearest robot heading home ahead of this (outgoing) robot and in its path, within
-    ``within_m``; None if there is none."""
-    x, y = loc.x, loc.y
+    ``within_m``, or else the one an outgoing robot close ahead in this robot's line must give
+    way to (and so on along a queue): that one cannot back away while this one stands behind
+    it. None if there is none."""
+    return _homeward_ahead(loc.x, loc.y, peers, within_m, set())
+
+
+def _homeward_ahead(x, y, peers, within_m, seen: set) -> Peer | None:
     best, best_dx = None, within_m
+    queue = []
     for p in peers.values():
-        if p.state not in HOMEWARD:
-            continue
         dx = p.x - x
-        if 0.0 < dx <= best_dx and abs(p.y - y) < YIELD_DY_M:
-            best, best_dx = p, dx
-    return best
+        if not 0.0 < dx or abs(p.y - y) >= YIELD_DY_M:
+            continue
+        if p.state in HOMEWARD:
+            if dx <= best_dx:
+                best, best_dx = p, dx
+        elif dx <= QUEUE_M and p.state not in OBSTACLES and p.robot not in seen:
+            queue.append(p)
+    if best is not None:
+        return best
+    for p in sorted(queue, key=lambda q: (q.x, q.robot)):
+        seen.add(p.robot)
+        other = _homeward_ahead(p.x, p.y, peers, within_m, seen)
+        if other is not None:
+            return other
+    return None
 
 
 def outgoing_close_ahead(loc, peers: Mapping[int, Peer],
@@ -86,7 +109,7 @@ def outgoing_close_ahead(loc, peers: Mapping[int, Peer],
     (closer than the spacing rule allows by far); None if there is none."""
     x, y = loc.x, loc.y
     for p in peers.values():
-        if p.state in HOMEWARD or p.state == DEAD:
+        if p.state in HOMEWARD or p.state in OBSTACLES:
             continue
         dx = p.x - x
         if 0.0 < dx <= within_m and abs(p.y - y) < YIELD_DY_M:
@@ -131,7 +154,7 @@ def passing_y(x: float, y_t: float, direction: float, half_m: float,
     centre line nearest a wall) on the side of the nearest such robot with more room, clear of
     every dead robot abreast of it. None when there is no such line: the corridor is barred
     there (:func:`barred_x`)."""
-    dead = [p for p in peers.values() if p.state == DEAD]
+    dead = [p for p in peers.values() if p.state in OBSTACLES]
     ahead = sorted(
         (p for p in dead if -P.ROBOT_RADIUS < (p.x - x) * direction <= DEAD_AHEAD_M),
         key=lambda p: ((p.x - x) * direction, p.robot),
@@ -155,7 +178,7 @@ def barred_x(peers: Mapping[int, Peer], half_m: float, x_from: float, x_to: floa
     """The nearest ``x`` between ``x_from`` and ``x_to`` (either order) at which dead robots
     abreast leave the corridor no line a living robot fits along (centre lines within
     ``+-half_m``), or None. Beyond it the tunnel cannot be reached: only a person can clear it."""
-    dead = [p for p in peers.values() if p.state == DEAD and p.x > 0.0]
+    dead = [p for p in peers.values() if p.state in OBSTACLES and p.x > 0.0]
     lo, hi = min(x_from, x_to), max(x_from, x_to)
     found = []
     for p in dead:
@@ -186,7 +209,7 @@ def narrow_passages(peers: Mapping[int, Peer], half_m: float,
     room for one line of traffic only (passable, :func:`passing_y`, but not two abreast),
     padded by ``PASSAGE_PAD_M``; stretches merged where a robot waiting for one would stand
     in the other (``PASSAGE_WAIT_M``): waits in a ring would be a cycle."""
-    dead = [p for p in peers.values() if p.state == DEAD and p.x > x_min]
+    dead = [p for p in peers.values() if p.state in OBSTACLES and p.x > x_min]
     spans = []
     for p in dead:
         cluster = _cluster(dead, p)
@@ -224,7 +247,7 @@ def passage_wait(x: float, direction: float, half_m: float, x_min: float,
         if d > PASSAGE_WAIT_M + 0.05:
             return False  # not there yet
         for p in peers.values():
-            if p.state == DEAD:
+            if p.state in OBSTACLES:
                 continue
             inside = lo <= p.x <= hi
             if direction > 0.0:

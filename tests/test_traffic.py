@@ -199,6 +199,104 @@ def test_with_a_dead_robot_in_the_mouth_one_robot_at_a_time_goes_through_it_home
     assert b.controller.hold == "zone"
 
 
+def test_a_queue_of_outgoing_robots_gives_way_together_to_one_coming_home():
+    # robot 3 close ahead must give way to robot 2; robot 1 behind it gives way too, or robot 3
+    # could not back away (robot 1 alone is 0.65 m from robot 2, beyond its own YIELD_M)
+    peers = {2: peer(2, (0.9, -0.05), state="return"), 3: peer(3, (0.55, -0.2))}
+    assert homeward_ahead(_Loc(0.25, -0.2), peers).robot == 2
+    assert homeward_ahead(_Loc(0.25, -0.2), {3: peers[3]}) is None  # no one to give way to
+    far = {2: peers[2], 3: peer(3, (0.8, -0.2))}  # one 0.55 m ahead is no queue
+    assert homeward_ahead(_Loc(0.25, -0.2), far) is None
+
+
+def test_a_robot_in_the_mouth_does_not_give_way_to_one_waiting_there_for_the_aisle():
+    # robot 3 comes home along the aisle; robot 2 waits at the mouth for it; robot 1, heading
+    # out in the mouth, goes on out (freeing the aisle) instead of backing into robot 3's way
+    xy = (-0.08, -0.18)
+    a = agent_at(xy)
+    run(a, xy, 3)
+    a.controller.task = "to_face"
+    a.controller._goal = 1
+    a.controller._wps = None
+    peers = {2: peer(2, (0.35, 0.07), state="return"), 3: peer(3, (-0.17, 0.02), state="return")}
+    out = run(a, xy, 5, tick0=3, peers=peers)
+    assert a.controller.hold != "yield" and forward(out.act) >= 0.0
+    # with the aisle free robot 2 is not waiting: robot 1 gives way to it
+    b = agent_at(xy)
+    run(b, xy, 3)
+    b.controller.task = "to_face"
+    b.controller._goal = 1
+    b.controller._wps = None
+    run(b, xy, 5, tick0=3, peers={2: peers[2]})
+    assert b.controller.hold == "yield"
+
+
+def test_a_robot_that_set_off_as_one_came_home_into_the_aisle_goes_back_to_its_slot():
+    slot = geometry.layout().home_slot(1)
+    xy = (-0.15, -0.45)  # in the aisle on its way out
+    a = agent_at(xy, heading=1.57)
+    run(a, slot, 1)
+    a.controller._departed = True
+    a.controller.task = "leave_zone"
+    home = {2: peer(2, (-0.19, -0.2), state="return")}  # coming home along the aisle, ahead
+    run(a, xy, 3, tick0=1, heading=1.57, peers=home)
+    c = a.controller
+    assert c._retreat and not c._departed and c._wps[-1] == slot
+    # one coming home behind it (further from the mouth) does not turn it back
+    b = agent_at(xy, heading=1.57)
+    run(b, slot, 1)
+    b.controller._departed = True
+    b.controller.task = "leave_zone"
+    run(b, xy, 3, tick0=1, heading=1.57, peers={2: peer(2, (-0.19, -0.75), state="return")})
+    assert not b.controller._retreat
+
+
+def test_with_a_dead_robot_in_the_aisle_one_coming_home_that_took_the_mouth_has_the_way():
+    dead = {3: peer(3, (-0.24, 0.03), state="dead")}  # off its slot, in the aisle
+    home = dead | {5: peer(5, (1.0, -0.13), state="return")}
+    # robot 1 is past the mouth's end (0.6): robot 5 does not wait for it, so it gives way
+    xy = (0.81, -0.2)
+    a = agent_at(xy)
+    run(a, xy, 3)
+    a.controller.task = "to_face"
+    run(a, xy, 5, tick0=3, peers=home)
+    assert a.controller.hold == "yield"
+    # robot 5 waiting outside the mouth's end (0.6 + 0.7) while robot 1 is inside: it goes on
+    xy = (0.3, -0.2)
+    waiting = dead | {5: peer(5, (1.28, -0.13), state="return")}
+    b = agent_at(xy)
+    run(b, xy, 3)
+    b.controller.task = "to_face"
+    run(b, xy, 5, tick0=3, peers=waiting)
+    assert b.controller.hold != "yield"
+    # past the mouth's end, the same robot 5 no longer waits for it: it gives way
+    xy = (0.95, -0.2)
+    c = agent_at(xy)
+    run(c, xy, 3)
+    c.controller.task = "to_face"
+    run(c, xy, 5, tick0=3, peers=waiting)
+    assert c.controller.hold == "yield"
+
+
+def test_a_robot_parked_in_the_aisle_waits_for_the_zone_to_clear_before_it_leaves():
+    dead = {3: peer(3, (-0.24, 0.03), state="dead")}
+    home = dead | {5: peer(5, (1.0, -0.13), state="return")}  # coming in by the one-way mouth
+    xy = (-0.15, -0.27)  # parked in the aisle (its slot was out of reach)
+    a = agent_at(xy)
+    a.controller.task = "leave_zone"
+    run(a, xy, 30, peers=home)
+    assert a.controller.hold == "zone" and not a.controller._departed
+    b = agent_at(xy)
+    b.controller.task = "leave_zone"
+    run(b, xy, 30, peers=dead)  # nobody in the way: it sets off
+    assert b.controller._departed
+    # parked in the aisle it goes before one waiting outside the mouth's end, which waits for it
+    c = agent_at(xy)
+    c.controller.task = "leave_zone"
+    run(c, xy, 30, peers=dead | {5: peer(5, (1.28, -0.13), state="return")})
+    assert c.controller._departed
+
+
 @pytest.mark.parametrize("config", [
     RunConfig(scenario="ideal", seed=3, duration=600.0),
     RunConfig(scenario="sensor", faulty=5, pfddr=False, seed=1, duration=900.0),

@@ -15,7 +15,8 @@ import math
 #: differ): it enters every run's digest, so stored runs of an older model are never resumed.
 #: 2: issue 11's calibration, traffic rules, chain rule and thresholds.
 #: 3: issue 11: traffic round dead robots (passages, barred corridor, zone routes).
-MODEL_VERSION = 3
+#: 4: issue 11: a robot whose wheels no longer move it says so and is passed as an obstacle.
+MODEL_VERSION = 4
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.
@@ -106,6 +107,9 @@ THRESHOLD_DC = round(
     WORST_CASE_DC - DC_STEP * FAULT_RATE * (LONGEST_TRIP_HOME_M / CRUISE_MPS + MAINTENANCE_S), 2
 )
 WHEEL_ACTIVE_SHARE = 0.05  # a wheel commanded above 5 % of v_max counts as "in use"
+#: A wheel delivering less than this share of the speed commanded moves its robot nowhere
+#: useful: the paper's "cannot move" (robot_agent.drive_watch, twin.stalls)
+IMMOBILE_SHARE = 0.2
 LOADED_FRACTION = 0.5  # a payload of at least half a block counts as "carrying a payload"
 FALSE_ALARM_DC = 0.05  # a detection with true dc below this is counted a false alarm
 

@@ -6,7 +6,11 @@ move (its controller reports a travelling state), yet none of those robots moves
 ``MOVE_M`` from where it was when the window opened. ``deadlocked_s`` is the windows' total
 length. A robot that stands still because it has lost localisation is the paper's failure ("the
 swarm completely lost the ability to localise itself"), not a traffic deadlock: unlocalised
-robots are watched apart, by a second :class:`StallWatch` (``unlocalised_stalls``).
+robots are watched apart, by a second :class:`StallWatch` (``unlocalised_stalls``). So, by the
+same token, are robots whose wheels no longer move them (ground truth: a wheel's noiseless speed
+factor at the robot's load below ``params.IMMOBILE_SHARE``), the paper's motor failure ("every
+robot left with it eventually cannot move"), by a third (``immobile_stalls``). The robots held
+up behind one stay in the deadlock watch: they must pass it where there is room.
 
 Pure and cheap: the world calls :meth:`StallWatch.observe` at peer ticks (10 Hz).
 """
@@ -22,6 +26,8 @@ MOVE_M = 0.05
 #: Controller states in which a robot wants to move (robot_agent.controller's travelling
 #: states; ``lost`` is watched apart, with every unlocalised robot).
 TRAVELLING = frozenset(("leave_zone", "to_face", "return"))
+#: A travelling robot that reports its wheels no longer move it (robot_agent.drive_watch).
+IMMOBILE = "immobile"
 
 
 class StallWatch:

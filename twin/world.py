@@ -34,7 +34,7 @@ from twin.degradation import (
 )
 from twin.metrics import Metrics, chain_connected, snapshot
 from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
-from twin.stalls import TRAVELLING, StallWatch
+from twin.stalls import IMMOBILE, TRAVELLING, StallWatch
 from twin.wire import Act, Event, SenseFrame, WorldState
 
 #: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
@@ -132,6 +132,7 @@ class World:
         self._localised = [True] * n
         self._state = [""] * n  # the controller state each agent last reported
         self.deadlocks, self.unlocalised_stalls = StallWatch(), StallWatch()
+        self.immobile_stalls = StallWatch()
         self._charging, self._waiting, self._moving = [False] * n, [False] * n, [False] * n
         self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
         self.recall = [False] * n  # operator recall: the robot goes home and stays
@@ -306,18 +307,27 @@ class World:
         self._chain = new
 
     def _watch_stalls(self) -> None:
-        """Feed the deadlock watches (twin.stalls): robots that want to move, localised or not."""
-        moving, lost, queue = {}, {}, self.maintenance.queue
+        """Feed the deadlock watches (twin.stalls): robots that want to move, localised or not,
+        and those whose wheels can no longer move them."""
+        moving, lost, stuck, queue = {}, {}, {}, self.maintenance.queue
+        dcs, payload = self.degradation.dc, self.payload
         for i in range(self.n):
             state = self._state[i]
             if not self.alive[i] or self._charging[i] or queue[i] or self._waiting[i]:
                 continue
-            if state == "lost" or (state in TRAVELLING and not self._localised[i]):
+            wants = state in TRAVELLING or state == IMMOBILE
+            if state == "lost" or (wants and not self._localised[i]):
                 lost[i] = (self._x[i], self._y[i])
-            elif state in TRAVELLING:
-                moving[i] = (self._x[i], self._y[i])
+            elif wants:
+                dc, load = dcs[i], payload[i]
+                if min(_speed_factor(dc[MOTOR_LEFT], load),
+                       _speed_factor(dc[MOTOR_RIGHT], load)) < P.IMMOBILE_SHARE:
+                    stuck[i] = (self._x[i], self._y[i])
+                else:
+                    moving[i] = (self._x[i], self._y[i])
         self.deadlocks.observe(self.t, moving)
         self.unlocalised_stalls.observe(self.t, lost)
+        self.immobile_stalls.observe(self.t, stuck)
 
     # --- soil ---------------------------------------------------------------------------------
 
@@ -522,4 +532,5 @@ class World:
         out["tunnel_max_depth_m"] = self.tunnel_max_depth_m()
         out["deadlocks"], out["deadlocked_s"] = self.deadlocks.totals()
         out["unlocalised_stalls"], out["unlocalised_stalled_s"] = self.unlocalised_stalls.totals()
+        out["immobile_stalls"], out["immobile_stalled_s"] = self.immobile_stalls.totals()
         return out
