@@ -444,14 +444,19 @@ class Controller(Motion):
                 if x > YIELD_MIN_X:
                     return self._reverse(loc, -self.lane)
                 return self._step_aside(f, loc, ahead)
-        if (not self._retreat and (task == TO_FACE or self._departed) and x < ZONE_ENTRY_X
-                and self._homeward_in_aisle(x, y, peers)):
+        met = (not self._retreat and (task == TO_FACE or self._departed) and x < ZONE_ENTRY_X
+               and self._homeward_in_aisle(x, y, peers))
+        if met:
             # set off as one coming home entered the aisle (each before seeing the other's
             # message), or stepped aside into it: the one coming home has the right of way;
-            # back to the slot, out of the aisle, and leave again from there
+            # back to the slot, out of the aisle, and leave again from there, unless the way
+            # back runs past it (then on out: it waits at its slot's turn-in for this one)
             wps = self._route_in(x, y, peers)
-            if wps:
-                self._begin(LEAVE_ZONE)
+            if wps and self._retreat_clear([(x, y), *wps], met):
+                if task == LEAVE_ZONE:  # (it keeps its place in the queue to leave)
+                    self._departed, self._waited = False, 0
+                else:
+                    self._begin(LEAVE_ZONE)
                 self._retreat, self._goal = True, _OUT
                 self._wps, self._wp_i = wps, 0
         if self._retreat:
@@ -583,16 +588,28 @@ class Controller(Motion):
                 return True
         return False
 
-    def _homeward_in_aisle(self, x: float, y: float, peers) -> bool:
-        """A robot coming home is in the zone's aisle or mouth, off its slot, near this one and
-        between it and the mouth: they meet."""
+    def _retreat_clear(self, path, p) -> bool:
+        """Does the way back to the slot lead away from ``p``, coming home (never nearer it
+        than this robot is now)? A way back past it would only meet it again."""
+        x0, y0 = path[0]
+        near = math.hypot(p.x - x0, p.y - y0) - 0.02
+        for (ax, ay), (bx, by) in zip(path, path[1:], strict=False):
+            n = max(1, int(math.hypot(bx - ax, by - ay) / 0.05))
+            for k in range(1, n + 1):
+                if math.hypot(ax + (bx - ax) * k / n - p.x, ay + (by - ay) * k / n - p.y) < near:
+                    return False
+        return True
+
+    def _homeward_in_aisle(self, x: float, y: float, peers):
+        """A robot coming home in the zone's aisle or mouth, off its slot, near this one and
+        between it and the mouth (they meet); None if none is."""
         mine = math.hypot(x - ZONE_ENTRY_X, y)
         for p in peers.values():
             if (p.state in HOMEWARD and PARKED_X < p.x < ZONE_ENTRY_X
                     and math.hypot(p.x - x, p.y - y) < MEET_M
                     and math.hypot(p.x - ZONE_ENTRY_X, p.y) <= mine + QUEUE_TIE_M):
-                return True
-        return False
+                return p
+        return None
 
     def _aisle_taken(self, loc, peers) -> bool:
         """Another robot is in the zone off its slot (in the aisle or the mouth) on its way

@@ -16,7 +16,7 @@ from robot_agent.traffic import (
     passing_y,
     rear_clear,
 )
-from tests.test_controller import agent_at, forward, peer, run
+from tests.test_controller import agent_at, forward, frame, peer, run
 from twin import geometry
 from twin.config import RunConfig
 from twin.runner import run_direct
@@ -305,3 +305,60 @@ def test_whole_runs_have_no_deadlock(config):
     result = run_direct(config)
     assert result["deadlocks"] == 0, result["deadlocked_s"]
     assert result["blocks_excavated"] > 0
+
+
+def test_a_blocked_robot_wedged_against_something_ahead_backs_off_before_trying_again():
+    xy = (0.8, -0.2)
+    wedged = [1.0, 1.0, 0.05, 0.02, 0.05, 1.0, 1.0]  # a body right ahead, brushing both sides
+    a = agent_at(xy)
+    a.controller.task = "to_face"
+    backs = []
+    for k in range(600):  # it stays where it is: something holds it
+        out = a.step(frame(k, xy, proximity_m=wedged), {})
+        backs.append(forward(out.act) < 0.0)
+    assert not any(backs[:300]) and any(backs)  # after being blocked for 3-4 s, not before
+    # with a robot right behind it, it does not back into it
+    b = agent_at(xy)
+    b.controller.task = "to_face"
+    behind = {2: peer(2, (0.6, -0.2))}
+    outs = [b.step(frame(k, xy, proximity_m=wedged), behind) for k in range(600)]
+    assert all(forward(o.act) >= 0.0 for o in outs)
+
+
+def test_a_robot_held_by_the_chain_with_no_robot_left_to_extend_it_gives_up_its_trip():
+    xy = (1.9, -0.2)  # 1.91 m from the beacon, its only link
+    standing = {2: peer(2, (0.5, 0.2), state="dead"), 3: peer(3, (2.4, 0.2), state="immobile"),
+                4: peer(4, (-0.37, 0.4), state="wait_operator"),
+                5: peer(5, (-0.37, 0.8), state="wait_operator")}
+    a = agent_at(xy)
+    a.controller.task = "to_face"
+    run(a, xy, 3, peers=standing)
+    assert a.controller.barred and a.controller.task == "return"
+    # with one robot still at work that could come up behind it, it holds for the chain
+    b = agent_at(xy)
+    b.controller.task = "to_face"
+    run(b, xy, 3, peers=standing | {5: peer(5, (-0.37, 0.8), state="leave_zone")})
+    assert b.controller.hold == "chain" and not b.controller.barred
+
+
+def test_a_robot_that_stepped_aside_into_the_aisle_goes_back_to_its_slot_for_one_coming_home():
+    slot = geometry.layout().home_slot(1)
+    xy = (-0.13, -0.51)
+    a = agent_at(xy, heading=1.57)
+    a.controller.task = "to_face"
+    run(a, xy, 3, heading=1.57, peers={2: peer(2, (-0.2, -0.3), state="return")})
+    c = a.controller
+    assert c.task == "leave_zone" and c._retreat and c._wps[-1] == slot
+
+
+def test_a_robot_parked_in_the_aisle_goes_before_one_behind_it_on_its_way_out():
+    dead = {3: peer(3, (-0.24, 0.03), state="dead")}
+    xy = (-0.15, -0.26)  # parked in the aisle, between the mouth and robot 4
+    a = agent_at(xy)
+    a.controller.task = "leave_zone"
+    run(a, xy, 30, peers=dead | {4: peer(4, (-0.13, -0.49))})
+    assert a.controller._departed
+    b = agent_at(xy)  # one ahead of it, nearer the mouth, goes first
+    b.controller.task = "leave_zone"
+    run(b, xy, 30, peers=dead | {4: peer(4, (-0.1, -0.05))})
+    assert not b.controller._departed
