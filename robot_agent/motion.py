@@ -151,7 +151,7 @@ class Motion:
         x, y = loc.x, loc.y
         ax, ay = self._anchor
         dx, dy = x - ax, y - ay
-        if hold or v_goal <= 0.0 or self._wps or dx * dx + dy * dy > BLOCKED_MOVE_M**2:
+        if hold or v_goal <= 0.0 or dx * dx + dy * dy > BLOCKED_MOVE_M**2:
             self._anchor = (x, y)
             self._blocked = 0
             return
@@ -162,6 +162,8 @@ class Motion:
             self._block_limit = self._draw_block_limit()
             if obstructed:
                 self._backoff_m = BACKOFF_M
+            if self._wps:
+                return  # on a zone route: the route stays
             if face_mode:
                 self.face_y = self._draw_face_y()
             else:

@@ -151,8 +151,8 @@ def passing_y(x: float, y_t: float, direction: float, half_m: float,
     """The lateral line to drive along instead of ``y_t`` to pass the dead robots within
     ``DEAD_AHEAD_M`` ahead of ``x`` in ``direction`` (+1 towards the face, -1 towards the zone):
     ``y_t`` itself when no dead robot is on it, else the corridor's edge (``+-half_m``, the
-    centre line nearest a wall) on the side of the nearest such robot with more room, clear of
-    every dead robot abreast of it. None when there is no such line: the corridor is barred
+    centre line nearest a wall) on ``y_t``'s side (on the axis: the side of the nearest such
+    robot with more room), or else the other, clear of every dead robot abreast of it. None when there is no such line: the corridor is barred
     there (:func:`barred_x`)."""
     dead = [p for p in peers.values() if p.state in OBSTACLES]
     ahead = sorted(
@@ -165,7 +165,12 @@ def passing_y(x: float, y_t: float, direction: float, half_m: float,
         cluster = _cluster(dead, p)
         if _clears(y_t, cluster):
             continue
-        first = -half_m if p.y > 0.0 else half_m
+        # its own lane's side first, so that two robots pass a dead one in the middle on
+        # either side of it; on the axis, the side with more room
+        if abs(y_t) > 0.01:
+            first = math.copysign(half_m, y_t)
+        else:
+            first = -half_m if p.y > 0.0 else half_m
         for y in (first, -first):
             if _clears(y, cluster):
                 return y

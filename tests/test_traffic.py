@@ -68,10 +68,15 @@ def test_a_dead_robot_in_a_lane_is_passed_at_the_corridors_edge():
     # behind the robot, or beyond a metre ahead: no detour yet
     assert passing_y(1.5, -0.2, 1.0, 0.275, dead) == -0.2
     assert passing_y(0.2, -0.2, 1.0, 0.275, dead) == -0.2
-    # one in the middle: round it on the roomier side; coming home, the same from the other end
+    # one in the middle: from the axis round it on the roomier side; from a lane, on the
+    # lane's side, so that one heading out and one coming home pass it on either side
     mid = {3: peer(3, (1.3, 0.02), state="dead")}
     assert passing_y(0.8, 0.0, 1.0, 0.275, mid) == -0.275
-    assert passing_y(1.8, 0.2, -1.0, 0.275, mid) == -0.275
+    assert passing_y(1.8, 0.2, -1.0, 0.275, mid) == 0.275
+    assert passing_y(0.8, -0.2, 1.0, 0.275, mid) == -0.275
+    # where its own side is too narrow, the other
+    off = {3: peer(3, (1.3, 0.1), state="dead")}
+    assert passing_y(1.8, 0.2, -1.0, 0.275, off) == -0.275
 
 
 def test_an_outgoing_robot_steers_round_a_dead_robot_in_its_lane():
