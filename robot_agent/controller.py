@@ -72,6 +72,7 @@ from robot_agent.traffic import (
 from twin import geometry
 from twin import params as P
 from twin.config import RunConfig
+from twin.wire import Peer
 
 LEAVE_ZONE = "leave_zone"
 TO_FACE = "to_face"
@@ -423,6 +424,8 @@ class Controller(Motion):
                 other = None  # it waits outside the one-way mouth for this robot to come out
             if other is not None and self._waits_for_aisle(other, peers):
                 other = None  # it waits at the mouth for the aisle, which this robot frees
+            if other is not None and self._waits_at_passage(loc, other, peers):
+                other = None  # it waits at a one-line passage for this robot to come out
             self._yielding = other is not None
             if other is not None:
                 self.hold = "yield"
@@ -573,6 +576,14 @@ class Controller(Motion):
             ):
                 return True
         return False
+
+    def _waits_at_passage(self, loc, p, peers) -> bool:
+        """Does ``p``, coming home, wait at a one-line passage (``passage_wait`` as ``p`` sees
+        it, with this robot in it)?"""
+        view = {j: q for j, q in peers.items() if j != p.robot}
+        view[self.robot_id] = Peer(0, self.robot_id, loc.x, loc.y, loc.heading, True, 1, [],
+                                   TO_FACE, [], 1.0)
+        return passage_wait(p.x, -1.0, self.face_half, self._mouth_hi, view)
 
     def _waits_for_aisle(self, p, peers) -> bool:
         """Does ``p``, coming home, wait at the mouth for the aisle (``_aisle_taken`` as ``p``

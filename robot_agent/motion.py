@@ -36,6 +36,7 @@ BLOCKED_S = 3.0
 BLOCKED_MOVE_M = 0.12  # more than the estimate's jitter far from the beacon
 BYPASS_M = 1.0
 BACKOFF_M = 0.15  # a blocked robot obstructed ahead backs off this far before it tries again
+OBSTRUCTED_M = 0.03  # obstructed: something ahead within this of its stop distance
 BACKOFF_MPS = 0.3 * P.V_MAX
 REAR_FREE_M = 0.3  # and stops backing off with a robot this near behind it
 _RAYS = tuple((math.cos(a), math.sin(a), abs(a) <= math.radians(60.0)) for a in P.PROXIMITY_ANGLES)
@@ -107,7 +108,7 @@ class Motion:
         e = (desired + offset - loc.heading + _PI) % _TAU - _PI
         ae = e if e >= 0.0 else -e
         wheels = self._primitive(e, ae, v, v_lim, hold)
-        self._update_blocked(f, loc, v_goal, hold, face_mode, v_lim <= 0.0)
+        self._update_blocked(f, loc, v_goal, hold, face_mode, clear - gap < OBSTRUCTED_M)
         return wheels
 
     def _rear_free(self, loc) -> bool:

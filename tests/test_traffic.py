@@ -367,3 +367,19 @@ def test_a_robot_parked_in_the_aisle_goes_before_one_behind_it_on_its_way_out():
     b.controller.task = "leave_zone"
     run(b, xy, 30, peers=dead | {4: peer(4, (-0.1, -0.05))})
     assert not b.controller._departed
+
+
+def test_a_robot_inside_a_one_line_passage_does_not_give_way_to_one_waiting_at_its_end():
+    dead = {2: peer(2, (0.92, 0.10), state="dead")}  # one line left, at -0.275: [0.57, 1.27]
+    home = {5: peer(5, (1.55, -0.2), state="return")}  # waits there for robot 1 to come out
+    xy = (1.14, -0.06)
+    a = agent_at(xy)
+    run(a, xy, 3)
+    a.controller.task = "to_face"
+    run(a, xy, 5, tick0=3, peers=dead | home)
+    assert a.controller.hold != "yield"
+    b = agent_at(xy)  # with no passage robot 5 does not wait: robot 1 gives way
+    run(b, xy, 3)
+    b.controller.task = "to_face"
+    run(b, xy, 5, tick0=3, peers=home)
+    assert b.controller.hold == "yield"

@@ -300,6 +300,10 @@ def _no_deadlocks(m: Measure) -> tuple[bool, str]:
     bad = sum(r["deadlocks"] != 0 for r in have)
     stuck = sum(float(r.get("deadlocked_s") or 0.0) for r in have)
     fig = f"{bad} of {len(have)} runs deadlocked ({stuck:.0f} s in all)"
+    immobile = [r for r in have if r.get("immobile_stalls")]
+    if immobile:  # the paper's motor failure, counted apart (twin.stalls)
+        fig += (f"; apart from them, {len(immobile)} runs with robots that could not move "
+                f"({sum(float(r.get('immobile_stalled_s') or 0.0) for r in immobile):.0f} s)")
     if len(have) < len(runs):
         fig += f"; {len(runs) - len(have)} runs without the field"
     return bad == 0, fig
