@@ -102,7 +102,7 @@ STATES = (
 )
 HOMEWARD = (RETURN, LOST)  # states of a robot on its way back to the zone
 #: robots the spacing rule does not follow: those coming towards it, and obstacles it passes
-PASSED = (RETURN, LOST, DEAD, IMMOBILE)
+PASSED = (RETURN, LOST, DEAD, IMMOBILE, WAIT_OPERATOR)
 #: robots that will not come and extend the comm chain of a robot held by it
 STANDING = (DEAD, IMMOBILE, WAIT_OPERATOR)
 AISLE_USERS = (RETURN, LOST, LEAVE_ZONE)  # robots on their way through the zone's aisle

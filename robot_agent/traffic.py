@@ -25,10 +25,11 @@ from twin import params as P
 from twin.wire import Peer
 
 DEAD = "dead"
-#: Robots that will not get out of anyone's way: dead ones, and living ones whose wheels no
-#: longer move them (state ``immobile``, robot_agent.drive_watch). "Dead robots" below means both.
+#: Robots that will not get out of anyone's way: dead ones, living ones whose wheels no longer
+#: move them (state ``immobile``, robot_agent.drive_watch), and those standing where they are
+#: for a person (``wait_operator``: before a barred way, say). "Dead robots" below means all.
 IMMOBILE = "immobile"
-OBSTACLES = frozenset((DEAD, IMMOBILE))
+OBSTACLES = frozenset((DEAD, IMMOBILE, "wait_operator"))
 HOMEWARD = ("return", "lost")  # states of a robot on its way back to the zone
 #: A robot heading home this far ahead (or nearer) and within ``YIELD_DY_M`` of this robot's
 #: line is in its path: two bodies (0.21 m) plus a little room to turn.
