@@ -388,7 +388,7 @@ def test_a_robot_inside_a_one_line_passage_does_not_give_way_to_one_waiting_at_i
 def test_a_robot_standing_for_a_person_in_the_corridor_is_passed_not_followed():
     xy = (0.82, -0.2)
     standing = {5: peer(5, (1.6, -0.2), state="wait_operator")}  # stranded behind a barrier
-    assert passing_y(0.82, -0.2, 1.0, 0.275, standing) == -0.275
+    assert passing_y(0.82, -0.2, 1.0, 0.275, standing) == 0.275  # (its own side is taken)
     a = agent_at(xy)
     a.controller.task = "to_face"
     for k in range(20):
