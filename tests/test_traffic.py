@@ -27,6 +27,15 @@ class _Loc:
         self.x, self.y = x, y
 
 
+def _heading_out(xy, peers) -> str:
+    """Robot 1 heading for the face at ``xy`` among ``peers``: why it holds (its ``hold``)."""
+    a = agent_at(xy)
+    run(a, xy, 3)
+    a.controller.task = "to_face"
+    run(a, xy, 5, tick0=3, peers=peers)
+    return a.controller.hold
+
+
 def test_head_on_in_the_corridor_the_outgoing_robot_reverses_out_of_the_way():
     xy = (1.2, 0.0)
     a = agent_at(xy)
@@ -261,26 +270,14 @@ def test_with_a_dead_robot_in_the_aisle_one_coming_home_that_took_the_mouth_has_
     home = dead | {5: peer(5, (1.0, -0.13), state="return")}
     # robot 1 is past the mouth's end (0.6): robot 5 does not wait for it, so it gives way
     xy = (0.81, -0.2)
-    a = agent_at(xy)
-    run(a, xy, 3)
-    a.controller.task = "to_face"
-    run(a, xy, 5, tick0=3, peers=home)
-    assert a.controller.hold == "yield"
+    assert _heading_out(xy, home) == "yield"
     # robot 5 waiting outside the mouth's end (0.6 + 0.7) while robot 1 is inside: it goes on
     xy = (0.3, -0.2)
     waiting = dead | {5: peer(5, (1.28, -0.13), state="return")}
-    b = agent_at(xy)
-    run(b, xy, 3)
-    b.controller.task = "to_face"
-    run(b, xy, 5, tick0=3, peers=waiting)
-    assert b.controller.hold != "yield"
+    assert _heading_out(xy, waiting) != "yield"
     # past the mouth's end, the same robot 5 no longer waits for it: it gives way
     xy = (0.95, -0.2)
-    c = agent_at(xy)
-    run(c, xy, 3)
-    c.controller.task = "to_face"
-    run(c, xy, 5, tick0=3, peers=waiting)
-    assert c.controller.hold == "yield"
+    assert _heading_out(xy, waiting) == "yield"
 
 
 def test_a_robot_parked_in_the_aisle_waits_for_the_zone_to_clear_before_it_leaves():
@@ -373,11 +370,7 @@ def test_a_robot_inside_a_one_line_passage_does_not_give_way_to_one_waiting_at_i
     dead = {2: peer(2, (0.92, 0.10), state="dead")}  # one line left, at -0.275: [0.57, 1.27]
     home = {5: peer(5, (1.55, -0.2), state="return")}  # waits there for robot 1 to come out
     xy = (1.14, -0.06)
-    a = agent_at(xy)
-    run(a, xy, 3)
-    a.controller.task = "to_face"
-    run(a, xy, 5, tick0=3, peers=dead | home)
-    assert a.controller.hold != "yield"
+    assert _heading_out(xy, dead | home) != "yield"
     b = agent_at(xy)  # with no passage robot 5 does not wait: robot 1 gives way
     run(b, xy, 3)
     b.controller.task = "to_face"
