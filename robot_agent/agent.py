@@ -106,6 +106,7 @@ class RobotAgent:
             if any(s.startswith("motor") for s in sense.serviced):
                 self.drive.reset()  # its motors are as new
             self.drive.observe(self._wheel_cmd, sense.wheel_mps)
+        self.controller.immobile = self.drive.immobile
         left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
         if self.drive.immobile and state in MOVING:
             state = IMMOBILE  # others pass it as an obstacle (robot_agent.drive_watch)

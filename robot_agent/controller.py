@@ -49,6 +49,7 @@ from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
+    TRAP_TRIES,
     K_HEADING,
     ZONE_STOP_GAP,
     Motion,
@@ -111,6 +112,8 @@ AISLE_USERS = (RETURN, LOST, LEAVE_ZONE)  # robots on their way through the zone
 LANE_Y = 0.2  # lanes at -LANE_Y (out) and +LANE_Y (return); nearer the axis in narrow corridors
 AISLE_X = -0.15  # in front of the home slots, clear of parked robots and of the zone's front wall
 MOUTH_X = 0.15  # past this a leaving robot is in the corridor
+#: A dead robot this near (centres) leaves a robot that cannot get anywhere trapped, not queued.
+TRAP_NEAR_M = 0.45
 PARKED_X = -0.3  # a robot behind this line (x < -0.3) in the zone is at its slot, out of the way
 MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a departure
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
@@ -182,6 +185,13 @@ class Controller(Motion):
         self._block_limit = self._draw_block_limit()
         self._bypass_m = 0.0
         self._backoff_m = 0.0  # robot_agent.motion: backing off when blocked
+        self._replan = False  # robot_agent.motion: blocked on a zone route, plan it again
+        # robot_agent.motion counts blocked attempts in a row that got nowhere; with dead robots
+        # around, the robot is trapped among them (``_trapped_by``: which, as it last saw them)
+        self._trap_tries = 0
+        self._trap_anchor = (0.0, 0.0)
+        self._trapped_by: frozenset | None = None
+        self.immobile = False  # robot_agent.drive_watch's verdict on its own wheels (the agent's)
         self._deposit_tick = -(10**9)
         self._departed = False
         self._retreat = False  # back to the slot: one coming home met in the aisle goes first
@@ -258,6 +268,9 @@ class Controller(Motion):
             self._leave_key = -(-f.tick // P.PEER_EVERY) * P.PEER_EVERY
         lost = not loc.localised and loc.x > 0.0
         self._stranded = False
+        if self._trapped(loc, peers):
+            self.hold = "trapped"
+            return 0.0, 0.0, False, False, False, WAIT_OPERATOR
         if task == RETURN or lost:
             left, right = self._drive_home(f, loc, lost, peers)
         else:
@@ -372,7 +385,12 @@ class Controller(Motion):
                 math.hypot(x - ZONE_ENTRY_X, p.y) > mouth_d
             ):
                 continue  # behind it in the aisle, on its way out: it waits for this one
-            if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2:
+            if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2 and not (
+                degraded and x >= MOUTH_CLEAR_X and p.state == TO_FACE
+            ):
+                # (one heading out beyond the mouth goes this robot's way: following it does not
+                # meet it in the one-way stretch, and one held there by the chain rule waits for
+                # this robot to come and extend the chain)
                 return False
             if degraded and p.state in HOMEWARD and hi <= x < wait_x + 0.15 and (
                 not in_aisle or x < wait_x - 0.1
@@ -481,6 +499,11 @@ class Controller(Motion):
             self._wps = None
         if (self._wps or x < 0.0) and self._mouth_dead != self._route_dead:
             self._wps, self._wp_i = self._route_out(x, y, peers), 0  # one died on the way
+        elif self._replan and self._wps:
+            # pushed off the route (round a parked robot), its straight line to the next
+            # waypoint may cut a wall's corner: plan again from where it is
+            self._wps, self._wp_i = self._route_out(x, y, peers), 0
+        self._replan = False
         if self._mouth_dead and (x < 0.0 and not self._wps or x > 0.0 and self._mouth_barred()):
             self._stranded = True  # dead robots bar the mouth: wait for a person
             self.hold = "barred"
@@ -506,6 +529,31 @@ class Controller(Motion):
         face_mode = task == TO_FACE and x >= x_soil - FACE_LEAD_M
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
+
+    def _trapped(self, loc, peers) -> bool:
+        """Trapped among dead robots: ``TRAP_TRIES`` blocked attempts in a row got it nowhere
+        (robot_agent.motion) with one within ``TRAP_NEAR_M``. Their bodies leave it no way out
+        that it can find (a slalom between them too tight for its turns, a notch in the face
+        beside one): only a person can free it, so it stands, out of the others' reckoning
+        (they pass it as an obstacle or give up their trip), and waits for one. It tries again
+        once the dead robots near it change (a person moved one, or another died there)."""
+        if self.immobile:
+            return False  # its own wheels hold it: it keeps trying, as the paper's robots do
+        x, y = loc.x, loc.y
+        # which bodies, not in which of those states: one that flips between immobile and
+        # standing for a person has not moved
+        near = frozenset(
+            j for j, p in peers.items()
+            if p.state in OBSTACLES and (p.x - x) ** 2 + (p.y - y) ** 2 < TRAP_NEAR_M**2
+        )
+        if self._trapped_by is not None:
+            if near == self._trapped_by:
+                return True
+            self._trapped_by, self._trap_tries = None, 0
+        if self._trap_tries >= TRAP_TRIES and near:
+            self._trapped_by = near
+            return True
+        return False
 
     def _all_standing(self, peers) -> bool:
         """Is every other robot of the swarm known (by its last peer message) to be dead,
@@ -562,8 +610,11 @@ class Controller(Motion):
         sees it, this robot included)? One that does not has taken the mouth: it has the way."""
         hi = self._mouth_hi
         wait_x = hi + PASSAGE_WAIT_M
-        if not wait_x - 0.1 <= p.x <= wait_x + 0.15:
-            return False  # (nearer the mouth it is on its way through: it has taken the mouth)
+        if not hi < p.x <= wait_x + 0.15:
+            # (nearer the mouth it is on its way through: it has taken the mouth). It waits
+            # wherever it stands in front of the mouth when it finds it taken: a robot that
+            # turned for home there (at a face just beyond the mouth) waits short of wait_x.
+            return False
         if PARKED_X < loc.x < hi:
             return True
         for j, q in peers.items():
@@ -650,12 +701,14 @@ class Controller(Motion):
         if self._wps is None and (x > entry_x or waiting):
             # right of way: a robot heading home keeps its lane (others yield), except to pass
             # a dead robot
-            passage = passage_wait(x, -1.0, self.face_half, self._mouth_hi, peers)
-            y_t = self.lane if passage else passing_y(x, self.lane, -1.0, self.face_half, peers)
+            y_t = passing_y(x, self.lane, -1.0, self.face_half, peers)
             if y_t is None:  # dead robots abreast bar the way home: wait here for a person
-                self._stranded = True
+                self._stranded = True  # (whatever a passage before them would have it do)
                 self.hold = "barred"
                 return 0.0, 0.0
+            passage = passage_wait(x, -1.0, self.face_half, self._mouth_hi, peers)
+            if passage:
+                y_t = self.lane
             dy = y_t - y
             if x > self.layout.x_soil - P.BLOCK_SIZE:  # out of the dug notch first, then across
                 dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))
@@ -666,9 +719,10 @@ class Controller(Motion):
             self.hold = "zone" if hold else "passage" if passage else ""
             hold = hold or passage
             return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)
-        if self._wps is None or dead != self._route_dead:
+        if self._wps is None or dead != self._route_dead or self._replan:
             self._wps = self._route_in(x, y, peers)
             self._wp_i = 0
+        self._replan = False
         if not self._wps:
             self._stranded = True  # dead robots bar the mouth: wait here for a person
             self.hold = "barred"

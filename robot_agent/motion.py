@@ -39,6 +39,11 @@ BACKOFF_M = 0.15  # a blocked robot obstructed ahead backs off this far before i
 OBSTRUCTED_M = 0.03  # obstructed: something ahead within this of its stop distance
 BACKOFF_MPS = 0.3 * P.V_MAX
 REAR_FREE_M = 0.3  # and stops backing off with a robot this near behind it
+#: Trapped: this many blocked attempts in a row (each ``BLOCKED_S`` and more, with a lane switch,
+#: a new face row or a back-off between them) without getting ``TRAP_MOVE_M`` from where the
+#: first began (more than the estimate's jitter and a back-off together).
+TRAP_TRIES = 5
+TRAP_MOVE_M = 0.25
 _RAYS = tuple((math.cos(a), math.sin(a), abs(a) <= math.radians(60.0)) for a in P.PROXIMITY_ANGLES)
 _R = P.ROBOT_RADIUS
 _R2 = _R * _R
@@ -152,6 +157,10 @@ class Motion:
         x, y = loc.x, loc.y
         ax, ay = self._anchor
         dx, dy = x - ax, y - ay
+        if self._trap_tries:
+            tx, ty = self._trap_anchor
+            if (x - tx) ** 2 + (y - ty) ** 2 > TRAP_MOVE_M**2:
+                self._trap_tries = 0  # it got away: the attempts begin again
         if hold or v_goal <= 0.0 or dx * dx + dy * dy > BLOCKED_MOVE_M**2:
             self._anchor = (x, y)
             self._blocked = 0
@@ -161,10 +170,14 @@ class Motion:
             self._anchor = (x, y)
             self._blocked = 0
             self._block_limit = self._draw_block_limit()
+            if not self._trap_tries:
+                self._trap_anchor = (x, y)
+            self._trap_tries += 1
             if obstructed:
                 self._backoff_m = BACKOFF_M
             if self._wps:
-                return  # on a zone route: the route stays
+                self._replan = True  # on a zone route: plan the route again from here
+                return
             if face_mode:
                 self.face_y = self._draw_face_y()
             else:

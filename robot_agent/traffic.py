@@ -259,7 +259,10 @@ def passage_wait(x: float, direction: float, half_m: float, x_min: float,
             if direction > 0.0:
                 if p.state in HOMEWARD and (inside or hi < p.x <= hi + PASSAGE_LOOK_M):
                     return True
-            elif inside and p.state in OUTWARD:
+            elif p.state in OUTWARD and (inside or hi < p.x < x):
+                # (one that has just come out, between the passage and this robot, is still
+                # coming this way: waiting for it only while it is inside would let it step
+                # out, meet this robot, back into the passage to give way, and so on)
                 return True
         return False
     return False

@@ -387,3 +387,122 @@ def test_a_robot_standing_for_a_person_in_the_corridor_is_passed_not_followed():
     for k in range(20):
         a.step(frame(k, xy, others={5: (1.6, -0.2)}), standing)
     assert a.controller.hold != "spacing"
+
+
+def test_with_a_one_way_mouth_a_robot_leaves_behind_one_heading_out_held_by_the_chain():
+    # dead robots from the mouth to 1.95 m: one way through, to about 2.25 m
+    dead = _dead((0.48, 0.14), (1.34, -0.24), (1.95, 0.04))
+    slot = geometry.layout().home_slot(1)
+    a = agent_at(slot)
+    a.controller.task = "leave_zone"
+    # robot 4 beyond the mouth, heading out (held there by the chain rule: it waits for one
+    # to come and extend the chain): following it meets nobody in the one-way stretch
+    run(a, slot, 30, peers=dead | {4: peer(4, (1.9, -0.18), state="to_face")})
+    assert a.controller._departed
+    b = agent_at(slot)  # one coming home through it: it waits
+    b.controller.task = "leave_zone"
+    run(b, slot, 30, peers=dead | {4: peer(4, (1.0, -0.1), state="return")})
+    assert b.controller.hold == "zone" and not b.controller._departed
+
+
+def test_a_robot_in_a_one_way_mouth_does_not_give_way_to_one_that_waits_short_of_its_end():
+    # dead robots in the mouth: one way through, to 1.12 m; those coming home wait before it
+    dead = _dead((0.77, 0.01), (0.14, 0.2))
+    home = {4: peer(4, (1.35, -0.21), state="return")}  # turned home at a face short of 1.82
+    xy = (0.95, -0.19)  # robot 1 inside the one-way stretch, on its way out
+    assert _heading_out(xy, dead | home) != "yield"
+    assert _heading_out(xy, home) == "yield"  # with no one-way mouth, it does give way
+
+
+def test_one_coming_home_waits_for_one_just_out_of_a_one_line_passage_and_coming_its_way():
+    dead = _dead((0.89, 0.11))  # a one-line passage, [0.54, 1.24]
+    assert narrow_passages(dead, 0.275, 0.6) == [pytest.approx((0.54, 1.24))]
+    out_of_it = dead | {4: peer(4, (1.3, -0.15), state="to_face")}  # between it and robot 5
+    assert passage_wait(1.51, -1.0, 0.275, 0.6, out_of_it) is True
+    beyond = dead | {4: peer(4, (1.7, -0.15), state="to_face")}  # past robot 5: gone its way
+    assert passage_wait(1.51, -1.0, 0.275, 0.6, beyond) is False
+
+
+def test_a_robot_blocked_on_its_zone_route_plans_it_again_from_where_it_stands():
+    dead = {3: peer(3, (-0.27, 0.02), state="dead")}  # in the aisle: zone routes go round it
+    xy = (-0.12, -0.50)  # pushed off its route, beside the zone's front wall
+    wedged = [0.02, 0.025, 1.0, 0.8, 0.35, 0.05, 0.05]  # the wall's corner right ahead
+    a = agent_at(xy, heading=1.4)
+    a.controller.task = "to_face"
+    a.step(frame(0, xy, 1.4), dead)  # plans its route out from here
+    c = a.controller
+    stale = [(0.1, -0.25), (0.9, -0.2)]  # the route it had: its straight line cuts the corner
+    c._wps, c._wp_i = list(stale), 0
+    for k in range(1, 500):
+        a.step(frame(k, xy, 1.4, proximity_m=wedged), dead)
+    assert c._wps and c._wps[0] != stale[0]  # back away from the corner first
+    assert c._wps[-1][0] > 0.6  # and out of the mouth
+
+
+def _wedged_at(xy, peers, steps):
+    """Robot 1 heading out at ``xy``, something right ahead and at both flanks: the states it
+    reports."""
+    wedged = [0.04, 0.03, 0.04, 0.05, 0.03, 0.03, 0.05]
+    a = agent_at(xy)
+    a.controller.task = "to_face"
+    states, wheels = [], [0.0, 0.0]
+    for k in range(steps):  # its encoders: its wheels turn as commanded (healthy motors)
+        act = a.step(frame(k, xy, proximity_m=wedged, wheel_mps=wheels), peers).act
+        states.append(act.state)
+        wheels = list(act.wheel_mps)
+    return a, states
+
+
+def test_a_robot_trapped_among_dead_robots_waits_for_a_person_and_tries_again_when_they_change():
+    dead = _dead((0.84, 0.11), (1.34, 0.14), (1.82, -0.07))
+    xy = (1.14, 0.05)  # in the pocket between them
+    a, states = _wedged_at(xy, dead, 3000)
+    assert "wait_operator" not in states[:1000]  # a few attempts first (3-4 s each)
+    assert states[-1] == "wait_operator" and a.controller.hold == "trapped"
+    # a person moves the robot ahead away: it tries again
+    moved = {k: p for k, p in dead.items() if p.x < 1.3}
+    out = a.step(frame(3000, xy), moved)
+    assert out.act.state != "wait_operator" and a.controller.hold != "trapped"
+    # wedged as long with no dead robot near (living ones, a soil corner): never "trapped"
+    _, states = _wedged_at(xy, {}, 3000)
+    assert "wait_operator" not in states
+    # nor when its own wheels hold it (robot_agent.drive_watch): it keeps trying
+    a = agent_at(xy)
+    a.controller.task = "to_face"
+    wedged = [0.04, 0.03, 0.04, 0.05, 0.03, 0.03, 0.05]
+    states = [a.step(frame(k, xy, proximity_m=wedged), dead).act.state for k in range(3000)]
+    assert "wait_operator" not in states and states[-1] == "immobile"
+
+
+def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
+    from tests.test_drive_watch import _stand
+    from twin.world import World
+
+    world = World(RunConfig(scenario="ideal", duration=40.0))
+    frames = world.reset(0)
+    r = _stand(world, frames, 35.0, (0.0, 0.0), "wait_operator")
+    # robot 1 stands at its slot (in the zone): waiting for a person there is not stranded
+    assert (r["stranded"], r["stranded_s"], r["deadlocks"]) == (0, 0.0, 0)
+    world = World(RunConfig(scenario="ideal", duration=40.0))
+    frames = world.reset(0)
+    world._x[0] = 1.0  # (ground truth only: robot 1 placed in the corridor)
+    world._bodies[0].position = (1.0, world._y[0])
+    r = _stand(world, frames, 35.0, (0.0, 0.0), "wait_operator")
+    assert r["stranded"] == 1 and r["stranded_s"] == pytest.approx(35.0, abs=0.2)
+    assert r["deadlocks"] == 0
+
+
+def test_stands_for_a_person_a_moment_apart_are_one_stranded_episode():
+    from tests.test_drive_watch import _stand
+    from twin.world import World
+
+    world = World(RunConfig(scenario="ideal", duration=60.0))
+    frames = world.reset(0)
+    world._bodies[0].position = (1.0, world._y[0])  # robot 1 in the corridor
+    for _ in range(5):  # a barrier on jittering estimates: there, gone, there again
+        _stand(world, frames, 1.0, (0.0, 0.0), "wait_operator")
+        r = _stand(world, frames, 0.5, (0.0, 0.0), "return")
+    assert r["stranded"] == 1 and r["stranded_s"] == pytest.approx(5.0, abs=0.2)
+    r = _stand(world, frames, 6.0, (0.0, 0.0), "return")
+    r = _stand(world, frames, 1.0, (0.0, 0.0), "wait_operator")
+    assert r["stranded"] == 2

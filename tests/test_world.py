@@ -518,7 +518,7 @@ def test_results_body():
         "power_consumed_pct", "robots_depleted", "detections", "robots", "tunnel_depth_m",
         "mass_deposited", "tunnel_max_depth_m", "localisation_losses", "comm_chain_breaks",
         "deadlocks", "deadlocked_s", "unlocalised_stalls", "unlocalised_stalled_s",
-        "immobile_stalls", "immobile_stalled_s",
+        "immobile_stalls", "immobile_stalled_s", "stranded", "stranded_s",
     }  # fmt: skip
     assert r["ticks"] == 20 and r["sim_time_s"] == pytest.approx(0.2) and r["seed"] == 0
     assert set(r["robots"][0]) == {

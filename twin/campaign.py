@@ -226,7 +226,7 @@ def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: st
     # added after the first release: runs stored before them leave these empty
     for k in ("localisation_losses", "comm_chain_breaks", "deadlocks", "deadlocked_s",
               "unlocalised_stalls", "unlocalised_stalled_s", "immobile_stalls",
-              "immobile_stalled_s"):
+              "immobile_stalled_s", "stranded", "stranded_s"):
         out[k] = result.get(k, "") if result else ""
     delays = [d["repaired_t"] - d["t"] for d in det if d.get("repaired_t") is not None]
     out["mean_repair_s"] = statistics.fmean(delays) if delays else ""

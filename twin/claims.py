@@ -304,6 +304,10 @@ def _no_deadlocks(m: Measure) -> tuple[bool, str]:
     if immobile:  # the paper's motor failure, counted apart (twin.stalls)
         fig += (f"; apart from them, {len(immobile)} runs with robots that could not move "
                 f"({sum(float(r.get('immobile_stalled_s') or 0.0) for r in immobile):.0f} s)")
+    stranded = [r for r in have if r.get("stranded")]
+    if stranded:  # waiting in the corridor for a person: barred, or trapped among dead robots
+        fig += (f"; {len(stranded)} runs with robots stranded in the corridor for a person "
+                f"({sum(float(r.get('stranded_s') or 0.0) for r in stranded):.0f} robot-s)")
     if len(have) < len(runs):
         fig += f"; {len(runs) - len(have)} runs without the field"
     return bad == 0, fig

@@ -16,7 +16,9 @@ import math
 #: 2: issue 11's calibration, traffic rules, chain rule and thresholds.
 #: 3: issue 11: traffic round dead robots (passages, barred corridor, zone routes).
 #: 4: issue 11: a robot whose wheels no longer move it says so and is passed as an obstacle.
-MODEL_VERSION = 4
+#: 5: issue 11: the last wait-for cycles at the mouth and passages; zone routes replanned when
+#:    blocked; a robot trapped among dead robots waits for a person (counted: ``stranded``).
+MODEL_VERSION = 5
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.

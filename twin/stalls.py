@@ -28,6 +28,8 @@ MOVE_M = 0.05
 TRAVELLING = frozenset(("leave_zone", "to_face", "return"))
 #: A travelling robot that reports its wheels no longer move it (robot_agent.drive_watch).
 IMMOBILE = "immobile"
+#: A robot standing for a person (the world counts those in the corridor apart: ``stranded``).
+WAIT_OPERATOR = "wait_operator"
 
 
 class StallWatch:

@@ -34,8 +34,12 @@ from twin.degradation import (
 )
 from twin.metrics import Metrics, chain_connected, snapshot
 from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
-from twin.stalls import IMMOBILE, TRAVELLING, StallWatch
+from twin.stalls import IMMOBILE, TRAVELLING, WAIT_OPERATOR, StallWatch
 from twin.wire import Act, Event, SenseFrame, WorldState
+
+#: Stands in the corridor for a person less than this apart are one ``stranded`` episode.
+STRANDED_GAP_S = 5.0
+_STRANDED_GAP_TICKS = round(STRANDED_GAP_S / P.DT)
 
 #: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
 STOPPED_MPS = 1e-3
@@ -133,6 +137,9 @@ class World:
         self._state = [""] * n  # the controller state each agent last reported
         self.deadlocks, self.unlocalised_stalls = StallWatch(), StallWatch()
         self.immobile_stalls = StallWatch()
+        # robots standing in the corridor for a person (barred or trapped among dead robots):
+        # out of the deadlock watch, so counted here, episodes and robot-seconds
+        self._stranded_tick, self.stranded, self.stranded_ticks = [-(10**9)] * n, 0, 0
         self._charging, self._waiting, self._moving = [False] * n, [False] * n, [False] * n
         self._contact = [(-1, -1)] * n  # (row, face index) the tool touches at this tick
         self.recall = [False] * n  # operator recall: the robot goes home and stays
@@ -313,6 +320,13 @@ class World:
         dcs, payload = self.degradation.dc, self.payload
         for i in range(self.n):
             state = self._state[i]
+            if state == WAIT_OPERATOR and self.alive[i] and self._x[i] > 0.0:
+                # one episode until it has moved on for STRANDED_GAP_S: a barrier judged on
+                # jittering estimates of the bodies in it comes and goes from one message to
+                # the next
+                self.stranded += self.tick - self._stranded_tick[i] > _STRANDED_GAP_TICKS
+                self._stranded_tick[i] = self.tick
+                self.stranded_ticks += P.PEER_EVERY
             if not self.alive[i] or self._charging[i] or queue[i] or self._waiting[i]:
                 continue
             wants = state in TRAVELLING or state == IMMOBILE
@@ -533,4 +547,6 @@ class World:
         out["deadlocks"], out["deadlocked_s"] = self.deadlocks.totals()
         out["unlocalised_stalls"], out["unlocalised_stalled_s"] = self.unlocalised_stalls.totals()
         out["immobile_stalls"], out["immobile_stalled_s"] = self.immobile_stalls.totals()
+        out["stranded"] = self.stranded
+        out["stranded_s"] = round(self.stranded_ticks * P.DT, 6)
         return out
