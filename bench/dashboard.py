@@ -100,11 +100,11 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
     """Run one lockstep twin the way ``swarm-twin up`` wires it; returns the figures."""
     import zenoh
 
-    from twin.config import RunConfig
-    from twin.results import dumps_result
-    from twin.runner import spawn_agents, stop_processes
-    from twin.transport import free_tcp_endpoint, zenoh_config
-    from twin.world_node import WorldNode
+    from twin.experiments.files import dumps_result
+    from twin.launch.runner import spawn_agents, stop_processes
+    from twin.protocol.config import RunConfig
+    from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+    from twin.world.node import WorldNode
 
     config = RunConfig(scenario="combined", robots=robots, seed=1, duration=duration,
                        clock="lockstep", maintenance="auto",
@@ -161,10 +161,10 @@ def feed(
     import zenoh
 
     from dashboard.app import DashboardApp
-    from twin.config import RunConfig
-    from twin.transport import in_memory_config
-    from twin.wire import Act, AgentState, Keys
-    from twin.world import World
+    from twin.protocol.config import RunConfig
+    from twin.protocol.transport import in_memory_config
+    from twin.protocol.wire import Act, AgentState, Keys
+    from twin.world.world import World
 
     config = RunConfig(scenario="combined", robots=robots, seed=2, duration=86400.0,
                        clock="realtime", maintenance="operator", run_id="benchfeed")  # fmt: skip
@@ -206,7 +206,7 @@ def feed(
     tape = recording(300)  # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
 
     def publish() -> None:
-        from twin.wire import RunInfo
+        from twin.protocol.wire import RunInfo
 
         pub_state = session.declare_publisher(keys.world_state)
         pub_run = session.declare_publisher(keys.world_run)

@@ -30,9 +30,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from twin.config import RunConfig
-from twin.results import atomic_write_bytes
-from twin.runner import run_direct, run_multiprocess
+from twin.experiments.files import atomic_write_bytes
+from twin.experiments.lockstep import run_direct
+from twin.launch.runner import run_multiprocess
+from twin.protocol.config import RunConfig
 
 #: The scaling campaign's site (campaigns/scaling.toml).
 SITE = {"scenario": "combined", "pfddr": True, "tunnel_width_m": 1.6, "soil_length_m": 15.0}

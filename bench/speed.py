@@ -14,9 +14,10 @@ import os
 import platform
 import time
 
-from twin.config import RunConfig
-from twin.results import dumps_result
-from twin.runner import run_direct, run_in_process, run_multiprocess
+from twin.experiments.files import dumps_result
+from twin.experiments.lockstep import run_direct
+from twin.launch.runner import run_in_process, run_multiprocess
+from twin.protocol.config import RunConfig
 
 VARIANTS = {
     "direct": run_direct,  # one thread, no transport (campaigns)

@@ -29,8 +29,8 @@ from dashboard.bus import Bus, Snapshot
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
 from dashboard.scene import SwarmScene
-from twin.config import ConfigError, RunConfig
-from twin.geometry import layout
+from twin.protocol.config import ConfigError, RunConfig
+from twin.protocol.site import layout
 
 log = logging.getLogger("dashboard")
 

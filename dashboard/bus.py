@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from twin.transport import undeclare_all
-from twin.wire import (
+from twin.protocol.transport import undeclare_all
+from twin.protocol.wire import (
     AgentState,
     CommandReply,
     ControlCommand,

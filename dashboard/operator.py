@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import viser
 
 from dashboard.bus import Bus
-from twin.wire import DEGRADE_TARGETS, SPEED_RANGE, CommandReply
+from twin.protocol.wire import DEGRADE_TARGETS, SPEED_RANGE, CommandReply
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 #: Where the per-client folders go among the dashboard's own (see ``dashboard.app``)

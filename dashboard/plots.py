@@ -22,8 +22,8 @@ from collections import deque
 import numpy as np
 import viser
 
-from twin import model
-from twin.wire import AgentState, WorldState
+from twin.protocol import equations
+from twin.protocol.wire import AgentState, WorldState
 
 HISTORY = 900  # samples kept (one per simulated second: the paper's 15-minute run)
 SAMPLE_EVERY_S = 1.0  # simulated seconds between samples
@@ -51,14 +51,14 @@ def believed_dc(agent: AgentState | None, subsystem: str, threshold_dc: float) -
         if med is None:
             return 0.0
         return threshold_dc if med > agent.thresholds.get("sensor", 0.0) else 0.0
-    p_thr = model.power_multiplier(threshold_dc)
+    p_thr = equations.power_multiplier(threshold_dc)
     best = 0.0
     for k in names:
         med, thr = agent.medians.get(k), agent.thresholds.get(k, 0.0)
         if med is None or thr <= 0.0:
             continue
         p = min(1.999, max(1.0, med / thr * p_thr))
-        dc = model.dc_at_power_multiplier(p)
+        dc = equations.dc_at_power_multiplier(p)
         best = max(best, dc)
     return best
 

@@ -16,9 +16,9 @@ import math
 import numpy as np
 import viser
 
-from twin import params as P
-from twin.geometry import Layout
-from twin.wire import AgentState, WorldState
+from twin.protocol import params as P
+from twin.protocol.site import Layout
+from twin.protocol.wire import AgentState, WorldState
 
 Z_FLOOR = 0.0
 ROBOT_HEIGHT = 0.08

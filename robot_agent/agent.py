@@ -22,13 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_agent.controller import DEAD, IMMOBILE, MOVING, Controller
-from robot_agent.detectors import make_detector
+from robot_agent.detectors.factory import make_detector
 from robot_agent.drive_watch import DriveWatch
 from robot_agent.localisation import ChainLocaliser
-from twin import geometry
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Act, AgentState, Peer, SenseFrame
+from twin.protocol import params as P
+from twin.protocol import site
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, AgentState, Peer, SenseFrame
 
 _COORD_LIMIT = 1e4
 
@@ -64,7 +64,7 @@ class RobotAgent:
         self.robot_id = robot_id
         self.config = config
         self.rng = np.random.default_rng([config.seed, robot_id])
-        lay = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        lay = site.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id))
         self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)

@@ -49,8 +49,8 @@ from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
-    TRAP_TRIES,
     K_HEADING,
+    TRAP_TRIES,
     ZONE_STOP_GAP,
     Motion,
     wheels_from,
@@ -70,10 +70,10 @@ from robot_agent.traffic import (
     passing_y,
     rear_clear,
 )
-from twin import geometry
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Peer
+from twin.protocol import params as P
+from twin.protocol import site
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer
 
 LEAVE_ZONE = "leave_zone"
 TO_FACE = "to_face"
@@ -164,7 +164,7 @@ class Controller(Motion):
 
     def __init__(self, robot_id: int, config: RunConfig, rng):
         self.robot_id = robot_id
-        self.layout = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self.layout = site.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.home = self.layout.home_slot(robot_id)
         self.face_half = max(0.0, self.layout.half_width - _R - 0.02)
         self.lane = min(LANE_Y, self.face_half)

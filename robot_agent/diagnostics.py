@@ -18,7 +18,7 @@ the tool has degraded past the threshold since the last dig.
 
 from __future__ import annotations
 
-from twin import params as P
+from twin.protocol import params as P
 
 PERIOD_S = 120.0  # at most one check every two minutes of simulated time (tuned, docs/model.md)
 CHECK_S = 3.0  # 30 draws: 3 states over half the excavation array

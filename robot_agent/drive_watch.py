@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from twin import params as P
+from twin.protocol import params as P
 
 #: a wheel commanded slower than this says nothing of its motor (the noise of a slow command)
 ACTIVE_MPS = P.WHEEL_ACTIVE_SHARE * P.V_MAX

@@ -32,8 +32,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from twin import params as P
-from twin.wire import Peer, SenseFrame
+from twin.protocol import params as P
+from twin.protocol.wire import Peer, SenseFrame
 
 HOPS_CAP = 255  # the wire's maximum: "no link to the reference"
 FIX_GAIN = 0.05  # share of the innovation applied per control step (time constant 0.2 s)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from twin import params as P
+from twin.protocol import params as P
 
 SPIN_RAD = 1.0
 SPIN_KEEP_RAD = 2.6  # above this heading error a turn in place keeps its direction

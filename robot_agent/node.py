@@ -15,6 +15,7 @@ Lockstep determinism: at tick k the agent uses the peer messages of the last pee
 
 from __future__ import annotations
 
+import argparse
 import logging
 import threading
 import time
@@ -23,14 +24,16 @@ from collections import deque
 import zenoh
 
 from robot_agent.agent import RobotAgent
-from twin import params as P
-from twin.config import RunConfig
-from twin.transport import undeclare_all
-from twin.wire import Keys, Peer, RejectCounter, RunInfo, SenseFrame, WireError, decode
+from twin.protocol import params as P
+from twin.protocol.args import robot_id, typed
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import add_zenoh_args, config_from_args, undeclare_all
+from twin.protocol.wire import Keys, Peer, RejectCounter, RunInfo, SenseFrame, WireError, decode
 
 log = logging.getLogger("robot_agent")
 
 RESTART_TICKS = 10 * P.PEER_EVERY  # a peer's tick this far back: its world started again
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PEER_WAIT_S = 5.0  # lockstep: how long to wait for an expected peer message before going on
 
 
@@ -266,3 +269,24 @@ class AgentNode:
             self._token.undeclare()
         except Exception:
             pass
+
+
+def add_agent_args(p: argparse.ArgumentParser) -> None:
+    """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
+    p.add_argument("--id", type=robot_id, required=True, help="robot id, 1..N")
+    p.add_argument("--run-id", default="default", type=typed("run_id"))
+    add_zenoh_args(p, "client")
+    p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
+
+
+def run_agent(args: argparse.Namespace) -> int:
+    """One agent process: connect (to the default world if nothing else is said), run, close."""
+    if not args.connect and not args.listen and not args.config:
+        args.connect = [DEFAULT_ENDPOINT]
+    with zenoh.open(config_from_args(args)) as session:
+        node = AgentNode(session, args.id, run_id=args.run_id, prefix=args.prefix)
+        try:
+            node.run()
+        finally:
+            node.close()
+    return 0

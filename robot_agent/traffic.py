@@ -21,8 +21,8 @@ import math
 from collections.abc import Mapping
 
 from robot_agent.localisation import POTENTIAL_MARGIN_M
-from twin import params as P
-from twin.wire import Peer
+from twin.protocol import params as P
+from twin.protocol.wire import Peer
 
 DEAD = "dead"
 #: Robots that will not get out of anyone's way: dead ones, living ones whose wheels no longer

@@ -17,8 +17,8 @@ import heapq
 import math
 from collections.abc import Sequence
 
-from twin import params as P
-from twin.geometry import Layout
+from twin.protocol import params as P
+from twin.protocol.site import Layout
 
 CELL_M = 0.05
 #: A route keeps this far from walls (a body plus a little for the estimate's error) ...

@@ -8,8 +8,8 @@ import os
 import pytest
 import zenoh
 
-from twin.config import RunConfig
-from twin.transport import free_tcp_endpoint, unix_endpoint, zenoh_config
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import free_tcp_endpoint, unix_endpoint, zenoh_config
 
 _counter = itertools.count()
 

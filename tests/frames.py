@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from twin import params as P
-from twin.wire import SenseFrame
+from twin.protocol import params as P
+from twin.protocol.wire import SenseFrame
 
 
 def sense_frame(tick: int = 0, **fields) -> SenseFrame:

@@ -20,8 +20,9 @@ import textwrap
 import time
 from pathlib import Path
 
-from twin import campaign as C
-from twin.results import dumps_result
+from twin.experiments import plan as C
+from twin.experiments import runs as R
+from twin.experiments.files import dumps_result
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,7 +38,7 @@ def version(i):
 WRITER = VERSION + """
 import json, sys
 from pathlib import Path
-from twin.results import write_result
+from twin.experiments.files import write_result
 target = Path(sys.argv[1])
 i = json.loads(target.read_text())["version"] + 1 if target.exists() else 0
 print("ready", flush=True)
@@ -118,12 +119,14 @@ faulty = [1]
 
 CAMPAIGN_RUNNER = textwrap.dedent("""
     import concurrent.futures as cf, sys
-    from twin import campaign as C
-    import twin.runner  # imported before "ready": the kills land among the runs, not the imports
+    from twin.experiments import plan as C
+    from twin.experiments import runs as R
+    # imported before "ready": the kills land among the runs, not the imports
+    import twin.experiments.lockstep
     camp = C.load(open(sys.argv[1]).read())
     print("ready", flush=True)
     with cf.ThreadPoolExecutor(1) as pool:
-        C.run_campaign(camp, sys.argv[2], executor=pool)
+        R.run_campaign(camp, sys.argv[2], executor=pool)
     print("done", flush=True)
 """)
 
@@ -152,7 +155,7 @@ def _check_store(out: Path, expected: dict[str, bytes]) -> int:
 
 
 def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
-    from twin.runner import run_direct
+    from twin.experiments.lockstep import run_direct
 
     spec = tmp_path / "camp.toml"
     spec.write_text(CAMPAIGN)
@@ -165,7 +168,7 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
     kills = 0
     partial = 0
     for _ in range(30):
-        if not C.pending_runs(camp, out):
+        if not R.pending_runs(camp, out):
             break
         proc = _spawn(CAMPAIGN_RUNNER, str(spec), str(out))
         assert proc.stdout.readline().strip() == b"ready"

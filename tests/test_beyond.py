@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from twin import beyond as B
-from twin.cli import main as cli
-from twin.results import write_result
+from twin.experiments.beyond import page as B
+from twin.experiments.files import write_result
+from twin.launch.commands import main as cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -48,7 +48,7 @@ def _store(root: Path, part: str, runs: list[dict], model: int | None = None) ->
     (the current model unless ``model`` says otherwise)."""
     import json as _json
 
-    from twin import params
+    from twin.protocol import params
 
     for i, r in enumerate(runs):
         write_result(root / part / "runs" / f"{i:04d}{r['seed']:04d}.json", r)
@@ -315,8 +315,8 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
 def test_the_page_names_the_code_of_each_campaign_and_flags_an_older_model(tmp_path):
     import json as _json
 
-    from twin import params
-    from twin.beyond import made_by
+    from twin.experiments.beyond.page import made_by
+    from twin.protocol import params
 
     def camp(code):
         d = tmp_path / code.replace(" ", "_").replace(",", "")
@@ -333,7 +333,7 @@ def test_the_page_names_the_code_of_each_campaign_and_flags_an_older_model(tmp_p
 
 
 def test_the_page_lists_a_campaign_of_an_older_model_as_stale(tmp_path):
-    from twin import params
+    from twin.protocol import params
 
     _store(tmp_path, "detectors", _detectors_set(1), model=params.MODEL_VERSION - 1)
     out = tmp_path / "beyond.md"

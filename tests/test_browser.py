@@ -23,8 +23,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from twin.transport import zenoh_config
-from twin.wire import AgentState, Keys, WorldState, decode
+from twin.protocol.transport import zenoh_config
+from twin.protocol.wire import AgentState, Keys, WorldState, decode
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = "/usr/bin/chromium"
@@ -74,7 +74,7 @@ class Twin:
         self.port = _free_port()
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
         # ideal: no wear of its own, so the one fault is the one the operator injects
-        cmd = [sys.executable, "-m", "twin.cli", "up", "--robots", "5", "--speed", "2",
+        cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "2",
                "--scenario", "ideal", "--demo", "--host", "0.0.0.0", "--token", TOKEN,
                "--port", str(self.port), "--listen", self.endpoint]  # fmt: skip
         self.proc = subprocess.Popen(

@@ -8,9 +8,10 @@ import json
 
 import pytest
 
-import twin.campaign as C
-from twin.results import dumps_result
-from twin.runner import run_direct
+import twin.experiments.plan as C
+import twin.experiments.runs as R
+from twin.experiments.files import dumps_result
+from twin.experiments.lockstep import run_direct
 
 SMALL = """
 name = "tiny"
@@ -54,16 +55,16 @@ def test_bad_campaign_files_name_the_key(text, where):
 
 def test_runs_are_stored_resumed_and_tabled(tmp_path, monkeypatch):
     calls = []
-    real = C._run_one
+    real = R._run_one
 
     def counting(config_dict):
         calls.append(config_dict["seed"])
         return real(config_dict)
 
-    monkeypatch.setattr(C, "_run_one", counting)
+    monkeypatch.setattr(R, "_run_one", counting)
     camp = C.load(SMALL)
     with cf.ThreadPoolExecutor(2) as ex:
-        rows = C.run_campaign(camp, tmp_path, executor=ex)
+        rows = R.run_campaign(camp, tmp_path, executor=ex)
     assert len(calls) == 4 and all(r["status"] == "ok" for r in rows)
     table = list(csv.DictReader((tmp_path / "runs.csv").open()))
     assert len(table) == 4 and {"scenario", "seed", "blocks_excavated"} <= set(table[0])
@@ -73,7 +74,7 @@ def test_runs_are_stored_resumed_and_tabled(tmp_path, monkeypatch):
         (tmp_path / "runs" / f"{c.digest()}.json").unlink()
     calls.clear()
     with cf.ThreadPoolExecutor(2) as ex:
-        C.run_campaign(camp, tmp_path, executor=ex)
+        R.run_campaign(camp, tmp_path, executor=ex)
     assert sorted(calls) == sorted(c.seed for c in lost)
     # any single run re-run alone gives the stored result
     c = camp.runs[3]
@@ -85,7 +86,7 @@ def test_a_failing_run_is_retried_once_then_recorded(tmp_path, monkeypatch):
     camp = C.load(SMALL)
     bad_seed = camp.runs[0].seed
     tries = []
-    real = C._run_one
+    real = R._run_one
 
     def flaky(config_dict):
         if config_dict["seed"] == bad_seed:
@@ -93,9 +94,9 @@ def test_a_failing_run_is_retried_once_then_recorded(tmp_path, monkeypatch):
             raise RuntimeError("motor controller on fire")
         return real(config_dict)
 
-    monkeypatch.setattr(C, "_run_one", flaky)
+    monkeypatch.setattr(R, "_run_one", flaky)
     with cf.ThreadPoolExecutor(2) as ex:
-        rows = C.run_campaign(camp, tmp_path, executor=ex)
+        rows = R.run_campaign(camp, tmp_path, executor=ex)
     assert len(tries) == 2
     status = {r["seed"]: r["status"] for r in rows}
     assert status[bad_seed] == "failed" and list(status.values()).count("ok") == 3
@@ -105,7 +106,7 @@ def test_a_failing_run_is_retried_once_then_recorded(tmp_path, monkeypatch):
 
 def test_local_worker_processes(tmp_path):
     camp = C.load(SMALL)
-    rows = C.run_campaign(camp, tmp_path, workers=2)
+    rows = R.run_campaign(camp, tmp_path, workers=2)
     assert all(r["status"] == "ok" for r in rows)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-import twin.campaign as C
+import twin.experiments.plan as C
 
 ROOT = Path(__file__).resolve().parent.parent
 

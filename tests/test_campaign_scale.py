@@ -15,14 +15,16 @@ from pathlib import Path
 
 import pytest
 
-import twin.campaign as C
-from twin import outcomes, report
-from twin.cli import main as cli
+import twin.experiments.campaign as CM
+import twin.experiments.plan as C
+import twin.experiments.runs as R
+from twin.experiments import outcomes, report
+from twin.launch.commands import main as cli
 
 distributed = pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parent.parent
-SWARM_TWIN = [sys.executable, "-m", "twin.cli"]
+SWARM_TWIN = [sys.executable, "-m", "twin.launch"]
 
 # 2 configs x 2 replicates (small and short)
 TINY = """
@@ -64,7 +66,7 @@ def local_tiny(tmp_path_factory):
     """The tiny campaign on the local pool: the reference."""
     tmp = tmp_path_factory.mktemp("local")
     path = _write(tmp, "tiny.toml", TINY)
-    assert C.main(str(path), str(tmp / "out"), workers=2) == 0
+    assert CM.main(str(path), str(tmp / "out"), workers=2) == 0
     return path, tmp / "out"
 
 
@@ -72,7 +74,7 @@ def test_a_local_cluster_gives_the_local_pools_runs_csv(local_tiny, tmp_path):
     path, ref = local_tiny
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as cluster:
-        assert C.main(str(path), str(tmp_path), workers=1,
+        assert CM.main(str(path), str(tmp_path), workers=1,
                       scheduler=cluster.scheduler_address) == 0
     assert (tmp_path / "runs.csv").read_bytes() == (ref / "runs.csv").read_bytes()
     rows = list(csv.DictReader((tmp_path / "runs.csv").open()))
@@ -92,7 +94,7 @@ def test_on_a_cluster_a_failing_run_is_retried_once_then_recorded(tmp_path, monk
     camp = C.load(TINY)
     always, once = camp.runs[0].seed, camp.runs[1].seed
     log = tmp_path / "tries.log"
-    real = C._run_one
+    real = R._run_one
 
     def flaky(config_dict):
         seed = config_dict["seed"]
@@ -103,11 +105,11 @@ def test_on_a_cluster_a_failing_run_is_retried_once_then_recorded(tmp_path, monk
                 raise RuntimeError(f"wheel fell off on {seed}")
         return real(config_dict)
 
-    monkeypatch.setattr(C, "_run_one", flaky)
+    monkeypatch.setattr(R, "_run_one", flaky)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster, set_as_default=False) as client:
-        rows = C.run_campaign(camp, tmp_path / "out", executor=client.get_executor(pure=False))
+        rows = R.run_campaign(camp, tmp_path / "out", executor=client.get_executor(pure=False))
     tries = log.read_text().split()
     assert tries.count(str(always)) == 2 and tries.count(str(once)) == 2
     status = {r["seed"]: r["status"] for r in rows}
@@ -146,7 +148,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch
         return real_client(*args, **kwargs)
 
     monkeypatch.setattr(distributed, "Client", client)
-    code = C.main(str(path), str(tmp_path / "o"), 1, scheduler=f"tcp://127.0.0.1:{port}",
+    code = CM.main(str(path), str(tmp_path / "o"), 1, scheduler=f"tcp://127.0.0.1:{port}",
                   connect_timeout=2.0)
     assert code == 2 and tries == [2.0]
     err = capsys.readouterr().err
@@ -158,7 +160,7 @@ def test_without_distributed_the_scheduler_flag_says_what_to_install(tmp_path, c
                                                                       monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     path = _write(tmp_path, "tiny.toml", TINY)
-    assert C.main(str(path), str(tmp_path / "o"), 1, scheduler="tcp://127.0.0.1:8786") == 2
+    assert CM.main(str(path), str(tmp_path / "o"), 1, scheduler="tcp://127.0.0.1:8786") == 2
     assert "swarm-twin[cluster]" in capsys.readouterr().err
 
 
@@ -299,7 +301,7 @@ def test_figures_and_report_for_the_papers_campaign_in_small(tmp_path, capsys):
     camp = C.Campaign("small-paper", C.load(SMALL_ISOLATION).runs + C.load(SMALL_IDEAL).runs
                       + C.load(SMALL_COMBINATION).runs)
     out = tmp_path / "out"
-    rows = C.run_campaign(camp, out, workers=2)
+    rows = R.run_campaign(camp, out, workers=2)
     assert len(rows) == 15 and all(r["status"] == "ok" for r in rows)
     md_path = report.write(out, camp.name)
     for stem in FIGURES:
@@ -368,9 +370,9 @@ def test_retry_failed_runs_again_only_the_runs_recorded_as_failed(local_tiny, tm
     (out / "runs" / f"{digest}.json").unlink()
     (out / "runs" / f"{digest}.failed.json").write_text(json.dumps(
         {"config": {}, "error": "RuntimeError: earlier failure"}))
-    assert C.main(str(path), str(out), 1) == 1  # a resume keeps the failure
+    assert CM.main(str(path), str(out), 1) == 1  # a resume keeps the failure
     assert "4 runs, 4 stored, 0 to run" in capsys.readouterr().err
     assert "earlier failure" in (out / "report.md").read_text()
-    assert C.main(str(path), str(out), 1, retry_failed=True) == 0
+    assert CM.main(str(path), str(out), 1, retry_failed=True) == 0
     assert "4 runs, 3 stored, 1 to run" in capsys.readouterr().err
     assert (out / "runs.csv").read_bytes() == (ref / "runs.csv").read_bytes()

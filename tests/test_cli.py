@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-CLI = [sys.executable, "-m", "twin.cli"]
+CLI = [sys.executable, "-m", "twin.launch"]
 
 
 def _run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -58,7 +58,7 @@ def test_an_unusable_out_fails_before_the_run(tmp_path, out, why):
 
 
 def test_a_result_that_cannot_be_written_at_the_end_goes_to_a_fallback_file(tmp_path):
-    from twin.results import save_result
+    from twin.experiments.files import save_result
 
     where = save_result(tmp_path / "gone" / "x.json", {"a": 1})  # the parent is created
     assert where == tmp_path / "gone" / "x.json"
@@ -71,7 +71,7 @@ def test_a_result_that_cannot_be_written_at_the_end_goes_to_a_fallback_file(tmp_
 def test_a_sigterm_as_a_process_ends_prints_no_traceback():
     # the signal lands while main is returning (seen from `up`: an agent's traceback from the
     # final flush); the process still exits 130, quietly
-    code = ("import os, signal, twin.cli as c\n"
+    code = ("import os, signal, twin.launch.commands as c\n"
             "def main(argv=None):\n"
             "    signal.signal(signal.SIGTERM, c._terminate)\n"
             "    os.kill(os.getpid(), signal.SIGTERM)\n"
@@ -149,7 +149,7 @@ def test_ctrl_c_stops_everything(tmp_path, run_id):
 
 
 def test_shipped_single_host_configs_load():
-    from twin.transport import zenoh_config
+    from twin.protocol.transport import zenoh_config
 
     root = Path(__file__).resolve().parent.parent / "deploy" / "single-host"
     world = zenoh_config(config_file=root / "world.json5")

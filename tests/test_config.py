@@ -15,9 +15,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin import params as P
-from twin import wire as W
-from twin.config import ConfigError, RunConfig, allowed
+from twin.protocol import params as P
+from twin.protocol import wire as W
+from twin.protocol.config import ConfigError, RunConfig, allowed
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = settings(max_examples=300, derandomize=True, deadline=None)
@@ -408,7 +408,7 @@ def test_allowed_describes_each_field():
 def test_digests_and_derived_seeds_are_pinned():
     # Stored campaign runs are found by digest: a new option must not move existing digests (a
     # new model version does, on purpose: twin.params.MODEL_VERSION).
-    from twin.campaign import derive_seed
+    from twin.experiments.plan import derive_seed
 
     c = RunConfig()
     assert (c.digest(), derive_seed(0, c, 0)) == ("fb2dae873640c80b", 292458246946133436)

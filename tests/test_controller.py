@@ -10,13 +10,13 @@ import pytest
 from robot_agent import AgentOutput, RobotAgent
 from robot_agent.controller import STATES, wheels_from
 from tests.frames import sense_frame
-from twin import geometry
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Act, AgentState, Peer, SenseFrame
+from twin.protocol import params as P
+from twin.protocol import site
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, AgentState, Peer, SenseFrame
 
 CFG = RunConfig()
-HOME1 = geometry.layout().home_slot(1)
+HOME1 = site.layout().home_slot(1)
 
 
 def frame(tick: int, xy, heading: float = 0.0, others=None, **kw) -> SenseFrame:

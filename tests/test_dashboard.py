@@ -26,12 +26,12 @@ from dashboard.bus import Bus
 from dashboard.operator import is_loopback, token_ok
 from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
-from twin import params as P
-from twin.config import RunConfig
-from twin.geometry import layout
-from twin.transport import in_memory_config, zenoh_config
-from twin.wire import AgentState, WorldState
-from twin.world_node import WorldNode
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.site import layout
+from twin.protocol.transport import in_memory_config, zenoh_config
+from twin.protocol.wire import AgentState, WorldState
+from twin.world.node import WorldNode
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -169,7 +169,7 @@ def test_up_serves_the_dashboard_and_cleans_up():
         [
             sys.executable,
             "-m",
-            "twin.cli",
+            "twin.launch",
             "up",
             "--port",
             str(port),
@@ -351,7 +351,7 @@ def test_operator_controls_need_the_token_off_loopback(run_id):
 
 
 def test_up_defaults_are_the_issues():
-    from twin.cli import build_parser
+    from twin.launch.cli import build_parser
 
     args = build_parser().parse_args(["up"])
     assert (args.robots, args.scenario, args.speed) == (5, "combined", 1.0)

@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from twin.transport import free_tcp_endpoint, zenoh_config
-from twin.wire import MAX_PAYLOAD_BYTES, Keys
+from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+from twin.protocol.wire import MAX_PAYLOAD_BYTES, Keys
 
 ROOT = Path(__file__).resolve().parent.parent
 DEPLOY = ROOT / "deploy"
@@ -557,7 +557,7 @@ def test_tls_with_the_swarms_ca_and_a_password(tmp_path, dev_certs, run_id):
 def _router_process(args: list[str], tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     log = tmp_path / "router.log"
     with open(log, "w") as f:
-        p = subprocess.Popen([sys.executable, "-m", "twin.cli", "router", *args], cwd=ROOT,
+        p = subprocess.Popen([sys.executable, "-m", "twin.launch", "router", *args], cwd=ROOT,
                              stdout=f, stderr=subprocess.STDOUT, start_new_session=True,
                              env={**os.environ, "PYTHONUNBUFFERED": "1"})
     return p, log
@@ -617,11 +617,12 @@ def test_router_command_defaults_to_loopback(tmp_path):
 
 
 def test_router_command_names_a_bad_flag(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "twin.cli", "router", "--credentials",
+    p = subprocess.run([sys.executable, "-m", "twin.launch", "router", "--credentials",
                         str(tmp_path / "missing")], cwd=ROOT, capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 2 and "--credentials" in p.stderr, p.stderr
-    p = subprocess.run([sys.executable, "-m", "twin.cli", "agent", "--id", "1", "--user", "robot1",
+    p = subprocess.run([sys.executable, "-m", "twin.launch", "agent", "--id", "1",
+                        "--user", "robot1",
                         "--password-file", str(tmp_path / "missing")], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "--password-file" in p.stderr, p.stderr
@@ -646,7 +647,7 @@ def test_maintain_with_a_wrong_password_gives_up(deployment, tmp_path):
     bad = tmp_path / "bad.password"
     bad.write_text("wrong\n")
     t0 = time.monotonic()
-    p = subprocess.run([sys.executable, "-m", "twin.cli", "maintain", "--robot", "1",
+    p = subprocess.run([sys.executable, "-m", "twin.launch", "maintain", "--robot", "1",
                         "-c", str(MULTI / "operator.json5"), "-e", deployment.endpoint,
                         "--user", "operator", "--password-file", str(bad), "--timeout", "2"],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)

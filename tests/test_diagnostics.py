@@ -7,14 +7,14 @@ import pytest
 
 from robot_agent.agent import RobotAgent
 from robot_agent.controller import EXCAVATE, RECHARGE
+from robot_agent.detectors.pfddr import EXCAVATION_ARRAY, Pfddr
 from robot_agent.diagnostics import CHECK_STEPS, PERIOD_STEPS, ToolCheck
-from robot_agent.pfddr import EXCAVATION_ARRAY, Pfddr
 from tests.test_pfddr import frame
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.runner import run_direct
-from twin.world import World
+from twin.experiments.lockstep import run_direct
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.world.world import World
 
 
 def test_check_runs_check_steps_then_waits_a_period():
@@ -40,7 +40,7 @@ def test_a_check_cut_by_maintenance_runs_again():
 
 def _check(pf: Pfddr, rng, steps: int, dc: float) -> None:
     for k in range(steps):
-        pe = model.excavation_power(dc, float(rng.standard_normal()))
+        pe = equations.excavation_power(dc, float(rng.standard_normal()))
         pf.tool_check(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe]))
 
 

@@ -8,11 +8,11 @@ import pytest
 from robot_agent.drive_watch import MIN_ACTIVE, DriveWatch
 from robot_agent.traffic import passage_wait, passing_y
 from tests.test_controller import agent_at, frame, peer
-from twin import params as P
-from twin.config import RunConfig
-from twin.degradation import MOTOR_LEFT, MOTOR_RIGHT
-from twin.wire import Act
-from twin.world import World
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act
+from twin.world.degradation import MOTOR_LEFT, MOTOR_RIGHT
+from twin.world.world import World
 
 V = 0.1
 

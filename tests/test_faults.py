@@ -18,11 +18,11 @@ from typing import Any
 import pytest
 import zenoh
 
-from twin.config import RunConfig
-from twin.runner import spawn_agents, stop_processes
-from twin.transport import free_tcp_endpoint, zenoh_config
-from twin.wire import AgentState, Event, Keys, RunInfo, WorldState, decode
-from twin.world_node import WorldNode
+from twin.launch.runner import spawn_agents, stop_processes
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+from twin.protocol.wire import AgentState, Event, Keys, RunInfo, WorldState, decode
+from twin.world.node import WorldNode
 
 
 @dataclass
@@ -113,7 +113,7 @@ def live_run(config: RunConfig, start_tick: int):
 # the exec instead, then becomes the real command.
 _LAUNCH = ("import ctypes, os, signal, sys; "
            "ctypes.CDLL('libc.so.6').prctl(1, signal.SIGTERM); "
-           "os.execv(sys.executable, [sys.executable, '-m', 'twin.cli', *sys.argv[1:]])")
+           "os.execv(sys.executable, [sys.executable, '-m', 'twin.launch', *sys.argv[1:]])")
 
 
 def spawn_cli(*args: str, log=None) -> subprocess.Popen:
@@ -310,8 +310,8 @@ def test_world_restarted_under_running_agents(run_id, tmp_path):
     """kill -9 the world mid-run; a new world with the same run id starts from tick 0: the
     agents (separate processes, on a separate router) do not crash, start afresh, and the new
     run completes with the results of a clean run."""
-    from twin.results import dumps_result
-    from twin.runner import run_direct
+    from twin.experiments.files import dumps_result
+    from twin.experiments.lockstep import run_direct
 
     config = RunConfig(scenario="ideal", duration=20.0, seed=2, run_id=run_id)
     flags = [*run_flags(config), "-m", "client", "--quiet"]
@@ -388,8 +388,8 @@ STALLED = """
 import ctypes, signal, sys, time
 ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)
 import zenoh
-from twin.transport import zenoh_config
-from twin.wire import Keys
+from twin.protocol.transport import zenoh_config
+from twin.protocol.wire import Keys
 keys = Keys(sys.argv[2])
 seen = [0]
 def stall(sample):

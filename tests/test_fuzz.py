@@ -35,11 +35,11 @@ import zenoh
 from dashboard.bus import Bus
 from robot_agent.agent import RobotAgent
 from robot_agent.node import AgentNode
-from twin.config import RunConfig
-from twin.results import dumps_result
-from twin.runner import run_direct
-from twin.transport import in_memory_config
-from twin.wire import (
+from twin.experiments.files import dumps_result
+from twin.experiments.lockstep import run_direct
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import in_memory_config
+from twin.protocol.wire import (
     MAX_PAYLOAD_BYTES,
     Act,
     AgentState,
@@ -55,8 +55,8 @@ from twin.wire import (
     WorldState,
     decode,
 )
-from twin.world import World
-from twin.world_node import WorldNode
+from twin.world.node import WorldNode
+from twin.world.world import World
 
 # --- valid messages to corrupt ---------------------------------------------------------------
 

@@ -18,12 +18,13 @@ import zenoh
 
 from robot_agent.node import AgentNode
 from tests.test_world_commands import WorldClock
-from twin.config import RunConfig
-from twin.results import dumps_result
-from twin.runner import run_direct, run_in_process, run_multiprocess
-from twin.transport import in_memory_config
-from twin.wire import Act, Keys, MaintainCommand, Peer, SenseFrame
-from twin.world_node import WorldNode
+from twin.experiments.files import dumps_result
+from twin.experiments.lockstep import run_direct
+from twin.launch.runner import run_in_process, run_multiprocess
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import in_memory_config
+from twin.protocol.wire import Act, Keys, MaintainCommand, Peer, SenseFrame
+from twin.world.node import WorldNode
 
 
 def test_direct_runs_are_deterministic(short_config):
@@ -153,7 +154,7 @@ def test_garbage_on_every_key_changes_nothing(short_config):
 
 def test_sense_frames_survive_the_wire(short_config):
     """What the world emits is valid on the wire and round-trips exactly."""
-    from twin.world import World
+    from twin.world.world import World
 
     world = World(short_config)
     frames = world.reset(short_config.seed)
@@ -175,7 +176,7 @@ def test_operator_maintenance_over_the_bus(run_id):
         stop = threading.Event()
 
         def on_event(sample):
-            from twin.wire import Event, decode
+            from twin.protocol.wire import Event, decode
 
             ev = decode(Event, sample.payload.to_bytes())
             events.append(f"{ev.kind}:{ev.robot}")
@@ -183,7 +184,7 @@ def test_operator_maintenance_over_the_bus(run_id):
         sub = session.declare_subscriber(keys.world_events, on_event)
 
         def operator() -> None:
-            from twin.wire import CommandReply, decode
+            from twin.protocol.wire import CommandReply, decode
 
             while not stop.is_set():
                 time.sleep(0.05)

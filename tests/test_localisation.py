@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from robot_agent.localisation import FIX_TIMEOUT_STEPS, HOPS_CAP, ChainLocaliser
-from twin import params as P
-from twin.wire import Peer, SenseFrame
+from twin.protocol import params as P
+from twin.protocol.wire import Peer, SenseFrame
 
 
 def frame(tick: int, heading: float = 0.0, rb=(), wheels=(0.0, 0.0)) -> SenseFrame:

@@ -6,15 +6,15 @@ import math
 
 import pytest
 
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.degradation import SENSOR
-from twin.geometry import layout
-from twin.metrics import Metrics, chain_connected
-from twin.runner import run_direct
-from twin.wire import Act
-from twin.world import World
+from twin.experiments.lockstep import run_direct
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.site import layout
+from twin.protocol.wire import Act
+from twin.world.degradation import SENSOR
+from twin.world.metrics import Metrics, chain_connected
+from twin.world.world import World
 
 #: Every field a results body had before these metrics; each must keep its value.
 OLD_TOP = ("version", "config", "seed", "sim_time_s", "ticks", "blocks_excavated",
@@ -116,7 +116,7 @@ def test_chain_connected_needs_links_both_ways_and_skips_silent_robots():
 def test_a_robot_that_drives_out_of_range_breaks_its_chain_once():
     w = world(robots=2)
     dc_s = 0.5
-    reach = model.sensing_range(dc_s)  # noiseless: about 1.24 m, short of the soil at 1.5 m
+    reach = equations.sensing_range(dc_s)  # noiseless: about 1.24 m, short of the soil at 1.5 m
     assert 0.6 < reach < P.EXCAVATION_ZONE_START - P.ROBOT_RADIUS - 0.05
     w.degradation.dc[0][SENSOR] = dc_s
     w.place(1, 0.3, 0.0)

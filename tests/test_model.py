@@ -14,8 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin import model as M
-from twin import params as P
+from twin.protocol import equations as M
+from twin.protocol import params as P
 
 SETTINGS = settings(max_examples=300, derandomize=True, deadline=None)
 N_DRAWS = 10_000

@@ -23,7 +23,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 MULTI = ROOT / "deploy" / "multi-host"
-CLI = [sys.executable, "-m", "twin.cli"]
+CLI = [sys.executable, "-m", "twin.launch"]
 #: 3 robots, 30 simulated seconds, lockstep: about 10 s of wall time on an idle machine.
 RUN_ARGS = ["--robots", "3", "--duration", "30", "--clock", "lockstep", "--seed", "3",
             "--scenario", "combined", "--run-id", "netns"]

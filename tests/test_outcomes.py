@@ -7,7 +7,7 @@ import copy
 
 import pytest
 
-from twin import claims, outcomes
+from twin.experiments import claims, outcomes
 
 N_RUNS = 10
 

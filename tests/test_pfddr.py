@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot_agent.pfddr import (
+from robot_agent.detectors.pfddr import (
     ARRAY_NAMES,
     MOTOR_ARRAYS,
     DetectionArray,
@@ -13,10 +13,10 @@ from robot_agent.pfddr import (
     thresholds,
 )
 from tests.frames import sense_frame
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Peer, SenseFrame
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer, SenseFrame
 
 VMAX = P.V_MAX
 
@@ -36,8 +36,8 @@ def drive(pf: Pfddr, rng, steps: int, cmd, dc=(0.0, 0.0), load=0.0, tick0=0, sto
     """
     for k in range(steps):
         power = [
-            model.wheel_power(abs(cmd[0]) / VMAX, load, dc[0], float(rng.standard_normal())),
-            model.wheel_power(abs(cmd[1]) / VMAX, load, dc[1], float(rng.standard_normal())),
+            equations.wheel_power(abs(cmd[0]) / VMAX, load, dc[0], float(rng.standard_normal())),
+            equations.wheel_power(abs(cmd[1]) / VMAX, load, dc[1], float(rng.standard_normal())),
             P.SENSING_POWER,
             0.0,
         ]
@@ -49,7 +49,7 @@ def drive(pf: Pfddr, rng, steps: int, cmd, dc=(0.0, 0.0), load=0.0, tick0=0, sto
 
 def dig(pf: Pfddr, rng, steps: int, dc: float = 0.0, stop=True) -> int:
     for k in range(steps):
-        pe = model.excavation_power(dc, float(rng.standard_normal()))
+        pe = equations.excavation_power(dc, float(rng.standard_normal()))
         pf.observe(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe], excavating=True), (0.0, 0.0))
         if pf.flags and stop:
             return k + 1
@@ -58,7 +58,7 @@ def dig(pf: Pfddr, rng, steps: int, dc: float = 0.0, stop=True) -> int:
 
 def test_thresholds_are_the_model_draw_at_threshold_dc():
     th = thresholds(RunConfig())
-    p = model.power_multiplier(P.THRESHOLD_DC)
+    p = equations.power_multiplier(P.THRESHOLD_DC)
     assert set(th) == set(ARRAY_NAMES)
     assert th["sensor"] == 0.0
     assert th["excavation"] == pytest.approx(P.EXCAVATION_POWER * p)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot_agent.detectors import make_detector
-from robot_agent.reactive import (
+from robot_agent.detectors.factory import make_detector
+from robot_agent.detectors.reactive import (
     DIG_ARRAY,
     LOST,
     LOST_STEPS,
@@ -14,10 +14,10 @@ from robot_agent.reactive import (
     ReactiveFddr,
 )
 from tests.test_pfddr import frame, peer
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.runner import run_direct
+from twin.experiments.lockstep import run_direct
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
 
 VMAX = P.V_MAX
 
@@ -25,7 +25,8 @@ VMAX = P.V_MAX
 def _drive(rf: ReactiveFddr, rng, steps: int, cmd, dc: float, load: float) -> int:
     """Frames whose delivered wheel speeds follow the model; steps until a flag, or -1."""
     for k in range(steps):
-        got = [c * model.wheel_speed_factor(dc, load, float(rng.standard_normal())) for c in cmd]
+        got = [c * equations.wheel_speed_factor(dc, load, float(rng.standard_normal()))
+               for c in cmd]
         rf.observe(frame(k, wheel_mps=got, payload=load), cmd)
         if rf.flags:
             return k + 1
@@ -35,7 +36,8 @@ def _drive(rf: ReactiveFddr, rng, steps: int, cmd, dc: float, load: float) -> in
 def _dig(rf: ReactiveFddr, rng, steps: int, dc: float) -> int:
     payload = 0.0
     for k in range(steps):
-        payload = min(1.0, payload + model.excavation_rate(dc, float(rng.standard_normal())) * P.DT)
+        rate = equations.excavation_rate(dc, float(rng.standard_normal()))
+        payload = min(1.0, payload + rate * P.DT)
         rf.observe(frame(k, payload=payload, excavating=True), (0.0, 0.0))
         if rf.flags:
             return k + 1

@@ -17,14 +17,14 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-import twin.replay
-from twin import wire
-from twin.record import LIVELINESS, wire_class
-from twin.replay import Recording, Replay, ReplayError
-from twin.results import dumps_result
-from twin.transport import free_tcp_endpoint, zenoh_config
+import twin.launch.replay
+from twin.experiments.files import dumps_result
+from twin.launch.record import LIVELINESS, wire_class
+from twin.launch.replay import Recording, Replay, ReplayError
+from twin.protocol import wire
+from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 
-CLI = [sys.executable, "-m", "twin.cli"]
+CLI = [sys.executable, "-m", "twin.launch"]
 ROBOTS = 3
 DURATION = 30.0
 
@@ -221,7 +221,7 @@ def test_replayed_run_has_the_recorded_final_metrics(recorded):
 
 
 class HandClock:
-    """``twin.replay``'s clock (``monotonic``, ``monotonic_ns``), moved only by the test."""
+    """``twin.launch.replay``'s clock (``monotonic``, ``monotonic_ns``), moved only by the test."""
 
     def __init__(self):
         self.now_ns = time.monotonic_ns()
@@ -269,7 +269,7 @@ def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
         # speed: the recording's clock runs at speed x the wall clock; the replay's wall clock
         # is moved by hand here, so that the machine's load cannot stretch or squeeze it
         clock = HandClock()
-        monkeypatch.setattr(twin.replay, "time", clock)
+        monkeypatch.setattr(twin.launch.replay, "time", clock)
         listener.command("speed", speed=0.5)
         a = listener.command("resume")
         clock.advance(1.0)
@@ -283,7 +283,7 @@ def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
         assert b.messages > a.messages  # it sends what those 0.5 s of recording hold
         assert b.position_s - a.position_s == pytest.approx(0.5, abs=1e-6)  # (still 0.5 s)
         listener.command("pause")
-        monkeypatch.setattr(twin.replay, "time", time)
+        monkeypatch.setattr(twin.launch.replay, "time", time)
 
         listener.command("speed", speed=0.0)  # as fast as possible to the end
         listener.command("resume")
@@ -419,7 +419,8 @@ def test_interrupted_run_leaves_a_complete_shorter_recording(tmp_path, run_id):
     proc, target, tmp = _start_long_recording(tmp_path, "stopped.mcap", run_id)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err  # interrupted (and no abort at exit: twin.cli.entry)
+    # interrupted (and no abort at exit: twin.launch.commands.entry)
+    assert proc.returncode == 130, err
     assert "interrupted" in err
     assert target.exists() and not tmp.exists()
     summary = _summary(target)
@@ -532,8 +533,8 @@ def test_a_dashboard_bus_attaches_to_a_replay_and_pauses_it(recorded):
 def test_recorder_gets_every_message_put_before_it_closes(tmp_path, mode):
     """Zenoh hands samples to callbacks on its own threads, even on the publishing session:
     whatever was put before close() must still be in the file (the world's RunResults is)."""
-    from twin.record import Recorder
-    from twin.transport import in_memory_config
+    from twin.launch.record import Recorder
+    from twin.protocol.transport import in_memory_config
 
     keys = wire.Keys(f"flush{os.getpid()}")
     path = tmp_path / "burst.mcap"

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from twin import params as P
-from twin.sensing import (
+from twin.protocol import params as P
+from twin.world.sensing import (
     FAR_BOX,
     N_RAYS,
     Sensors,

@@ -1,6 +1,6 @@
 """The deadlock watch (twin.stalls) and its results fields."""
 
-from twin.stalls import StallWatch
+from twin.world.stalls import StallWatch
 
 
 def _feed(w, t0, t1, watched, dt=0.1):

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from twin.supervisor import DeployError, RestartPolicy, load_deploy, parse_deploy
-from twin.transport import free_tcp_endpoint
+from twin.launch.supervisor import DeployError, RestartPolicy, load_deploy, parse_deploy
+from twin.protocol.transport import free_tcp_endpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -86,11 +86,12 @@ def test_a_bad_deploy_file_names_the_field_and_what_it_allows(data, message):
 def test_cli_reports_a_bad_deploy_file(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('[[process]]\nkind = "robot"\n')
-    r = subprocess.run([sys.executable, "-m", "twin.cli", "up", "--deploy", str(f)],
+    r = subprocess.run([sys.executable, "-m", "twin.launch", "up", "--deploy", str(f)],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2
     assert "process[0].kind: must be one of router, world, agent, dashboard" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "twin.cli", "up", "--deploy", str(tmp_path / "no")],
+    r = subprocess.run([sys.executable, "-m", "twin.launch", "up", "--deploy",
+                        str(tmp_path / "no")],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2 and "--deploy: no such file" in r.stderr
 
@@ -108,7 +109,7 @@ class Up:
 
     def __init__(self, deploy: Path, cwd: Path = ROOT):
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "twin.cli", "up", "--deploy", str(deploy)],
+            [sys.executable, "-m", "twin.launch", "up", "--deploy", str(deploy)],
             stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, cwd=cwd,
         )
         self.lines: list[str] = []

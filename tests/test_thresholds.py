@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from twin.config import RunConfig
-from twin.runner import run_direct
+from twin.experiments.lockstep import run_direct
+from twin.protocol.config import RunConfig
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -17,9 +17,9 @@ from robot_agent.traffic import (
     rear_clear,
 )
 from tests.test_controller import agent_at, forward, frame, peer, run
-from twin import geometry
-from twin.config import RunConfig
-from twin.runner import run_direct
+from twin.experiments.lockstep import run_direct
+from twin.protocol import site
+from twin.protocol.config import RunConfig
 
 
 class _Loc:
@@ -162,7 +162,7 @@ def test_a_one_line_passage_beside_a_dead_robot_is_used_one_direction_at_a_time(
 
 
 def test_zone_routes_go_round_a_dead_robot_in_the_aisle_or_report_none():
-    lay = geometry.layout()
+    lay = site.layout()
     slots = [(*lay.home_slot(j), zone_route.PARKED_CLEAR_M) for j in (1, 3, 4, 5)]
     dead = [(-0.12, 0.01, zone_route.BODY_CLEAR_M)]  # in the aisle, in front of slot 3
     wps = zone_route.plan(lay, (0.7, 0.2), lay.home_slot(2), dead + slots, side=1.0)
@@ -181,7 +181,7 @@ def test_zone_routes_go_round_a_dead_robot_in_the_aisle_or_report_none():
 
 
 def test_a_robot_leaving_round_a_dead_robot_in_the_mouth_plans_its_way_or_waits_if_barred():
-    lay = geometry.layout()
+    lay = site.layout()
     home = lay.home_slot(1)
     a = agent_at(home)
     out = run(a, home, 3, peers=_dead((-0.1, 0.1)))  # in the aisle, by the mouth
@@ -207,9 +207,9 @@ def test_with_a_dead_robot_in_the_mouth_one_robot_at_a_time_goes_through_it_home
     out = run(a, xy, 3, tick0=3, peers=dead)  # the mouth is free: it takes it
     assert a.controller.hold == "" and out.act.wheel_mps != [0.0, 0.0]  # turning to go in
     # and a robot at its slot does not set off while one coming home waits at the mouth
-    b = agent_at(geometry.layout().home_slot(1))
+    b = agent_at(site.layout().home_slot(1))
     waiting = dead | {2: peer(2, (1.25, 0.2), state="return")}
-    run(b, geometry.layout().home_slot(1), 30, peers=waiting)
+    run(b, site.layout().home_slot(1), 30, peers=waiting)
     assert b.controller.hold == "zone"
 
 
@@ -246,7 +246,7 @@ def test_a_robot_in_the_mouth_does_not_give_way_to_one_waiting_there_for_the_ais
 
 
 def test_a_robot_that_set_off_as_one_came_home_into_the_aisle_goes_back_to_its_slot():
-    slot = geometry.layout().home_slot(1)
+    slot = site.layout().home_slot(1)
     xy = (-0.15, -0.45)  # in the aisle on its way out
     a = agent_at(xy, heading=1.57)
     run(a, slot, 1)
@@ -344,7 +344,7 @@ def test_a_robot_held_by_the_chain_with_no_robot_left_to_extend_it_gives_up_its_
 
 
 def test_a_robot_that_stepped_aside_into_the_aisle_goes_back_to_its_slot_for_one_coming_home():
-    slot = geometry.layout().home_slot(1)
+    slot = site.layout().home_slot(1)
     xy = (-0.13, -0.51)
     a = agent_at(xy, heading=1.57)
     a.controller.task = "to_face"
@@ -392,7 +392,7 @@ def test_a_robot_standing_for_a_person_in_the_corridor_is_passed_not_followed():
 def test_with_a_one_way_mouth_a_robot_leaves_behind_one_heading_out_held_by_the_chain():
     # dead robots from the mouth to 1.95 m: one way through, to about 2.25 m
     dead = _dead((0.48, 0.14), (1.34, -0.24), (1.95, 0.04))
-    slot = geometry.layout().home_slot(1)
+    slot = site.layout().home_slot(1)
     a = agent_at(slot)
     a.controller.task = "leave_zone"
     # robot 4 beyond the mouth, heading out (held there by the chain rule: it waits for one
@@ -476,7 +476,7 @@ def test_a_robot_trapped_among_dead_robots_waits_for_a_person_and_tries_again_wh
 
 def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
     from tests.test_drive_watch import _stand
-    from twin.world import World
+    from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=40.0))
     frames = world.reset(0)
@@ -494,7 +494,7 @@ def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
 
 def test_stands_for_a_person_a_moment_apart_are_one_stranded_episode():
     from tests.test_drive_watch import _stand
-    from twin.world import World
+    from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=60.0))
     frames = world.reset(0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot_agent.trend import (
+from robot_agent.detectors.trend import (
     MIN_DC,
     Channel,
     SensorLikelihood,
@@ -13,11 +13,11 @@ from robot_agent.trend import (
     dc_of_multiplier,
 )
 from tests.frames import sense_frame
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.runner import run_direct
-from twin.wire import Peer, SenseFrame
+from twin.experiments.lockstep import run_direct
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer, SenseFrame
 
 VMAX = P.V_MAX
 
@@ -31,8 +31,8 @@ def drive(tp: TrendPfddr, rng, ticks: range, dc_of_t, cmd=(VMAX, VMAX), load=0.0
     for k in ticks:
         dc = dc_of_t(k * P.DT)
         power = [
-            model.wheel_power(abs(cmd[0]) / VMAX, load, dc, float(rng.standard_normal())),
-            model.wheel_power(abs(cmd[1]) / VMAX, load, dc, float(rng.standard_normal())),
+            equations.wheel_power(abs(cmd[0]) / VMAX, load, dc, float(rng.standard_normal())),
+            equations.wheel_power(abs(cmd[1]) / VMAX, load, dc, float(rng.standard_normal())),
             P.SENSING_POWER,
             0.0,
         ]
@@ -41,7 +41,7 @@ def drive(tp: TrendPfddr, rng, ticks: range, dc_of_t, cmd=(VMAX, VMAX), load=0.0
 
 def test_dc_of_multiplier_inverts_the_model_and_clips_noise():
     for dc in (0.0, 0.05, 0.139, 0.3, 0.8):
-        assert dc_of_multiplier(model.power_multiplier(dc)) == pytest.approx(dc, abs=1e-9)
+        assert dc_of_multiplier(equations.power_multiplier(dc)) == pytest.approx(dc, abs=1e-9)
     assert dc_of_multiplier(0.9) == 0.0  # noise below the ideal draw
     assert dc_of_multiplier(2.5) > 3.0  # saturated draw: a very large dc, not an error
 
@@ -82,7 +82,7 @@ def test_noise_at_dc_zero_never_flags():
             drive(tp, rng, range(tick, tick + 500), lambda t: 0.0, cmd=cmd, load=load)
             tick += 500
         for k in range(tick, tick + 500):  # a dig, ending with a full load: a natural visit
-            pe = model.excavation_power(0.0, float(rng.standard_normal()))
+            pe = equations.excavation_power(0.0, float(rng.standard_normal()))
             load = min(1.0, (k - tick + 1) / 499)
             tp.observe(frame(k, power=[0, 0, P.SENSING_POWER, pe], excavating=True, payload=load),
                        (0.0, 0.0))  # fmt: skip
@@ -105,7 +105,7 @@ def test_sensor_estimate_from_censored_handshakes(dc_s):
     """Neighbours at random distances confirm iff they are within this robot's emitter range:
     the likelihood recovers dc_s (within the grid and the 10 % range noise)."""
     rng = np.random.default_rng(3)
-    d = model.sensing_range(dc_s)
+    d = equations.sensing_range(dc_s)
     ll = SensorLikelihood()
     for k in range(300):
         obs = []
@@ -137,7 +137,7 @@ def test_tool_check_draws_feed_the_excavation_estimate():
     tp = TrendPfddr(1, RunConfig(pfddr=False))
     rng = np.random.default_rng(2)
     for k in range(300):
-        pe = model.excavation_power(0.2, float(rng.standard_normal()))
+        pe = equations.excavation_power(0.2, float(rng.standard_normal()))
         tp.tool_check(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe]))
     dc, _ = tp.estimate("excavation")
     assert dc == pytest.approx(0.2, abs=0.03)

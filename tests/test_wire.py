@@ -20,8 +20,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import params as P
-from twin import wire as W
+from twin.protocol import params as P
+from twin.protocol import wire as W
 
 FAST = settings(
     max_examples=400,

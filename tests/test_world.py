@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from twin import params as P
-from twin.config import RunConfig
-from twin.degradation import Degradation, scenario_rates
-from twin.wire import Act, Event, SenseFrame, WorldState
-from twin.world import World
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, Event, SenseFrame, WorldState
+from twin.world.degradation import Degradation, scenario_rates
+from twin.world.world import World
 
 AHEAD = P.PROXIMITY_ANGLES.index(0.0)
 

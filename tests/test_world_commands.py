@@ -8,13 +8,21 @@ import time
 import pytest
 import zenoh
 
-import twin.world_node
+import twin.world.node
 from tests.test_world import act, run, world
-from twin import params as P
-from twin.config import RunConfig
-from twin.transport import in_memory_config
-from twin.wire import CommandReply, ControlCommand, Event, Keys, RunInfo, WorldState, decode
-from twin.world_node import WorldNode
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import in_memory_config
+from twin.protocol.wire import (
+    CommandReply,
+    ControlCommand,
+    Event,
+    Keys,
+    RunInfo,
+    WorldState,
+    decode,
+)
+from twin.world.node import WorldNode
 
 # --- the pure world --------------------------------------------------------------------------
 
@@ -122,7 +130,7 @@ class Operator:
 class WorldClock:
     """The world node's clock, moved only by the node's own pacing sleeps (and by the test).
 
-    Installed as ``twin.world_node.time``. Once started, the time the node computes between two
+    Installed as ``twin.world.node.time``. Once started, the time the node computes between two
     sleeps costs nothing on this clock, so what the node does per second of its clock (ticks
     stepped, sleeps taken) is the same on an idle machine and on a loaded one. The sleeps still
     take their time for real, so agents on the bus keep up as with the real clock. Until
@@ -134,7 +142,7 @@ class WorldClock:
         self.now = time.monotonic()
         self.started = started
         self.sleeps: list[float] = []  # the node's pacing sleeps since the start
-        monkeypatch.setattr(twin.world_node, "time", self)
+        monkeypatch.setattr(twin.world.node, "time", self)
 
     def start(self) -> None:
         with self._lock:

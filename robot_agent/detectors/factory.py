@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import importlib
 
-from twin.config import RunConfig
+from twin.protocol.config import RunConfig
 
 _MODULES = {"median": ("robot_agent.pfddr", "Pfddr"),
             "reactive": ("robot_agent.reactive", "ReactiveFddr"),

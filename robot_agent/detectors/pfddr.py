@@ -54,10 +54,10 @@ from bisect import bisect_left, insort
 from collections import deque
 from collections.abc import Mapping, Sequence
 
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Peer, SenseFrame
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer, SenseFrame
 
 SENSOR_ARRAY = "sensor"
 EXCAVATION_ARRAY = "excavation"
@@ -81,7 +81,7 @@ _INV_VMAX = 1.0 / P.V_MAX
 
 def thresholds(config: RunConfig) -> dict[str, float]:
     """Fault threshold of every detection array, from the model at ``config.threshold_dc``."""
-    p = model.power_multiplier(config.threshold_dc)
+    p = equations.power_multiplier(config.threshold_dc)
     out = {SENSOR_ARRAY: 0.0, EXCAVATION_ARRAY: P.EXCAVATION_POWER * p}
     for name in MOTOR_ARRAYS:
         out[name] = P.WHEEL_POWER * p

@@ -39,10 +39,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from robot_agent.pfddr import DetectionArray, handshake_state
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Peer, SenseFrame
+from robot_agent.detectors.pfddr import DetectionArray, handshake_state
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer, SenseFrame
 
 SPEED_ARRAY = "wheel_speed"
 DIG_ARRAY = "dig_rate"

@@ -69,11 +69,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from robot_agent.pfddr import Pfddr
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Peer, SenseFrame
+from robot_agent.detectors.pfddr import Pfddr
+from twin.protocol import equations
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Peer, SenseFrame
 
 #: The paper's "worst case" dc: maintenance must come before any subsystem reaches it.
 DC_LIMIT = 0.3
@@ -104,7 +104,7 @@ SENSOR_MEMORY_S = 20.0
 SENSOR_LL_DROP = 0.5
 SENSOR_LAPSE = 0.01
 SENSOR_GRID = np.round(np.arange(0.0, 1.5 + 1e-9, 0.005), 6)
-_SENSOR_D = np.array([model.sensing_range(float(x)) for x in SENSOR_GRID])
+_SENSOR_D = np.array([equations.sensing_range(float(x)) for x in SENSOR_GRID])
 
 _ACTIVE_MPS = P.WHEEL_ACTIVE_SHARE * P.V_MAX
 _FULL = 1.0 - 1e-6
@@ -116,7 +116,7 @@ _OF = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
 
 def dc_of_multiplier(p: float) -> float:
     """``twin.model.dc_at_power_multiplier``, clipped to its domain (noise goes below 1)."""
-    return model.dc_at_power_multiplier(min(_P_MAX, max(1.0, p)))
+    return equations.dc_at_power_multiplier(min(_P_MAX, max(1.0, p)))
 
 
 class Channel:

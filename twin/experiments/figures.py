@@ -23,7 +23,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from twin.results import atomic_write_bytes
+from twin.experiments.files import atomic_write_bytes
 
 FAULT_TYPES = ("sensor", "excavation", "motor")
 SUBSYSTEMS = ("sensor", "motor", "excavation")

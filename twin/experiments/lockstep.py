@@ -1,38 +1,17 @@
-"""Ways to run one experiment; all run the same World and RobotAgent code.
-
-- :func:`run_multiprocess`: the world in this process (an embedded zenoh router on a loopback or
-  unix-socket endpoint) and one agent OS process per robot. The default of ``swarm-twin run``.
-- :func:`run_in_process`: world and agents as threads on ONE shared zenoh session, which routes
-  their messages in memory with no sockets (the integration tests' transport).
-- :func:`run_direct`: world and agents in one thread, messages handed over as objects with the
-  same lockstep schedule; no transport at all, for campaigns. Same results as the others.
+"""The lockstep loop: world and agents in one thread, messages handed over as objects on the
+schedule of the bus (:class:`~twin.world.node.WorldNode` and ``AgentNode``); no transport at all,
+for campaigns. Same results as the runs over zenoh (:mod:`twin.launch.runner`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import logging
-import os
-import signal
-import subprocess
-import sys
-import threading
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
-import zenoh
-
 from robot_agent.agent import RobotAgent
-from robot_agent.node import AgentNode
-from twin import params as P
-from twin.config import RunConfig
-from twin.transport import free_tcp_endpoint, in_memory_config, zenoh_config
-from twin.world import World
-from twin.world_node import WorldNode
-
-log = logging.getLogger("twin.runner")
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.world.world import World
 
 Progress = Callable[[float, float], None]
 
@@ -68,115 +47,3 @@ def run_direct(config: RunConfig, progress: Progress | None = None) -> dict[str,
     result = world.results()
     result["rejected_messages"] = 0
     return result
-
-
-def run_in_process(
-    config: RunConfig,
-    session: zenoh.Session | None = None,
-    progress: Progress | None = None,
-) -> dict[str, Any]:
-    """World and agents on one zenoh session (in memory unless ``session`` says otherwise)."""
-    own = session is None
-    if own:
-        session = zenoh.open(in_memory_config())
-    world_node = WorldNode(session, config, progress=progress)
-    agent_nodes = [AgentNode(session, r, config) for r in range(1, config.robots + 1)]
-    threads = [threading.Thread(target=n.run, name=f"agent-{n.robot_id}", daemon=True)
-               for n in agent_nodes]
-    try:
-        for t in threads:
-            t.start()
-        return world_node.run()
-    finally:
-        world_node.close()
-        for n in agent_nodes:
-            n.stop()
-        for t in threads:
-            t.join(timeout=5.0)
-        for n in agent_nodes:
-            n.close()
-        if own:
-            session.close()
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
-def agent_command(robot: int, config: RunConfig, endpoint: str, prefix: str | None) -> list[str]:
-    cmd = [sys.executable, "-m", "robot_agent", "--id", str(robot), "--run-id", config.run_id,
-           "--mode", "client", "--connect", endpoint]
-    if prefix:
-        cmd += ["--prefix", prefix]
-    return cmd
-
-
-def spawn_agents(
-    config: RunConfig, endpoint: str, prefix: str | None = None, log_level: str = "WARNING"
-) -> list[subprocess.Popen]:
-    """Start one agent process per robot. Call before opening zenoh in this process."""
-    env = dict(os.environ, SWARM_TWIN_LOG=log_level)
-    procs = []
-    for r in range(1, config.robots + 1):
-        procs.append(
-            subprocess.Popen(
-                agent_command(r, config, endpoint, prefix),
-                stdin=subprocess.DEVNULL,
-                env=env,
-                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
-            )
-        )
-    return procs
-
-
-def stop_processes(procs: Sequence[subprocess.Popen], grace_s: float = 5.0) -> None:
-    """Ask each process to stop, then make sure: nothing is left behind."""
-    for p in procs:
-        if p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                p.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        try:
-            p.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
-def run_multiprocess(
-    config: RunConfig,
-    *,
-    listen: Sequence[str] = (),
-    connect: Sequence[str] = (),
-    config_file: str | None = None,
-    prefix: str | None = None,
-    progress: Progress | None = None,
-    log_level: str = "WARNING",
-    attach: Callable[[zenoh.Session], contextlib.AbstractContextManager] | None = None,
-) -> dict[str, Any]:
-    """World here, one agent OS process per robot, over zenoh on loopback.
-
-    ``attach(session)``: a context manager entered on the world's router session before the
-    world declares anything (a recorder that must miss nothing) and left after the run.
-    """
-    endpoints = list(listen) or [free_tcp_endpoint()]
-    agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
-    procs = spawn_agents(config, agent_endpoint, prefix, log_level)
-    try:
-        conf = zenoh_config(mode="router", listen=endpoints, connect=connect,
-                            config_file=config_file)
-        with zenoh.open(conf) as session, attach(session) if attach else contextlib.nullcontext():
-            node = WorldNode(session, config, prefix=prefix, progress=progress)
-            try:
-                result = node.run()
-            finally:
-                node.close()
-        # Agents leave by themselves once they hear the run ended; then make sure.
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and any(p.poll() is None for p in procs):
-            time.sleep(0.02)
-        return result
-    finally:
-        stop_processes(procs)

@@ -21,13 +21,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from twin.claims import GROUPS, judge
-from twin.config import RunConfig
+from twin.experiments.claims import GROUPS, judge
+from twin.protocol.config import RunConfig
 
 
 def run_all(seeds: int, duration: float, workers: int, runs_dir: Path) -> dict[str, list[dict]]:
     """Every group over seeds 0..seeds-1, as a campaign (stored per run, resumable)."""
-    from twin.campaign import Campaign, run_campaign
+    from twin.experiments.plan import Campaign
+    from twin.experiments.runs import run_campaign
 
     jobs = [(name, RunConfig(seed=seed, duration=duration, run_id="outcomes", **fields))
             for name, fields in GROUPS for seed in range(seeds)]
@@ -132,7 +133,7 @@ def main(seeds: int, duration: float, workers: int, out: str | None, runs_dir: s
     text = report(groups, seeds, duration, time.monotonic() - t0)
     print(text)
     if out:
-        from twin.results import atomic_write_bytes
+        from twin.experiments.files import atomic_write_bytes
 
         atomic_write_bytes(out, text.encode())
     return 0

@@ -15,9 +15,9 @@ import statistics
 import sys
 from pathlib import Path
 
-from twin import figures, outcomes
-from twin.config import _RULES
-from twin.results import atomic_write_bytes
+from twin.experiments import figures, outcomes
+from twin.experiments.files import atomic_write_bytes
+from twin.protocol.config import _RULES
 
 _NOT_GROUPING = {"seed", "run_id", "digest"}
 
@@ -156,7 +156,7 @@ def main(out_dir: str, campaign=None) -> int:
     stored runs first (after an interrupted campaign); run nothing."""
     out = Path(out_dir)
     if campaign is not None:
-        from twin.campaign import collect
+        from twin.experiments.runs import collect
 
         collect(campaign, out)
     elif not (out / "runs.csv").is_file():

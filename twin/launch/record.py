@@ -37,9 +37,10 @@ from typing import Any
 import zenoh
 from mcap.writer import CompressionType, Writer
 
-from twin import __version__, wire
-from twin.config import RunConfig
-from twin.transport import undeclare_all
+from twin import __version__
+from twin.protocol import wire
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import undeclare_all
 
 log = logging.getLogger("twin.record")
 
@@ -303,8 +304,8 @@ Progress = Callable[[float, float], None]
 def record_in_process(config: RunConfig, path: str | os.PathLike,
                       progress: Progress | None = None) -> dict[str, Any]:
     """``run_in_process`` on one in-memory session, with a recorder on that session."""
-    from twin import runner
-    from twin.transport import in_memory_config
+    from twin.launch import runner
+    from twin.protocol.transport import in_memory_config
 
     with zenoh.open(in_memory_config()) as session, \
             Recorder(session, path, wire.Keys(config.run_id)):
@@ -327,7 +328,7 @@ def record_multiprocess(
     The recorder subscribes on the router itself, before the world declares anything, so that
     it misses nothing (a recorder joining as a separate client could miss the run's start).
     """
-    from twin import runner
+    from twin.launch import runner
 
     keys = wire.Keys(config.run_id, prefix) if prefix else wire.Keys(config.run_id)
     return runner.run_multiprocess(

@@ -28,9 +28,9 @@ import msgpack
 import zenoh
 from mcap.reader import make_reader
 
-from twin import wire
-from twin.record import LIVELINESS, METADATA_NAME
-from twin.transport import undeclare_all
+from twin.launch.record import LIVELINESS, METADATA_NAME
+from twin.protocol import wire
+from twin.protocol.transport import undeclare_all
 
 log = logging.getLogger("twin.replay")
 

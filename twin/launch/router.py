@@ -14,7 +14,7 @@ from pathlib import Path
 
 import zenoh
 
-from twin.transport import zenoh_config
+from twin.protocol.transport import zenoh_config
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 

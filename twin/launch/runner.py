@@ -4,8 +4,9 @@
   unix-socket endpoint) and one agent OS process per robot. The default of ``swarm-twin run``.
 - :func:`run_in_process`: world and agents as threads on ONE shared zenoh session, which routes
   their messages in memory with no sockets (the integration tests' transport).
-- :func:`run_direct`: world and agents in one thread, messages handed over as objects with the
-  same lockstep schedule; no transport at all, for campaigns. Same results as the others.
+- :func:`twin.experiments.lockstep.run_direct`: world and agents in one thread, messages handed
+  over as objects with the same lockstep schedule; no transport at all, for campaigns. Same
+  results as the others.
 """
 
 from __future__ import annotations
@@ -24,50 +25,14 @@ from typing import Any
 
 import zenoh
 
-from robot_agent.agent import RobotAgent
 from robot_agent.node import AgentNode
-from twin import params as P
-from twin.config import RunConfig
-from twin.transport import free_tcp_endpoint, in_memory_config, zenoh_config
-from twin.world import World
-from twin.world_node import WorldNode
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import free_tcp_endpoint, in_memory_config, zenoh_config
+from twin.world.node import WorldNode
 
 log = logging.getLogger("twin.runner")
 
 Progress = Callable[[float, float], None]
-
-
-def run_direct(config: RunConfig, progress: Progress | None = None) -> dict[str, Any]:
-    """Lockstep run with no transport: the schedule of :class:`WorldNode` and ``AgentNode``."""
-    world = World(config)
-    ids = list(range(1, config.robots + 1))
-    agents = {r: RobotAgent(r, config) for r in ids}
-    frames = world.reset(config.seed)
-    last_peers: dict[int, Any] = {}  # robot -> Peer of the last peer tick
-    peers_expected: list[int] = []
-    while not world.done:
-        tick = world.tick
-        acts = {}
-        fresh = {}
-        for r in ids:
-            frame = frames[r]
-            frame.peers_expected = peers_expected
-            others = {j: p for j, p in last_peers.items() if j != r} if tick else {}
-            out = agents[r].step(frame, others)
-            acts[r] = out.act
-            if out.peer is not None:
-                fresh[r] = out.peer
-        if tick % P.PEER_EVERY == 0:
-            last_peers = fresh
-            peers_expected = sorted(acts)
-        else:
-            peers_expected = []
-        frames = world.step(acts)
-        if progress is not None and world.tick % 100 == 0:
-            progress(world.t, config.duration)
-    result = world.results()
-    result["rejected_messages"] = 0
-    return result
 
 
 def run_in_process(

@@ -21,7 +21,7 @@ The deploy file (TOML) says what this host runs::
     backoff_max_s = 30                     # ...up to this
     reset_after_s = 60                     # a process that stayed up this long starts afresh
 
-Each process is ``python -m twin.cli <kind> ...`` in its own process group (Ctrl-C reaches only
+Each process is ``python -m twin.launch <kind> ...`` in its own process group (Ctrl-C reaches only
 the supervisor, which then stops them in reverse order) and dies with the supervisor
 (PR_SET_PDEATHSIG), so no process outlives it even if it is SIGKILLed. A process that crashes
 (non-zero exit or a signal) is restarted after an exponential back-off; one that ends normally
@@ -31,7 +31,6 @@ and restart is reported on stderr, and a summary when the supervisor stops.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import os
@@ -83,7 +82,7 @@ class RestartPolicy:
 class ProcessSpec:
     name: str
     kind: str
-    argv: tuple[str, ...]  # after ``python -m twin.cli``
+    argv: tuple[str, ...]  # after ``python -m twin.launch``
     restart: str = "on-failure"
 
 
@@ -110,7 +109,7 @@ def _unknown(where: str, table: dict, allowed: tuple[str, ...]) -> None:
 
 
 def _robots(where: str, value: Any) -> list[int]:
-    from twin.wire import MAX_ROBOT_ID
+    from twin.protocol.wire import MAX_ROBOT_ID
 
     if type(value) is int:
         if not 1 <= value <= MAX_ROBOT_ID:
@@ -127,7 +126,7 @@ def _robots(where: str, value: Any) -> list[int]:
 
 def _check_cli(where: str, argv: list[str]) -> None:
     """Parse the child's command line now, so a typo fails at once and names its flag."""
-    from twin.cli import build_parser
+    from twin.launch.cli import build_parser
 
     err = io.StringIO()
     try:
@@ -141,7 +140,7 @@ def _check_cli(where: str, argv: list[str]) -> None:
 
 
 def _has_command(name: str) -> bool:
-    from twin.cli import build_parser
+    from twin.launch.cli import build_parser
 
     sub = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
     return name in sub
@@ -149,7 +148,7 @@ def _has_command(name: str) -> bool:
 
 def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
     """A :class:`Deployment` from the TOML tables; raises :class:`DeployError`."""
-    from twin.config import ConfigError, _check
+    from twin.protocol.config import ConfigError, _check
 
     _unknown("deploy", data, ("host", "process", "restart"))
     host = data.get("host", {})
@@ -301,7 +300,7 @@ class Supervisor:
                     PYTHONPATH=root + (os.pathsep + path if path else ""))
 
     def _start(self, ch: Child) -> None:
-        argv = [sys.executable, "-m", "twin.cli", "--log-level", self.log_level, *ch.spec.argv]
+        argv = [sys.executable, "-m", "twin.launch", "--log-level", self.log_level, *ch.spec.argv]
         linux = sys.platform.startswith("linux")
         ch.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, env=self._env(),
                                    process_group=0,
@@ -406,9 +405,3 @@ def main(path: str, log_level: str = "WARNING") -> int:
         print(f"swarm-twin up: {e}", file=sys.stderr)
         return 2
     return Supervisor(deployment, log_level=log_level).run()
-
-
-def add_deploy_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--deploy", metavar="FILE.toml", default=None,
-                        help="run and supervise this host's processes from a deploy file "
-                             "(see deploy/launch/); the other flags of `up` are then unused")

@@ -12,7 +12,7 @@ import json
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from twin import params as P
+from twin.protocol import params as P
 
 
 class ConfigError(ValueError):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from twin import params as P
+from twin.protocol import params as P
 
 
 def sigmoid(x: float) -> float:

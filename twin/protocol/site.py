@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from twin import params as P
+from twin.protocol import params as P
 
 SLOTS_PER_COLUMN = 5
 SLOT_SPACING = 0.4

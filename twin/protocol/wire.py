@@ -34,8 +34,8 @@ from typing import Any, ClassVar
 
 import msgpack
 
-from twin import params as P
-from twin.wire_fields import (
+from twin.protocol import params as P
+from twin.protocol.wire_fields import (
     MAX_PAYLOAD_BYTES,
     Any_,
     Bool,

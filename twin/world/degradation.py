@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from twin.config import RunConfig
+from twin.protocol.config import RunConfig
 
 #: The coefficients, in this order everywhere (dc lists, uniform draw blocks, results).
 COEFFS = ("sensor", "motor_left", "motor_right", "excavation")

@@ -12,17 +12,11 @@ Everything here is plain Python numbers so the results are JSON as they are.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import twin
-from twin import model
-from twin import params as P
-from twin.config import RunConfig
-from twin.degradation import SENSOR
-from twin.wire import WorldState, wrap_angle
-
-if TYPE_CHECKING:
-    from twin.world import World
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
 
 
 class Metrics:
@@ -162,36 +156,3 @@ def chain_connected(
                 connected[i] = True
                 frontier.append(i)
     return connected
-
-
-def snapshot(world: World) -> WorldState:
-    """Ground truth of ``world`` now: robots, soil faces and running totals (``WorldState``)."""
-    w, lay, robots = world, world.layout, []
-    for i in range(w.n):
-        x, y = w._x[i], w._y[i]
-        robots.append(
-            {
-                "id": i + 1,
-                "x": x,
-                "y": y,
-                "heading_rad": wrap_angle(w._th[i]),
-                "battery": w.battery[i],
-                "payload": w.payload[i],
-                "alive": w.alive[i],
-                "responsive": w.responsive[i],
-                "range_m": model.sensing_range(w.degradation.dc[i][SENSOR]),  # noiseless
-                "in_zone": lay.in_zone(x, y),
-                "dc": w.degradation.as_dict(i),
-                "maintenance": list(w.maintenance.queue[i]),
-                "waiting_operator": w._waiting[i],
-            }
-        )
-    faces = w.soil_faces()
-    return WorldState(
-        tick=w.tick,
-        t=w.t,
-        robots=robots,
-        soil_face_x=[min(fx, lay.x_end) for fx, _ in faces],
-        soil_face_mass=[min(1.0, max(0.0, m)) for _, m in faces],
-        metrics=w.metrics.running(w.tunnel_depth_m()),
-    )

@@ -20,10 +20,10 @@ from typing import Any
 import zenoh
 
 from twin import __version__
-from twin import params as P
-from twin.config import RunConfig
-from twin.transport import undeclare_all
-from twin.wire import (
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import undeclare_all
+from twin.protocol.wire import (
     SPEED_RANGE,
     Act,
     CommandReply,
@@ -37,7 +37,7 @@ from twin.wire import (
     WireError,
     decode,
 )
-from twin.world import World
+from twin.world.world import World
 
 log = logging.getLogger("twin.world")
 

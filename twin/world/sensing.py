@@ -25,8 +25,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from twin import params as P
-from twin.wire import SenseFrame
+from twin.protocol import params as P
+from twin.protocol.wire import SenseFrame
 
 N_RAYS = len(P.PROXIMITY_ANGLES)
 _TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN

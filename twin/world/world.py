@@ -18,10 +18,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pymunk
 
-from twin import geometry, model
-from twin import params as P
-from twin.config import RunConfig
-from twin.degradation import (
+from twin.protocol import equations, site
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, Event, SenseFrame, WorldState, wrap_angle
+from twin.world.degradation import (
     COEFFS,
     EXCAVATION,
     MOTOR_LEFT,
@@ -32,10 +33,9 @@ from twin.degradation import (
     Maintenance,
     scenario_rates,
 )
-from twin.metrics import Metrics, chain_connected, snapshot
-from twin.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
-from twin.stalls import IMMOBILE, TRAVELLING, WAIT_OPERATOR, StallWatch
-from twin.wire import Act, Event, SenseFrame, WorldState
+from twin.world.metrics import Metrics, chain_connected
+from twin.world.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
+from twin.world.stalls import IMMOBILE, TRAVELLING, WAIT_OPERATOR, StallWatch
 
 #: Stands in the corridor for a person less than this apart are one ``stranded`` episode.
 STRANDED_GAP_S = 5.0
@@ -55,8 +55,8 @@ _Z_ACT, _Z_SENSE = 7, 2
 _TAU = 2.0 * math.pi
 _REACH = P.ROBOT_RADIUS + P.TOOL_REACH
 _V_MAX, _DT = P.V_MAX, P.DT
-_speed_factor, _wheel_power = model.wheel_speed_factor, model.wheel_power
-_sensing_power, _excavation_power = model.sensing_power, model.excavation_power
+_speed_factor, _wheel_power = equations.wheel_speed_factor, equations.wheel_power
+_sensing_power, _excavation_power = equations.sensing_power, equations.excavation_power
 _set_velocity = pymunk.Body.velocity.fset  # skips pymunk's per-attribute __setattr__ hook
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
 
@@ -71,7 +71,7 @@ class World:
     def __init__(self, config: RunConfig):
         self.config = config
         self.n = config.robots
-        self.layout = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        self.layout = site.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self._end_tick = round(config.duration / P.DT)
         self._nz = self.n * (_Z_ACT + _Z_SENSE) + 2 * self.n * (self.n + 1)
         self._wall_boxes = segments_to_boxes(self.layout.walls())
@@ -226,7 +226,7 @@ class World:
             row, face = self._contact[i]
             if row >= 0 and self._face[row] == face:
                 excavating = True
-                rate = model.excavation_rate(dc[EXCAVATION], z[k + 6]) * _DT
+                rate = equations.excavation_rate(dc[EXCAVATION], z[k + 6]) * _DT
                 amount = min(rate, 1.0 - load, self._face_mass[row])
                 self.payload[i] = min(1.0, load + amount)
                 self._face_mass[row] -= amount
@@ -298,7 +298,7 @@ class World:
         """Ground-truth comm chain to the beacon per robot, on noiseless sensing ranges."""
         dcs, alive, resp = self.degradation.dc, self.alive, self.responsive
         ranges = [
-            model.sensing_range(dcs[i][SENSOR]) if alive[i] and resp[i] else -1.0
+            equations.sensing_range(dcs[i][SENSOR]) if alive[i] and resp[i] else -1.0
             for i in range(self.n)
         ]
         return chain_connected(self._x, self._y, ranges)
@@ -399,7 +399,7 @@ class World:
         emit, dcs = [P.D_MAX], self.degradation.dc  # the beacon always emits at full range
         for i in range(n):
             ok = alive[i] and self.responsive[i]
-            emit.append(model.sensing_range(dcs[i][SENSOR], zs[2 * i + 1]) if ok else -1.0)
+            emit.append(equations.sensing_range(dcs[i][SENSOR], zs[2 * i + 1]) if ok else -1.0)
         zrb = z[n * (_Z_ACT + _Z_SENSE) :].reshape(2, n, n + 1)
         rb = self.sensors.range_and_bearing(xs, ys, th, emit, zrb, alive)
         prox = self.sensors.proximity(xs, ys, th)
@@ -534,8 +534,36 @@ class World:
         return round(max(self._face) * P.BLOCK_SIZE, 9)
 
     def world_state(self) -> WorldState:
-        """Ground-truth snapshot (robots, soil faces, running totals); see :mod:`twin.metrics`."""
-        return snapshot(self)
+        """Ground truth now: robots, soil faces and running totals (``WorldState``)."""
+        w, lay, robots = self, self.layout, []
+        for i in range(w.n):
+            x, y = w._x[i], w._y[i]
+            robots.append(
+                {
+                    "id": i + 1,
+                    "x": x,
+                    "y": y,
+                    "heading_rad": wrap_angle(w._th[i]),
+                    "battery": w.battery[i],
+                    "payload": w.payload[i],
+                    "alive": w.alive[i],
+                    "responsive": w.responsive[i],
+                    "range_m": equations.sensing_range(w.degradation.dc[i][SENSOR]),  # noiseless
+                    "in_zone": lay.in_zone(x, y),
+                    "dc": w.degradation.as_dict(i),
+                    "maintenance": list(w.maintenance.queue[i]),
+                    "waiting_operator": w._waiting[i],
+                }
+            )
+        faces = w.soil_faces()
+        return WorldState(
+            tick=w.tick,
+            t=w.t,
+            robots=robots,
+            soil_face_x=[min(fx, lay.x_end) for fx, _ in faces],
+            soil_face_mass=[min(1.0, max(0.0, m)) for _, m in faces],
+            metrics=w.metrics.running(w.tunnel_depth_m()),
+        )
 
     def results(self) -> dict:
         """The results body of the run so far (JSON-serialisable, host-independent)."""

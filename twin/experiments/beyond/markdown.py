@@ -10,8 +10,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from twin.beyond_plots import save_png
-from twin.beyond_stats import (
+from twin.experiments.beyond.plots import save_png
+from twin.experiments.beyond.stats import (
     LATE_DC,
     METRIC_GETTERS,
     SUBSYSTEMS,

@@ -29,29 +29,29 @@ import json
 import sys
 from pathlib import Path
 
-from twin.beyond_markdown import DETECTORS_CMD, PAGE_CMD, RTF_CMD, SCALING_CMD, Page
-from twin.beyond_markdown import fmt as fmt
-from twin.beyond_read import read_runs
-from twin.beyond_sections import section_detectors, section_scaling
-from twin.beyond_stats import CONTROL as CONTROL
-from twin.beyond_stats import MEDIAN as MEDIAN
-from twin.beyond_stats import REACTIVE as REACTIVE
-from twin.beyond_stats import TREND as TREND
-from twin.beyond_stats import Target as Target
-from twin.beyond_stats import by_arm as by_arm
-from twin.beyond_stats import false_alarms as false_alarms
-from twin.beyond_stats import repair_delays as repair_delays
-from twin.beyond_stats import run_mean_dc as run_mean_dc
-from twin.beyond_stats import share_below as share_below
-from twin.beyond_stats import targets as targets
-from twin.beyond_stats import unrepaired as unrepaired
-from twin.results import atomic_write_bytes
+from twin.experiments.beyond.markdown import DETECTORS_CMD, PAGE_CMD, RTF_CMD, SCALING_CMD, Page
+from twin.experiments.beyond.markdown import fmt as fmt
+from twin.experiments.beyond.read import read_runs
+from twin.experiments.beyond.sections import section_detectors, section_scaling
+from twin.experiments.beyond.stats import CONTROL as CONTROL
+from twin.experiments.beyond.stats import MEDIAN as MEDIAN
+from twin.experiments.beyond.stats import REACTIVE as REACTIVE
+from twin.experiments.beyond.stats import TREND as TREND
+from twin.experiments.beyond.stats import Target as Target
+from twin.experiments.beyond.stats import by_arm as by_arm
+from twin.experiments.beyond.stats import false_alarms as false_alarms
+from twin.experiments.beyond.stats import repair_delays as repair_delays
+from twin.experiments.beyond.stats import run_mean_dc as run_mean_dc
+from twin.experiments.beyond.stats import share_below as share_below
+from twin.experiments.beyond.stats import targets as targets
+from twin.experiments.beyond.stats import unrepaired as unrepaired
+from twin.experiments.files import atomic_write_bytes
 
 
 def made_by(campaign_dir: Path) -> tuple[str, bool]:
     """Which code made a campaign's stored runs (its ``campaign.json`` sessions), and whether
     that is the current model version: runs of an older model describe another twin."""
-    from twin import params
+    from twin.protocol import params
 
     try:
         sessions = json.loads((campaign_dir / "campaign.json").read_text()).get("sessions", [])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from twin.beyond_stats import (
+from twin.experiments.beyond.stats import (
     CONTROL,
     LATE_DC,
     MEDIAN,
@@ -29,7 +29,7 @@ from twin.beyond_stats import (
     scaling_variant,
     values,
 )
-from twin.results import atomic_write_bytes
+from twin.experiments.files import atomic_write_bytes
 
 COLOURS = {
     CONTROL: "tab:red",

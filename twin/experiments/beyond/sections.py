@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from twin.beyond_markdown import (
+from twin.experiments.beyond.markdown import (
     DETECTORS_CMD,
     RTF_CMD,
     SCALING_CMD,
@@ -16,9 +16,9 @@ from twin.beyond_markdown import (
     md_table,
     pct,
 )
-from twin.beyond_plots import fig_compare, fig_excavation, fig_rtf, fig_scaling
-from twin.beyond_read import read_rtf
-from twin.beyond_stats import (
+from twin.experiments.beyond.plots import fig_compare, fig_excavation, fig_rtf, fig_scaling
+from twin.experiments.beyond.read import read_rtf
+from twin.experiments.beyond.stats import (
     ARM_ORDER,
     CONTROL,
     LATE_DC,

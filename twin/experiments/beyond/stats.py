@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from twin import params as P
+from twin.protocol import params as P
 
 SUBSYSTEMS = P.SUBSYSTEMS
 LATE_DC = 0.3  # the paper's "caught late" line and the trend detector's horizon
