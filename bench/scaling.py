@@ -7,12 +7,12 @@ Per swarm size, on the scaling site (combined scenario, PFDDR on, a 1.6 m corrid
 soil):
 
 * ``lockstep``: the world and one agent OS process per robot over zenoh on loopback
-  (:func:`twin.runner.run_multiprocess`), as fast as the slowest agent lets it go;
+  (:func:`twin.launch.runner.run_multiprocess`), as fast as the slowest agent lets it go;
 * ``realtime``: the same, paced to the wall clock at ``--speed`` (a speed above what the machine
   can do: the factor it reaches is the most the paced twin can give); then at 1x for
   ``--realtime-1x`` simulated seconds, to say whether it keeps up with the wall clock;
-* ``direct``: world and agents in one thread with no transport (:func:`twin.runner.run_direct`,
-  what campaigns run), for reference.
+* ``direct``: world and agents in one thread with no transport
+  (:func:`twin.experiments.lockstep.run_direct`, what campaigns run), for reference.
 
 The factor is simulated seconds per wall second over the run itself: from the world's first
 progress report (all agents have joined) to its last, so process start-up is left out. It is

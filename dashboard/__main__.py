@@ -1,4 +1,4 @@
-"""``python -m dashboard``: attach a dashboard to a running twin.
+"""Process shells of the dashboard: ``swarm-twin up`` and ``swarm-twin dashboard``.
 
 python -m dashboard --connect tcp/127.0.0.1:7447 --run-id default   # attach to a twin
 """

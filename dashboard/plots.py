@@ -6,7 +6,7 @@ History is sampled once per simulated second from ``WorldState`` (ground truth) 
 second, so neither the memory nor the browser's work grows with the run's length.
 
 What PFDDR believes, on the dc scale: a power array's median is a draw, ``p(dc)`` times the
-nominal one (``twin.model.power_multiplier``), and its threshold is the draw at
+nominal one (``twin.protocol.equations.power_multiplier``), and its threshold is the draw at
 ``threshold_dc``; so ``dc_at_power_multiplier(median / threshold * p(threshold_dc))`` is the dc
 the median implies (motor: the worst of its four arrays). The sensing-handshake array records
 0/1 failures against a threshold of 0: it has no dc to read, so its curve sits at

@@ -1,8 +1,8 @@
 """The twin's scene in viser, drawn batched: one node per kind of thing, not per thing.
 
-Static (drawn once from :func:`twin.geometry.layout`): corridor walls and the zone's outline, the
-charging/maintenance zone, the reference beacon. Per tick (only positions, colours and visibility
-change): the remaining soil blocks (one batched mesh, rewritten only when ``soil_face_x``
+Static (drawn once from :func:`twin.protocol.site.layout`): corridor walls and the zone's outline,
+the charging/maintenance zone, the reference beacon. Per tick (only positions, colours and
+visibility change): the remaining soil blocks (one batched mesh, rewritten only when ``soil_face_x``
 changes), the robots (one batched mesh: heading and a colour for the controller state), where
 each agent believes it is, each robot's sensing range as a ring (one instanced mesh), the comm
 chain as one ``add_line_segments`` node (broken links red), and a label per robot with its fault

@@ -8,8 +8,8 @@ The shipped router configs are this script's output for the paper's five robots
 (tests/test_deploy.py checks they match); run it with ``--robots N`` for a larger swarm.
 Every identity is a zenoh user name (``world``, ``robot1``..``robotN``, ``dashboard``,
 ``operator``) checked against the router's credentials file; what each may do is the table in
-deploy/README.md. Keys are those of twin/wire.py under the default prefix ``swarm/@v1``, for
-any run id.
+deploy/README.md. Keys are those of twin/protocol/wire.py under the default prefix ``swarm/@v1``,
+for any run id.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import json
 import sys
 
 PREFIX = "swarm/@v1/*"  # any run id under the default prefix
-#: Inclusive payload limit of zenoh's low_pass_filter: twin.wire_fields.MAX_PAYLOAD_BYTES.
+#: Inclusive payload limit of zenoh's low_pass_filter: twin.protocol.wire_fields.MAX_PAYLOAD_BYTES.
 MAX_PAYLOAD_BYTES = 1 << 20
 
 HEADER_TCP = """\

@@ -3,9 +3,10 @@
 Pure and deterministic: no transport, no wall clock; all randomness comes from
 ``np.random.default_rng([config.seed, robot_id])``. The same frames and peer messages in the
 same order give the same outputs, bit for bit. The agent imports only the published model
-(``twin.params``, ``twin.model``, ``twin.wire``, ``twin.config``, ``twin.geometry``), never the
-world: it knows its own :class:`~twin.wire.SenseFrame` and its neighbours'
-:class:`~twin.wire.Peer` messages, nothing else.
+(``twin.protocol.params``, ``twin.protocol.equations``, ``twin.protocol.wire``,
+``twin.protocol.config``, ``twin.protocol.site``), never the world: it knows its own
+:class:`~twin.protocol.wire.SenseFrame` and its neighbours'
+:class:`~twin.protocol.wire.Peer` messages, nothing else.
 
 Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
 handshake runs at peer ticks, completed maintenance clears flags, the drive watch reads the
@@ -71,7 +72,7 @@ class RobotAgent:
         self._wheel_cmd = (0.0, 0.0)
         self.drive = DriveWatch()  # do its own wheels still move it? (its encoders)
         self._tool_check = False  # the previous act ran the dig tool as a self-diagnosis check
-        # optional detector hooks (robot_agent.detectors): the check's draws, the localiser
+        # optional detector hooks (robot_agent.detectors.factory): the check's draws, the localiser
         self._record_check = getattr(self.pfddr, "tool_check", None)
         self._after_loc = getattr(self.pfddr, "after_localisation", None)
         self._state = self.controller.task

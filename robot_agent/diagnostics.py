@@ -7,7 +7,7 @@ face, for a few seconds a trip, so its excavation array is seldom refreshed. Her
 at its slot in the charging zone runs the tool for ``CHECK_STEPS`` steps, at most once every
 ``PERIOD_STEPS``: the world draws excavation power whenever the tool is commanded, soil or not
 (``p_E (0.02 + N(0, 0.002))``), so the check's draws are the same quantity the excavation array
-holds and go into it (:meth:`robot_agent.pfddr.Pfddr.tool_check`).
+holds and go into it (:meth:`robot_agent.detectors.pfddr.Pfddr.tool_check`).
 
 Our choices: the check runs while the robot charges (the charger covers the tool's 2 %/s and
 the robot stays parked anyway), and at every other stop at its slot too (after a deposit) when

@@ -1,9 +1,9 @@
 """Traffic rules between robots, judged on what the robots share over the radio.
 
 Pure functions of this robot's estimate (a :class:`~robot_agent.localisation.ChainLocaliser`)
-and its neighbours' latest :class:`~twin.wire.Peer` messages (their self-estimated positions and
-controller states, which the 50 m radio delivers whether or not their ultrasound still reaches
-this robot). The controller (robot_agent.controller) applies them; docs/model.md, "Traffic",
+and its neighbours' latest :class:`~twin.protocol.wire.Peer` messages (their self-estimated
+positions and controller states, which the 50 m radio delivers whether or not their ultrasound still
+reaches this robot). The controller (robot_agent.controller) applies them; docs/model.md, "Traffic",
 says why they cannot deadlock:
 
 * the comm chain rule (:func:`chain_gap_m`): "each robot stays within 2m of its nearest

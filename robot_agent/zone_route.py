@@ -3,7 +3,7 @@
 The controller's zone routes are fixed lines (an aisle in front of the home slots, straight out
 of the mouth): enough while every robot moves. A robot that dies in the aisle or the mouth stays
 there for the rest of the run, a fixed obstacle, and the fixed lines then run through it. This
-module plans the way around it on the site map the agents hold (``twin.geometry``) and the
+module plans the way around it on the site map the agents hold (``twin.protocol.site``) and the
 positions the robots share, so "dead robots [are] obstacles the others pass where there is room"
 (issue 11) in the zone as in the corridor.
 

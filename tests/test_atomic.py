@@ -1,5 +1,5 @@
 """Nothing lost: a writer SIGKILLed at random moments leaves the previous complete file or none,
-never a part of one (twin.results: temporary file, fsync, rename).
+never a part of one (twin.experiments.files: temporary file, fsync, rename).
 
 The writer is a real process killed with SIGKILL (no clean-up code runs), at random points of
 its loop, many times over; after each kill every target file is checked byte for byte against

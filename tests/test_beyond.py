@@ -18,7 +18,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 def _run(scenario="combined", pfddr=True, detector="median", diagnostics="off", seed=0,
          blocks=20, power=1000.0, depleted=0, dets=(), robots=5, duration=900.0, width=0.8,
          chain=None, loc=None, old=False):
-    """A results file shaped like twin.metrics.results(); ``old``: as stored before the
+    """A results file shaped like twin.world.metrics.results(); ``old``: as stored before the
     detector/diagnostics options and the repair, chain and localisation fields existed."""
     config = {"scenario": scenario, "pfddr": pfddr, "robots": robots, "seed": seed,
               "duration": duration, "tunnel_width_m": width, "faulty": 0, "run_id": "campaign"}

@@ -340,7 +340,7 @@ def test_digest_is_short_hex_and_deterministic():
 
 def test_digest_is_stable_across_processes():
     code = (
-        "from twin.config import RunConfig; "
+        "from twin.protocol.config import RunConfig; "
         "print(RunConfig().digest(), RunConfig(scenario='motor', faulty=2, seed=9).digest())"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345", "PYTHONPATH": str(ROOT)}
@@ -407,7 +407,7 @@ def test_allowed_describes_each_field():
 
 def test_digests_and_derived_seeds_are_pinned():
     # Stored campaign runs are found by digest: a new option must not move existing digests (a
-    # new model version does, on purpose: twin.params.MODEL_VERSION).
+    # new model version does, on purpose: twin.protocol.params.MODEL_VERSION).
     from twin.experiments.plan import derive_seed
 
     c = RunConfig()

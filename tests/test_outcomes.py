@@ -1,5 +1,6 @@
 """The paper's claims can fail: each holds on numbers inside its tolerance, fails outside it, and
-is "not measured" without runs (twin.claims, docs/model.md section 5). Synthetic results only."""
+is "not measured" without runs (twin.experiments.claims, docs/model.md section 5). Synthetic
+results only."""
 
 from __future__ import annotations
 

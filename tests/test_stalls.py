@@ -1,4 +1,4 @@
-"""The deadlock watch (twin.stalls) and its results fields."""
+"""The deadlock watch (twin.world.stalls) and its results fields."""
 
 from twin.world.stalls import StallWatch
 

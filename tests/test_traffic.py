@@ -1,6 +1,6 @@
 """Traffic rules (robot_agent.traffic) and the controller applying them, case by case:
 head-on in the corridor, the zone's mouth, a dead robot in a lane; and whole runs with no
-deadlock (twin.stalls)."""
+deadlock (twin.world.stalls)."""
 
 from __future__ import annotations
 

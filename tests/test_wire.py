@@ -1,7 +1,7 @@
 """The wire: key expressions, exact round trips, validation on receipt, and hostile payloads.
 
-Whatever arrives on the bus, :func:`twin.wire.decode` either returns a valid message or raises
-:class:`WireError`; no other exception type, no hang, no absurd allocation.
+Whatever arrives on the bus, :func:`twin.protocol.wire.decode` either returns a valid message or
+raises :class:`WireError`; no other exception type, no hang, no absurd allocation.
 """
 
 from __future__ import annotations

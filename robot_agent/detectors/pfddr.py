@@ -27,12 +27,12 @@ Detection arrays (``ARRAY_NAMES``) and what one recorded state is:
   wheel alone shows fully in the one-wheel arrays). A state is the mean of 10 consecutive
   steps of one category (a step of another category, or with no wheel in use, restarts it).
 
-Thresholds (:func:`thresholds`), derived from the model (``twin.model``): the paper chose them
-"with respect to the equations [...] and the rates of power consumption observed [...] for
-dc < 0.3". We take the expected normalised draw at ``dc = config.threshold_dc``: by default
-``twin.params.THRESHOLD_DC`` = 0.21, the dc at which a robot flagged at the deepest face still
-reaches its slot and is serviced before the paper's worst case, dc 0.3, at the fastest published
-degradation rate (docs/model.md, "Thresholds"); the power multiplier there is 1.65:
+Thresholds (:func:`thresholds`), derived from the model (``twin.protocol.equations``): the paper
+chose them "with respect to the equations [...] and the rates of power consumption observed [...]
+for dc < 0.3". We take the expected normalised draw at ``dc = config.threshold_dc``: by default
+``twin.protocol.params.THRESHOLD_DC`` = 0.21, the dc at which a robot flagged at the deepest face
+still reaches its slot and is serviced before the paper's worst case, dc 0.3, at the fastest
+published degradation rate (docs/model.md, "Thresholds"); the power multiplier there is 1.65:
 
 * every motor array: ``WHEEL_POWER * power_multiplier(threshold_dc)`` (3.63e-3 P0/s at 0.21;
   ideal 2.2e-3 with a 10-step noise of about 7e-5, so ideal runs stay 20 sigma below);

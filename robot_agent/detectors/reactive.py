@@ -3,8 +3,8 @@
 "We also aim to compare PFDDR against a reactive approach, in which faults are only detected
 once they manifest as failures." PFDDR watches the *power* a subsystem draws, which rises long
 before the subsystem stops working (the multiplier is 1.5 at dc 0.14); this detector watches
-what the subsystem *delivers*, which the model degrades only late (``twin.model``: wheel speed
-D_{l,r} and digging rate D_E are sigmoids centred on dc + load = 1.5 and dc_E = 0.5).
+what the subsystem *delivers*, which the model degrades only late (``twin.protocol.equations``:
+wheel speed D_{l,r} and digging rate D_E are sigmoids centred on dc + load = 1.5 and dc_E = 0.5).
 
 It uses only what the robot senses and knows, never the world:
 
@@ -63,7 +63,8 @@ _NOMINAL_GAIN = P.EXCAVATION_RATE_MAX * P.DT
 
 
 class ReactiveFddr:
-    """Failure-based detection of one robot; the interface of :class:`~robot_agent.pfddr.Pfddr`.
+    """Failure-based detection of one robot; the interface of
+    :class:`~robot_agent.detectors.pfddr.Pfddr`.
 
     Args:
         robot_id: this robot's id (looked up in neighbours' ``heard`` lists).

@@ -9,12 +9,12 @@ every subsystem predicted to reach ``PLAN_DC`` before the next visit. It interru
 when the prediction says the subsystem would reach ``DC_LIMIT`` (0.3, the paper's "worst case")
 before the robot could get home and be serviced, or when the estimate itself reaches ``NOW_DC``.
 
-Estimates (all inverted through the published model, ``twin.model``):
+Estimates (all inverted through the published model, ``twin.protocol.equations``):
 
 * **motor**, one channel per wheel: each 10-step mean of the wheel's draw normalised by its
   commanded share and by ``1 + load`` (expectation ``p(dc) * WHEEL_POWER``, see
-  :mod:`robot_agent.pfddr`) is one state, ``dc_at_power_multiplier(value / WHEEL_POWER)``. A
-  wheel is observed whenever it is in use, whatever PFDDR category the step falls in, so each
+  :mod:`robot_agent.detectors.pfddr`) is one state, ``dc_at_power_multiplier(value / WHEEL_POWER)``.
+  A wheel is observed whenever it is in use, whatever PFDDR category the step falls in, so each
   wheel gets its own dc (the world reports a motor detection at the worse wheel).
 * **excavation**: each 10-step mean of the excavation draw while digging, over
   ``EXCAVATION_POWER``, inverted the same way.
@@ -115,7 +115,8 @@ _OF = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
 
 
 def dc_of_multiplier(p: float) -> float:
-    """``twin.model.dc_at_power_multiplier``, clipped to its domain (noise goes below 1)."""
+    """``twin.protocol.equations.dc_at_power_multiplier``, clipped to its domain (noise goes
+    below 1)."""
     return equations.dc_at_power_multiplier(min(_P_MAX, max(1.0, p)))
 
 
@@ -261,7 +262,7 @@ class SensorLikelihood:
 
 
 class TrendPfddr:
-    """Trend predictor with the interface of :class:`robot_agent.pfddr.Pfddr`.
+    """Trend predictor with the interface of :class:`robot_agent.detectors.pfddr.Pfddr`.
 
     Args:
         robot_id: this robot's id.

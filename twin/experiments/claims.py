@@ -2,8 +2,9 @@
 
 Pure: results dicts sorted into the headline experiments (:data:`GROUPS`) in, one verdict per
 claim out. A claim whose runs are missing, or whose results field no run carries, is not
-measured (:class:`Unmeasured`), never "yes". ``twin.outcomes`` runs the experiments and prints
-the verdicts; every tolerance below is written down with its reason in docs/model.md, section 5.
+measured (:class:`Unmeasured`), never "yes". ``twin.experiments.outcomes`` runs the experiments
+and prints the verdicts; every tolerance below is written down with its reason in docs/model.md,
+section 5.
 """
 
 from __future__ import annotations
@@ -301,7 +302,7 @@ def _no_deadlocks(m: Measure) -> tuple[bool, str]:
     stuck = sum(float(r.get("deadlocked_s") or 0.0) for r in have)
     fig = f"{bad} of {len(have)} runs deadlocked ({stuck:.0f} s in all)"
     immobile = [r for r in have if r.get("immobile_stalls")]
-    if immobile:  # the paper's motor failure, counted apart (twin.stalls)
+    if immobile:  # the paper's motor failure, counted apart (twin.world.stalls)
         fig += (f"; apart from them, {len(immobile)} runs with robots that could not move "
                 f"({sum(float(r.get('immobile_stalled_s') or 0.0) for r in immobile):.0f} s)")
     stranded = [r for r in have if r.get("stranded")]

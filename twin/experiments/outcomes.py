@@ -7,9 +7,9 @@ Runs ``ideal``; ``motor``, ``excavation``, ``sensor`` with 5 faulty robots with 
 seeds, in local worker processes with the direct transport (the same world and agent code as
 every other mode). Prints a markdown table of means and, for each outcome the paper reports
 (MODEL_NOTES, last section), whether our numbers reproduce it: each claim judged against a
-numeric tolerance (``twin.claims``; the reasons in docs/model.md, section 5). Every run is kept
-as a results file under ``--runs-dir`` (a campaign: see ``twin.campaign``), so an interrupted
-report resumes where it stopped.
+numeric tolerance (``twin.experiments.claims``; the reasons in docs/model.md, section 5). Every run
+is kept as a results file under ``--runs-dir`` (a campaign: see ``twin.experiments.campaign``), so
+an interrupted report resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -83,7 +83,8 @@ class Outcome:
 
 def checks(g: dict[str, list[dict]]) -> list[Outcome]:
     """Each outcome the paper states, our figures, and whether they reproduce it: ``yes`` if
-    every measured claim holds within its tolerance (``twin.claims``), ``no`` if none does,
+    every measured claim holds within its tolerance (``twin.experiments.claims``), ``no`` if
+    none does,
     ``partly`` otherwise; a claim whose runs or results field the results lack is ``not
     measured`` (a custom campaign, older results), and so is an outcome with no claim measured."""
     out = []

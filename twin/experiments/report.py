@@ -2,8 +2,8 @@
 
 Written at the end of every ``swarm-twin campaign`` (local or on a cluster), and again from the
 stored runs alone, running nothing, with ``swarm-twin campaign --report-only DIR``. The outcome
-checks are ``twin.outcomes``' (the same as ``swarm-twin outcomes``): each of the paper's outcomes
-(MODEL_NOTES, last section) with our numbers and whether they reproduce it.
+checks are ``twin.experiments.outcomes``' (the same as ``swarm-twin outcomes``): each of the paper's
+outcomes (MODEL_NOTES, last section) with our numbers and whether they reproduce it.
 """
 
 from __future__ import annotations

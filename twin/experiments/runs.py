@@ -282,7 +282,7 @@ def connect(address: str, timeout: float = 10.0):
 
     try:
         versions = client.run(_worker_version)
-    except Exception as e:  # a worker that cannot unpickle twin.campaign has no swarm-twin
+    except Exception as e:  # a worker that cannot unpickle twin.experiments.runs: no swarm-twin
         client.close()
         raise SchedulerError(f"--scheduler {address}: a worker cannot import swarm-twin "
                              f"({type(e).__name__}: {e}); install it on every worker") from None

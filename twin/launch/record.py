@@ -3,10 +3,10 @@
 The file has one MCAP channel per key expression (topic = the key, e.g.
 ``swarm/@v1/default/robot/3/sense``) whose messages are the payload bytes exactly as they were on
 the wire (message encoding ``msgpack``), and one schema per wire message (schema name = the class
-in ``twin.wire``, a JSON schema of its fields). Liveliness tokens are recorded too, on channels
-with ``metadata["kind"] == "liveliness"`` (message encoding ``json``, ``{"alive": true|false}``),
-so that a replay brings the same tokens up and down. The file's ``swarm-twin`` metadata record
-names the recorded prefix and run.
+in ``twin.protocol.wire``, a JSON schema of its fields). Liveliness tokens are recorded too, on
+channels with ``metadata["kind"] == "liveliness"`` (message encoding ``json``, ``{"alive":
+true|false}``), so that a replay brings the same tokens up and down. The file's ``swarm-twin``
+metadata record names the recorded prefix and run.
 
 ``log_time`` is the receive time (ns since the Unix epoch, taken from a monotonic clock so that
 it never goes back); ``publish_time`` is the sender's zenoh timestamp where the sample has one,

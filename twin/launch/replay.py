@@ -1,4 +1,4 @@
-"""Replaying a recording: publish an MCAP file made by ``twin.record`` back onto the bus.
+"""Replaying a recording: publish an MCAP file made by ``twin.launch.record`` back onto the bus.
 
 Each message goes out on its recorded key (under another run id or prefix if asked), with the
 recorded gaps between messages divided by the speed (0 = as fast as possible); liveliness
@@ -43,7 +43,7 @@ class ReplayError(ValueError):
 
 
 class Recording:
-    """An MCAP file written by ``twin.record.Recorder``, opened and checked."""
+    """An MCAP file written by ``twin.launch.record.Recorder``, opened and checked."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = os.fspath(path)

@@ -110,7 +110,7 @@ THRESHOLD_DC = round(
 )
 WHEEL_ACTIVE_SHARE = 0.05  # a wheel commanded above 5 % of v_max counts as "in use"
 #: A wheel delivering less than this share of the speed commanded moves its robot nowhere
-#: useful: the paper's "cannot move" (robot_agent.drive_watch, twin.stalls)
+#: useful: the paper's "cannot move" (robot_agent.drive_watch, twin.world.stalls)
 IMMOBILE_SHARE = 0.2
 LOADED_FRACTION = 0.5  # a payload of at least half a block counts as "carrying a payload"
 FALSE_ALARM_DC = 0.05  # a detection with true dc below this is counted a false alarm

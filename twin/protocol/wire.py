@@ -469,7 +469,9 @@ class Event(Message):
 
 @dataclass(slots=True)
 class RunInfo(Message):
-    """World -> anyone: the run's status and its full configuration (``twin.config.RunConfig``)."""
+    # the docstring's first line is the description of recordings' schemas: kept word for word
+    # (RunConfig is twin.protocol.config's)
+    """World -> anyone: the run's status and its full configuration (``twin.config.RunConfig``)."""  # noqa: E501
 
     STATUSES: ClassVar[tuple[str, ...]] = ("waiting", "running", "paused", "ended")
 

@@ -1,7 +1,7 @@
-"""Field validators and the bounded msgpack decoder behind ``twin.wire``'s schemas.
+"""Field validators and the bounded msgpack decoder behind ``twin.protocol.wire``'s schemas.
 
 Each validator takes a decoded value and returns it normalised, or raises :class:`WireError`
-saying what was expected; ``twin.wire`` prefixes the message and field name.
+saying what was expected; ``twin.protocol.wire`` prefixes the message and field name.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The world process shell: a pure :class:`twin.world.World` wired to zenoh and a clock.
+"""The world process shell: a pure :class:`twin.world.world.World` wired to zenoh and a clock.
 
 Lockstep: the world publishes tick k's SenseFrame to every live agent, waits until each of them
 has answered with its Act for tick k (or its liveliness token is gone), then steps. Realtime: the
@@ -53,7 +53,7 @@ class WorldNode:
     Args:
         session: an open zenoh session (in-memory, peer or router).
         config: the run's configuration; its ``clock`` picks lockstep or realtime.
-        prefix: key-expression prefix (see ``twin.wire``).
+        prefix: key-expression prefix (see ``twin.protocol.wire``).
         operator_token: if non-empty, maintenance and control commands must carry it.
         demo: accept the ``degrade`` control command (an operator raises a robot's dc to
             show PFDDR at work); refused otherwise.

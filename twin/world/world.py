@@ -314,8 +314,8 @@ class World:
         self._chain = new
 
     def _watch_stalls(self) -> None:
-        """Feed the deadlock watches (twin.stalls): robots that want to move, localised or not,
-        and those whose wheels can no longer move them."""
+        """Feed the deadlock watches (twin.world.stalls): robots that want to move, localised or
+        not, and those whose wheels can no longer move them."""
         moving, lost, stuck, queue = {}, {}, {}, self.maintenance.queue
         dcs, payload = self.degradation.dc, self.payload
         for i in range(self.n):
