@@ -29,12 +29,35 @@ Key space, under a configurable prefix (default ``swarm/@v1``) and a run id::
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-import msgpack
-
 from twin.protocol import params as P
+from twin.protocol.commands import (
+    DEGRADE_TARGETS,
+    SPEED_RANGE,
+    CommandReply,
+    ControlCommand,
+    MaintainCommand,
+    ReplayCommand,
+    ReplayStatus,
+)
+from twin.protocol.keys import DEFAULT_PREFIX, MAX_ROBOT_ID, Keys
+from twin.protocol.message import (
+    ANGLE,
+    COORD,
+    RATE,
+    ROBOT,
+    SCHEMA_VERSION,
+    STATE_NAME,
+    SUBSYSTEM,
+    TICK,
+    TIME,
+    UNIT,
+    WHEEL,
+    Message,
+    decode,
+)
 from twin.protocol.wire_fields import (
     MAX_PAYLOAD_BYTES,
     Any_,
@@ -52,194 +75,13 @@ from twin.protocol.wire_fields import (
     wrap_angle,
 )
 
-__all__ = ["MAX_PAYLOAD_BYTES", "RejectCounter", "WireError", "unpack", "wrap_angle"]
-
-SCHEMA_VERSION = 1
-DEFAULT_PREFIX = "swarm/@v1"
-MAX_ROBOT_ID = 1000
-
-# --- key expressions -------------------------------------------------------------------------
-
-
-class Keys:
-    """Key expressions of one run. ``Keys("run7").sense(3)`` -> ``swarm/@v1/run7/robot/3/sense``."""
-
-    def __init__(self, run: str = "default", prefix: str = DEFAULT_PREFIX):
-        for name, value in (("run", run), ("prefix", prefix)):
-            if not value or any(c in value for c in "*$?#") or value.strip("/") != value:
-                raise ValueError(
-                    f"{name} {value!r} must be a non-empty key expression chunk without "
-                    "wildcards and without leading or trailing '/'"
-                )
-        if "/" in run:
-            raise ValueError(f"run {run!r} must be a single chunk (no '/')")
-        self.run = run
-        self.prefix = prefix
-        self.root = f"{prefix}/{run}"
-
-    def _robot(self, robot: int, leaf: str) -> str:
-        return f"{self.root}/robot/{robot}/{leaf}"
-
-    def sense(self, robot: int) -> str:
-        return self._robot(robot, "sense")
-
-    def act(self, robot: int) -> str:
-        return self._robot(robot, "act")
-
-    def peer(self, robot: int) -> str:
-        return self._robot(robot, "peer")
-
-    def state(self, robot: int) -> str:
-        return self._robot(robot, "state")
-
-    def all_robots(self, leaf: str) -> str:
-        """Wildcard over every robot, e.g. ``all_robots("act")``."""
-        return f"{self.root}/robot/*/{leaf}"
-
-    @property
-    def world_state(self) -> str:
-        return f"{self.root}/world/state"
-
-    @property
-    def world_events(self) -> str:
-        return f"{self.root}/world/events"
-
-    @property
-    def world_run(self) -> str:
-        return f"{self.root}/world/run"
-
-    @property
-    def world_results(self) -> str:
-        return f"{self.root}/world/results"
-
-    @property
-    def replay_cmd(self) -> str:
-        return f"{self.root}/replay/cmd"
-
-    @property
-    def replay_status(self) -> str:
-        return f"{self.root}/replay/status"
-
-    @property
-    def world_config(self) -> str:
-        return f"{self.root}/world/config"
-
-    @property
-    def cmd_maintain(self) -> str:
-        return f"{self.root}/world/cmd/maintain"
-
-    @property
-    def cmd_control(self) -> str:
-        return f"{self.root}/world/cmd/control"
-
-    @property
-    def alive_world(self) -> str:
-        return f"{self.root}/alive/world"
-
-    def alive_robot(self, robot: int) -> str:
-        return f"{self.root}/alive/robot/{robot}"
-
-    @property
-    def alive_robots(self) -> str:
-        return f"{self.root}/alive/robot/*"
-
-    def alive_dashboard(self, name: str) -> str:
-        return f"{self.root}/alive/dashboard/{name}"
-
-    def robot_id(self, key: str) -> int | None:
-        """The robot id of ``<root>/robot/<id>/<leaf>`` or ``<root>/alive/robot/<id>``, else None.
-
-        Only keys of this run count, and only ASCII decimal ids in [1, MAX_ROBOT_ID].
-        """
-        key = str(key)
-        head = self.root + "/"
-        if not key.startswith(head):
-            return None
-        parts = key[len(head):].split("/")
-        if len(parts) != 3:
-            return None
-        if parts[0] == "robot":
-            token = parts[1]
-        elif parts[0] == "alive" and parts[1] == "robot":
-            token = parts[2]
-        else:
-            return None
-        if not (token.isascii() and token.isdigit() and len(token) <= 6):
-            return None
-        n = int(token)
-        return n if 1 <= n <= MAX_ROBOT_ID else None
-
-
-SUBSYSTEM = Str(16, P.SUBSYSTEMS)
-ROBOT = Int(1, MAX_ROBOT_ID)
-TICK = Int(0, 2**53)
-TIME = Float(0.0, 1e9)
-ANGLE = Float(-4.0, 4.0)  # radians, wrapped to [-pi, pi] by senders; slack for rounding
-COORD = Float(-1e4, 1e4)
-WHEEL = Float(-P.V_MAX * 1.0001, P.V_MAX * 1.0001)
-UNIT = Float(0.0, 1.0)
-RATE = Float(0.0, 10.0)  # P0 per second
-STATE_NAME = Str(32)
-
-
-# --- messages --------------------------------------------------------------------------------
-
-
-@dataclass(slots=True)
-class Message:
-    """Base of all messages: msgpack map of the dataclass fields plus ``"v"``."""
-
-    SCHEMA: ClassVar[dict[str, Any]] = {}
-
-    def to_dict(self) -> dict[str, Any]:
-        d = {"v": SCHEMA_VERSION}
-        for name in self.SCHEMA:  # the schema lists every field (dataclasses.fields is slow)
-            d[name] = getattr(self, name)
-        return d
-
-    def to_msgpack(self) -> bytes:
-        return msgpack.packb(self.to_dict(), use_bin_type=True)
-
-    @classmethod
-    def from_dict(cls, d: Any):
-        if type(d) is not dict:
-            raise WireError(f"{cls.__name__}: payload must be a msgpack map")
-        v = d.get("v")
-        if type(v) is not int or v != SCHEMA_VERSION:
-            raise WireError(
-                f"{cls.__name__}.v: unknown schema version {v!r}, want {SCHEMA_VERSION}"
-            )
-        kwargs = {}
-        for name, check in cls.SCHEMA.items():
-            if name not in d:
-                if name in _optional_fields(cls):
-                    continue  # the dataclass default applies
-                raise WireError(f"{cls.__name__}.{name}: missing")
-            try:
-                kwargs[name] = check(d[name])
-            except WireError as e:
-                raise WireError(f"{cls.__name__}.{name}: {e}") from None
-        return cls(**kwargs)
-
-    @classmethod
-    def from_msgpack(cls, payload: bytes):
-        return cls.from_dict(unpack(payload))
-
-
-_OPTIONAL_CACHE: dict[type, frozenset[str]] = {}
-
-
-def _optional_fields(cls: type) -> frozenset[str]:
-    """Fields with a dataclass default: a sender may omit them (additive schema changes)."""
-    got = _OPTIONAL_CACHE.get(cls)
-    if got is None:
-        got = frozenset(
-            f.name
-            for f in fields(cls)
-            if f.default is not MISSING or f.default_factory is not MISSING
-        )
-        _OPTIONAL_CACHE[cls] = got
-    return got
+__all__ = [
+    "DEFAULT_PREFIX", "MAX_PAYLOAD_BYTES", "MAX_ROBOT_ID", "SCHEMA_VERSION", "DEGRADE_TARGETS",
+    "SPEED_RANGE", "Keys", "Message", "decode", "RejectCounter", "WireError", "unpack",
+    "wrap_angle", "CommandReply", "ControlCommand", "MaintainCommand", "ReplayCommand",
+    "ReplayStatus", "SenseFrame", "Act", "Peer", "AgentState", "WorldState", "Event", "RunInfo",
+    "RunResults",
+]
 
 
 @dataclass(slots=True)
@@ -502,132 +344,3 @@ class RunResults(Message):
     results: dict
 
     SCHEMA: ClassVar[dict[str, Any]] = {"results": MapOf(Any_)}
-
-
-@dataclass(slots=True)
-class MaintainCommand(Message):
-    """Operator -> world (query payload on ``world/cmd/maintain``): service a robot.
-
-    ``subsystems`` empty means every subsystem the robot has flagged. ``token`` authorises the
-    operator where the world requires one (empty otherwise).
-    """
-
-    robot: int
-    subsystems: list = field(default_factory=list)
-    token: str = ""
-
-    SCHEMA: ClassVar[dict[str, Any]] = {
-        "robot": ROBOT,
-        "subsystems": ListOf(SUBSYSTEM, 3),
-        "token": Str(256),
-    }
-
-
-#: ControlCommand.speed bounds: slower is unwatchable, faster outruns one machine's agents.
-SPEED_RANGE = (0.1, 50.0)
-#: Subsystems a demo ``degrade`` may raise: PFDDR's names (motor: both wheels) or one wheel.
-DEGRADE_TARGETS = (*P.SUBSYSTEMS, "motor_left", "motor_right")
-
-
-@dataclass(slots=True)
-class ControlCommand(Message):
-    """Operator -> world (query payload on ``world/cmd/control``): steer the run.
-
-    ``action``: ``pause``, ``resume``, ``speed`` (real-time factor ``value`` in
-    :data:`SPEED_RANGE`, realtime runs), ``reset`` (start afresh with ``seed``; -1 keeps the
-    run's seed), ``recall`` (``on``: robot ``robot`` returns home and stays; off releases it),
-    ``auto_maintenance`` (``on``: the world services parked robots itself; off: the operator
-    does), ``degrade`` (demo mode only: raise robot ``robot``'s ``subsystem`` dc by ``value``).
-    ``token`` authorises the operator where the world requires one.
-    """
-
-    ACTIONS: ClassVar[tuple[str, ...]] = (
-        "pause", "resume", "speed", "reset", "recall", "auto_maintenance", "degrade",
-    )  # fmt: skip
-
-    action: str
-    robot: int = 0
-    value: float = 0.0
-    on: bool = False
-    seed: int = -1
-    subsystem: str = ""
-    token: str = ""
-
-    SCHEMA: ClassVar[dict[str, Any]] = {
-        "action": Str(32, ACTIONS),
-        "robot": Int(0, MAX_ROBOT_ID),  # 0: not about one robot
-        "value": Float(-1e6, 1e6),
-        "on": Bool,
-        "seed": Int(-1, 2**63 - 1),
-        "subsystem": Str(16, ("", *DEGRADE_TARGETS)),
-        "token": Str(256),
-    }
-
-
-@dataclass(slots=True)
-class CommandReply(Message):
-    """World -> operator: whether a command was accepted, and why not."""
-
-    ok: bool
-    reason: str
-
-    SCHEMA: ClassVar[dict[str, Any]] = {"ok": Bool, "reason": Str(256)}
-
-
-@dataclass(slots=True)
-class ReplayCommand(Message):
-    """Anyone -> replay (query payload on ``replay/cmd``): ``pause``, ``resume``, ``toggle``,
-    ``speed`` (set ``speed``; 0 = as fast as possible), ``stop`` (end the replay now) or
-    ``status`` (change nothing)."""
-
-    ACTIONS: ClassVar[tuple[str, ...]] = ("pause", "resume", "toggle", "speed", "stop", "status")
-
-    action: str
-    speed: float = 1.0
-
-    SCHEMA: ClassVar[dict[str, Any]] = {
-        "action": Str(16, ACTIONS),
-        "speed": Float(0.0, 1000.0),
-    }
-
-
-@dataclass(slots=True)
-class ReplayStatus(Message):
-    """Replay -> anyone: where a replay is (reply to ``replay/cmd``; also on ``replay/status``).
-
-    ``position_s`` and ``duration_s`` are wall seconds of the recording; ``t`` is the simulated
-    time of the newest replayed ``RunInfo``/``WorldState``.
-    """
-
-    paused: bool
-    speed: float
-    position_s: float
-    duration_s: float
-    t: float
-    messages: int
-    total: int
-    loop: bool
-    done: bool
-    reason: str = ""
-
-    SCHEMA: ClassVar[dict[str, Any]] = {
-        "paused": Bool,
-        "speed": Float(0.0, 1000.0),
-        "position_s": Float(0.0, 1e9),
-        "duration_s": Float(0.0, 1e9),
-        "t": TIME,
-        "messages": Int(0, 2**53),
-        "total": Int(0, 2**53),
-        "loop": Bool,
-        "done": Bool,
-        "reason": Str(256),
-    }
-
-
-def decode(cls, payload: bytes, *, robot: int | None = None):
-    """Decode and validate ``payload`` as ``cls``; if ``robot`` is given, the message must be
-    about that robot (a message on robot 2's key claiming to be robot 3 is rejected)."""
-    msg = cls.from_msgpack(payload)
-    if robot is not None and getattr(msg, "robot", robot) != robot:
-        raise WireError(f"{cls.__name__}.robot: {msg.robot} does not match key's robot {robot}")
-    return msg
