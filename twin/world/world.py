@@ -13,7 +13,7 @@ the comment says so.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 import numpy as np
 import pymunk
@@ -21,25 +21,22 @@ import pymunk
 from twin.protocol import equations, site
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.wire import Act, Event, SenseFrame, WorldState, wrap_angle
+from twin.protocol.wire import Act, SenseFrame, WorldState, wrap_angle
 from twin.world.degradation import (
-    COEFFS,
     EXCAVATION,
     MOTOR_LEFT,
     MOTOR_RIGHT,
     SENSOR,
-    SUBSYSTEM_COEFFS,
     Degradation,
     Maintenance,
     scenario_rates,
 )
-from twin.world.metrics import Metrics, chain_connected
-from twin.world.sensing import FAR_BOX, Sensors, dead_frame, segments_to_boxes, tool_contact
-from twin.world.stalls import IMMOBILE, TRAVELLING, WAIT_OPERATOR, StallWatch
-
-#: Stands in the corridor for a person less than this apart are one ``stranded`` episode.
-STRANDED_GAP_S = 5.0
-_STRANDED_GAP_TICKS = round(STRANDED_GAP_S / P.DT)
+from twin.world.metrics import Metrics
+from twin.world.operations import Operations
+from twin.world.sensing import Sensors, dead_frame, segments_to_boxes
+from twin.world.soil import Soil
+from twin.world.stalls import StallWatch
+from twin.world.watches import Watches
 
 #: A wheel commanded below this counts as stopped (for charging and maintenance: "parked").
 STOPPED_MPS = 1e-3
@@ -61,7 +58,7 @@ _set_velocity = pymunk.Body.velocity.fset  # skips pymunk's per-attribute __seta
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
 
 
-class World:
+class World(Operations, Soil, Watches):
     """The excavation site, its soil and its robots. Call :meth:`reset` before :meth:`step`.
 
     Args:
@@ -263,26 +260,6 @@ class World:
                 self._event("maintenance_done", i + 1, done)
         self._out[i] = ([dl, dr], [pl, pr, ps, pe], excavating, serviced)
 
-    def _new_request(self, i: int, request: Sequence[str]) -> None:
-        """Record subsystems newly flagged by robot ``i``: each is one detection."""
-        req = tuple(dict.fromkeys(request))  # de-duplicated, in the agent's order
-        old = self._request[i]
-        if req != old:
-            for s in req:
-                if s not in old:
-                    dc = self.degradation.value(i, s)  # true dc; motor: the worse wheel
-                    rec = self.metrics.detection(i + 1, s, self.t, dc)
-                    note = " (false alarm)" if rec["false_alarm"] else ""
-                    self._event("fault_raised", i + 1, f"{s} at dc {dc:.2f}{note}")
-            self._request[i] = req
-
-    def _start_service(self, i: int, subsystems: Sequence[str]) -> None:
-        """One maintenance visit: MAINTENANCE_S per subsystem, one after another."""
-        self.maintenance.start(i, subsystems)
-        self._waiting[i] = False
-        self.metrics.maintenance_visits[i] += 1
-        self._event("maintenance_started", i + 1, ", ".join(subsystems))
-
     def _die(self, i: int) -> None:
         self._space.remove(*self._joints[i])
         body = self._bodies[i]
@@ -294,94 +271,9 @@ class World:
         self._waiting[i] = self._charging[i] = False
         self._event("robot_depleted", i + 1, f"at x={self._x[i]:.2f} y={self._y[i]:.2f}")
 
-    def _chain_state(self) -> list[bool]:
-        """Ground-truth comm chain to the beacon per robot, on noiseless sensing ranges."""
-        dcs, alive, resp = self.degradation.dc, self.alive, self.responsive
-        ranges = [
-            equations.sensing_range(dcs[i][SENSOR]) if alive[i] and resp[i] else -1.0
-            for i in range(self.n)
-        ]
-        return chain_connected(self._x, self._y, ranges)
-
-    def _count_chain_breaks(self) -> None:
-        """A break: connected at the last peer tick, not now, and still emitting (the dead and
-        unresponsive leave the chain without breaking it)."""
-        new, old, alive, resp = self._chain_state(), self._chain, self.alive, self.responsive
-        breaks = self.metrics.chain_breaks
-        for i in range(self.n):
-            if old[i] and not new[i] and alive[i] and resp[i]:
-                breaks[i] += 1
-        self._chain = new
-
-    def _watch_stalls(self) -> None:
-        """Feed the deadlock watches (twin.world.stalls): robots that want to move, localised or
-        not, and those whose wheels can no longer move them."""
-        moving, lost, stuck, queue = {}, {}, {}, self.maintenance.queue
-        dcs, payload = self.degradation.dc, self.payload
-        for i in range(self.n):
-            state = self._state[i]
-            if state == WAIT_OPERATOR and self.alive[i] and self._x[i] > 0.0:
-                # one episode until it has moved on for STRANDED_GAP_S: a barrier judged on
-                # jittering estimates of the bodies in it comes and goes from one message to
-                # the next
-                self.stranded += self.tick - self._stranded_tick[i] > _STRANDED_GAP_TICKS
-                self._stranded_tick[i] = self.tick
-                self.stranded_ticks += P.PEER_EVERY
-            if not self.alive[i] or self._charging[i] or queue[i] or self._waiting[i]:
-                continue
-            wants = state in TRAVELLING or state == IMMOBILE
-            if state == "lost" or (wants and not self._localised[i]):
-                lost[i] = (self._x[i], self._y[i])
-            elif wants:
-                dc, load = dcs[i], payload[i]
-                if min(_speed_factor(dc[MOTOR_LEFT], load),
-                       _speed_factor(dc[MOTOR_RIGHT], load)) < P.IMMOBILE_SHARE:
-                    stuck[i] = (self._x[i], self._y[i])
-                else:
-                    moving[i] = (self._x[i], self._y[i])
-        self.deadlocks.observe(self.t, moving)
-        self.unlocalised_stalls.observe(self.t, lost)
-        self.immobile_stalls.observe(self.t, stuck)
 
     # --- soil ---------------------------------------------------------------------------------
 
-    def _face_x(self, row: int) -> float:
-        return self.layout.x_soil + self._face[row] * P.BLOCK_SIZE
-
-    def _place_soil(self, row: int) -> None:
-        """(Re)build row ``row``'s static box from its face to the end of the corridor."""
-        lay, k = self.layout, len(self._wall_boxes) + row
-        if self._soil_shapes[row] is not None:
-            self._space.remove(self._soil_shapes[row])
-            self._soil_shapes[row] = None
-        if self._face[row] < lay.n_cols:
-            (y0, y1), x0 = lay.row_y(row), self._face_x(row)
-            bb = pymunk.BB(x0, y0, lay.x_end, y1)
-            shape = pymunk.Poly.create_box_bb(self._space.static_body, bb)
-            shape.elasticity = shape.friction = 0.0
-            self._space.add(shape)
-            self._soil_shapes[row] = shape
-            self.sensors.set_box(k, (x0, y0, lay.x_end, y1))
-        else:
-            self.sensors.set_box(k, FAR_BOX)
-        self._faces = [
-            (r, self._face[r], self._face_x(r), *lay.row_y(r))
-            for r in range(lay.n_rows)
-            if self._face[r] < lay.n_cols
-        ]
-        self._min_face_x = min((f[2] for f in self._faces), default=math.inf)
-
-    def _excavated(self, i: int, row: int) -> None:
-        self._face[row] += 1
-        self._face_mass[row] = P.BLOCK_MASS if self._face[row] < self.layout.n_cols else 0.0
-        self._place_soil(row)
-        self.metrics.blocks[i] += 1  # credited to the robot that took the last of it
-        self._event("block_excavated", i + 1, f"row {row} block {self._face[row] - 1}")
-
-    def _tool_contact(self, x: float, y: float, c: float, s: float) -> tuple[int, int]:
-        if x + P.ROBOT_RADIUS * c + P.TOOL_REACH < self._min_face_x:
-            return (-1, -1)  # nowhere near the soil: the common case, kept cheap
-        return tool_contact(x, y, c, s, self._faces)
 
     # --- frames -------------------------------------------------------------------------------
 
@@ -428,110 +320,8 @@ class World:
 
     # --- operator and transport hooks ---------------------------------------------------------
 
-    def set_responsive(self, robot: int, responsive: bool) -> None:
-        """An agent died or froze (False): its body stops and it emits no ultrasound."""
-        self._check_robot(robot)
-        self.responsive[robot - 1] = bool(responsive)
-
-    def service(self, robot: int, subsystems: Sequence[str] = ()) -> tuple[bool, str]:
-        """Operator maintenance: service ``subsystems`` (empty: all flagged) of ``robot``.
-
-        Accepted in either maintenance mode. Returns ``(True, "servicing motor, sensor")`` when
-        service starts, else ``(False, reason)``.
-        """
-        if not isinstance(robot, int) or not 1 <= robot <= self.n:
-            return False, f"unknown robot {robot} (robots are 1..{self.n})"
-        i = robot - 1
-        in_zone = self.layout.in_zone(self._x[i], self._y[i])
-        asked, refusal = self.maintenance.check(
-            i, self.alive[i], in_zone, self._request[i], subsystems
-        )
-        if refusal:
-            return False, f"robot {robot} {refusal}"
-        self._start_service(i, asked)
-        return True, f"servicing {', '.join(asked)}"
-
-    @property
-    def maintenance_mode(self) -> str:
-        """``auto`` (parked robots are serviced on arrival) or ``operator`` (on command)."""
-        return "auto" if self._auto else "operator"
-
-    def set_maintenance_mode(self, mode: str) -> tuple[bool, str]:
-        """Switch between ``auto`` and ``operator`` maintenance; robots already waiting for the
-        operator are serviced at the next step once it is ``auto``."""
-        if mode not in ("auto", "operator"):
-            return False, f"unknown maintenance mode {mode!r} (auto or operator)"
-        self._auto = mode == "auto"
-        return True, f"maintenance {mode}"
-
-    def set_recall(self, robot: int, on: bool) -> tuple[bool, str]:
-        """Operator recall: robot ``robot``'s frames carry ``recall`` until it is withdrawn."""
-        if not isinstance(robot, int) or not 1 <= robot <= self.n:
-            return False, f"unknown robot {robot} (robots are 1..{self.n})"
-        if on and not self.alive[robot - 1]:
-            return False, f"robot {robot} is depleted"
-        self.recall[robot - 1] = bool(on)
-        return True, f"robot {robot} {'recalled' if on else 'released'}"
-
-    def inject_degradation(self, robot: int, subsystem: str, amount: float) -> tuple[bool, str]:
-        """Demonstration: raise ``subsystem``'s dc (a PFDDR name, motor = both wheels, or one
-        wheel's ``motor_left``/``motor_right``) of ``robot`` by ``amount``, capped at 1."""
-        if not isinstance(robot, int) or not 1 <= robot <= self.n:
-            return False, f"unknown robot {robot} (robots are 1..{self.n})"
-        coeffs = SUBSYSTEM_COEFFS.get(subsystem)
-        if coeffs is None and subsystem in COEFFS:
-            coeffs = (COEFFS.index(subsystem),)
-        if coeffs is None:
-            return False, f"unknown subsystem {subsystem!r}"
-        if not 0.0 < amount <= 1.0:
-            return False, f"degradation {amount} must be in (0, 1]"
-        if not self.alive[robot - 1]:
-            return False, f"robot {robot} is depleted"
-        dc = self.degradation.dc[robot - 1]
-        for c in coeffs:
-            dc[c] = min(1.0, dc[c] + amount)
-        return True, f"robot {robot} {subsystem} dc now {max(dc[c] for c in coeffs):.2f}"
-
-    def place(self, robot: int, x: float, y: float, heading_rad: float = 0.0) -> None:
-        """Put a robot's body at a pose (scenario set-up, tests); the next frame shows it there."""
-        self._check_robot(robot)
-        i, body = robot - 1, self._bodies[robot - 1]
-        body.position, body.angle = (x, y), heading_rad
-        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
-        self._drives[i].velocity, self._drives[i].angular_velocity = (0.0, 0.0), 0.0
-        self._moving[i] = False
-        self._space.reindex_shapes_for_body(body)
-        self._x[i], self._y[i], self._th[i] = float(x), float(y), float(heading_rad)
-        if self.alive[i]:
-            c, s = math.cos(heading_rad), math.sin(heading_rad)
-            self._contact[i] = self._tool_contact(x, y, c, s)
-
-    def _check_robot(self, robot: int) -> None:
-        if not 1 <= robot <= self.n:
-            raise ValueError(f"unknown robot {robot} (robots are 1..{self.n})")
-
-    def _event(self, kind: str, robot: int, detail: str) -> None:
-        self._events.append(Event(self.tick, self.t, kind, robot, detail))
-
-    def drain_events(self) -> list[Event]:
-        """Events since the last call, oldest first."""
-        out, self._events = self._events, []
-        return out
 
     # --- ground truth and results -------------------------------------------------------------
-
-    def soil_faces(self) -> list[tuple[float, float]]:
-        """Per row: x of its face (x_end once dug through) and the face block's remaining mass."""
-        return [(self._face_x(r), self._face_mass[r]) for r in range(self.layout.n_rows)]
-
-    def tunnel_depth_m(self) -> float:
-        """Depth of the tunnel dug so far: the excavated area over the corridor's width, i.e. the
-        mean advance of the rows' faces from the initial face (docs/model.md)."""
-        return round(sum(self._face) * P.BLOCK_SIZE / self.layout.n_rows, 9)
-
-    def tunnel_max_depth_m(self) -> float:
-        """How far the deepest row's face has advanced from the initial face (x_soil)."""
-        return round(max(self._face) * P.BLOCK_SIZE, 9)
 
     def world_state(self) -> WorldState:
         """Ground truth now: robots, soil faces and running totals (``WorldState``)."""
