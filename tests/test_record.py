@@ -20,7 +20,8 @@ from mcap.reader import make_reader
 import twin.launch.replay
 from twin.experiments.files import dumps_result
 from twin.launch.record import LIVELINESS, wire_class
-from twin.launch.replay import Recording, Replay, ReplayError
+from twin.launch.recording import Recording, ReplayError
+from twin.launch.replay import Replay
 from twin.protocol import wire
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 

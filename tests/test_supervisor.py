@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.launch.supervisor import DeployError, RestartPolicy, load_deploy, parse_deploy
+from twin.launch.deploy import DeployError, RestartPolicy, load_deploy, parse_deploy
 from twin.protocol.transport import free_tcp_endpoint
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -120,7 +120,8 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import zenoh
 
-    from twin.launch.replay import Recording, Replay, ReplayError
+    from twin.launch.recording import Recording, ReplayError
+    from twin.launch.replay import Replay
     from twin.protocol.transport import config_from_args as zconf
 
     try:

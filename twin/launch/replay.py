@@ -18,17 +18,16 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import os
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import msgpack
 import zenoh
-from mcap.reader import make_reader
 
-from twin.launch.record import LIVELINESS, METADATA_NAME
+from twin.launch.record import LIVELINESS
+from twin.launch.recording import Recording
 from twin.protocol import wire
 from twin.protocol.transport import undeclare_all
 
@@ -36,71 +35,6 @@ log = logging.getLogger("twin.replay")
 
 STATUS_EVERY_S = 1.0
 MAX_WAIT_S = 0.25  # longest sleep between checks for pause, speed and stop
-
-
-class ReplayError(ValueError):
-    """The file is missing, not an MCAP file, truncated or not a swarm-twin recording."""
-
-
-class Recording:
-    """An MCAP file written by ``twin.launch.record.Recorder``, opened and checked."""
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = os.fspath(path)
-        if not os.path.isfile(self.path):
-            raise ReplayError(f"{self.path}: no such file")
-        self._file = open(self.path, "rb")  # noqa: SIM115 (closed by close())
-        try:
-            self._reader = make_reader(self._file)
-            summary = self._reader.get_summary()
-            if summary is None or summary.statistics is None:
-                raise ReplayError(f"{self.path}: MCAP file without a summary "
-                                  "(an unfinished recording?)")
-            meta = {m.name: m.metadata for m in self._reader.iter_metadata()}
-        except ReplayError:
-            self._file.close()
-            raise
-        except Exception as e:  # mcap raises many kinds for a bad file; all mean the same here
-            self._file.close()
-            raise ReplayError(f"{self.path}: not a readable MCAP file ({_why(e)})") from None
-        if METADATA_NAME not in meta or "root" not in meta[METADATA_NAME]:
-            self._file.close()
-            raise ReplayError(f"{self.path}: not a swarm-twin recording "
-                              f"(no {METADATA_NAME!r} metadata)")
-        self.meta = meta[METADATA_NAME]
-        self.root = self.meta["root"]
-        self.prefix = self.meta.get("prefix", wire.DEFAULT_PREFIX)
-        self.run = self.meta.get("run", "default")
-        self.summary = summary
-        stats = summary.statistics
-        self.total = stats.message_count
-        self.start_ns = stats.message_start_time
-        self.end_ns = stats.message_end_time
-
-    @property
-    def duration_s(self) -> float:
-        return max(0, self.end_ns - self.start_ns) / 1e9
-
-    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[Any, Any]]:
-        """``(channel, message)`` in recorded order."""
-        try:
-            for _schema, channel, message in self._reader.iter_messages(
-                    topics=topics, log_time_order=False):
-                yield channel, message
-        except Exception as e:  # McapError, and the zstd, struct and EOF errors of a damaged file
-            raise ReplayError(f"{self.path}: corrupt MCAP data ({_why(e)})") from None
-
-    def first(self, topic: str) -> bytes | None:
-        for _channel, message in self.messages([topic]):
-            return message.data
-        return None
-
-    def close(self) -> None:
-        self._file.close()
-
-
-def _why(e: BaseException) -> str:
-    return str(e).splitlines()[0] if str(e) else type(e).__name__
 
 
 class Replay:
