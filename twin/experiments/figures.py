@@ -19,11 +19,12 @@ import math
 import statistics
 from collections.abc import Iterable
 from pathlib import Path
-
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from typing import TYPE_CHECKING
 
 from twin.experiments.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 FAULT_TYPES = ("sensor", "excavation", "motor")
 SUBSYSTEMS = ("sensor", "motor", "excavation")
@@ -67,6 +68,9 @@ def _ideal(rows: list[dict], metric: str) -> float:
 
 
 def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure | None:
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
     panels = [t for t in FAULT_TYPES if any(r["scenario"] == t for r in rows)]
     if not panels:
         return None
@@ -101,6 +105,8 @@ def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure
 
 
 def _combination(rows: list[dict]) -> Figure | None:
+    from matplotlib.figure import Figure
+
     bars = [("ideal", lambda r: r["scenario"] == "ideal"),
             ("combined", lambda r: r["scenario"] == "combined" and not _bool(r["pfddr"])),
             ("combined\n+ PFDDR", lambda r: r["scenario"] == "combined" and _bool(r["pfddr"]))]
@@ -128,6 +134,8 @@ def _combination(rows: list[dict]) -> Figure | None:
 
 
 def _dc_at_detection(detections: list[dict]) -> Figure | None:
+    from matplotlib.figure import Figure
+
     data = [(sub, [d["dc"] for d in detections if d["subsystem"] == sub and not
              d.get("false_alarm")]) for sub in SUBSYSTEMS]
     data = [(sub, xs) for sub, xs in data if xs]

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import hmac
 import logging
-
-import zenoh
+from typing import TYPE_CHECKING
 
 from twin.protocol.wire import (
     SPEED_RANGE,
@@ -20,6 +19,9 @@ from twin.protocol.wire import (
     WireError,
     decode,
 )
+
+if TYPE_CHECKING:
+    import zenoh
 
 log = logging.getLogger("twin.world")
 

@@ -7,8 +7,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
-
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING
 
 from twin.experiments.beyond.plots import save_png
 from twin.experiments.beyond.stats import (
@@ -24,6 +23,9 @@ from twin.experiments.beyond.stats import (
     unrepaired,
     values,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DETECTORS_CMD = "swarm-twin campaign campaigns/detectors.toml --out {results}/detectors"
 SCALING_CMD = "swarm-twin campaign campaigns/scaling.toml --out {results}/scaling"

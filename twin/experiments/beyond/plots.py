@@ -6,8 +6,7 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
-
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING
 
 from twin.experiments.beyond.stats import (
     CONTROL,
@@ -30,6 +29,9 @@ from twin.experiments.beyond.stats import (
     values,
 )
 from twin.experiments.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 COLOURS = {
     CONTROL: "tab:red",
@@ -56,6 +58,8 @@ def spread(n: int) -> list[float]:
 
 def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
     """Bars (mean ± sd, each run a dot) of blocks, power, depleted, and the dc at detection."""
+    from matplotlib.figure import Figure
+
     metrics = [
         ("blocks", "blocks excavated"),
         ("power", "power consumed (% of a battery)"),
@@ -140,6 +144,8 @@ def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
 
 
 def fig_excavation(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure | None:
+    from matplotlib.figure import Figure
+
     data = [
         (a, [float(d["dc"]) for r in combined.get(a, []) for d in run_detections(r, "excavation")])
         for a in arms
@@ -180,6 +186,8 @@ SCALING_PANELS = (
 
 
 def fig_scaling(runs: list[dict]) -> Figure:
+    from matplotlib.figure import Figure
+
     variant = scaling_variant(runs)
     variants = sorted({variant(r) for r in runs})
     colours = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown")
@@ -230,6 +238,8 @@ def fig_scaling(runs: list[dict]) -> Figure:
 
 
 def fig_rtf(rows: list[dict]) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     for mode in rtf_modes(rows):
