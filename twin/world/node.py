@@ -32,7 +32,7 @@ from twin.protocol.wire import (
     WireError,
     decode,
 )
-from twin.world.commands import CommandQueries
+from twin.world.node_commands import CommandQueries
 from twin.world.world import World
 
 log = logging.getLogger("twin.world")
