@@ -5,7 +5,7 @@
     python deploy/make-router-config.py --robots 5 --tls > deploy/multi-host-tls/router.json5
 
 The shipped router configs are this script's output for the paper's five robots
-(tests/test_deploy.py checks they match); run it with ``--robots N`` for a larger swarm.
+(tests/system/test_deploy.py checks they match); run it with ``--robots N`` for a larger swarm.
 Every identity is a zenoh user name (``world``, ``robot1``..``robotN``, ``dashboard``,
 ``operator``) checked against the router's credentials file; what each may do is the table in
 deploy/README.md. Keys are those of twin/protocol/wire.py under the default prefix ``swarm/@v1``,

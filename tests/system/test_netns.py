@@ -4,7 +4,7 @@ Two namespaces joined by a veth pair on a random 10.x.y.0/30 subnet stand for tw
 the processes are the shipped ``swarm-twin`` commands with the shipped multi-host configs
 (user/password login, access control on). A short lockstep run there must give the same results
 file, bit for bit, as the same run on one host with ``swarm-twin run``. Needs root (``ip netns``);
-skips otherwise. :func:`deployed_run` is also used by tests/test_deploy.py on plain loopback.
+skips otherwise. :func:`deployed_run` is also used by tests/system/test_deploy.py on plain loopback.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 MULTI = ROOT / "deploy" / "multi-host"
 CLI = [sys.executable, "-m", "twin.launch"]
 #: 3 robots, 30 simulated seconds, lockstep: about 10 s of wall time on an idle machine.
@@ -183,7 +183,7 @@ def namespaces_or_skip() -> Namespaces:
         pytest.skip("multi-namespace test needs Linux with iproute2 (`ip netns`)")
     if os.geteuid() != 0:
         pytest.skip("multi-namespace test needs root to create network namespaces "
-                    "(`sudo .venv/bin/python -m pytest tests/test_netns.py`)")
+                    "(`sudo .venv/bin/python -m pytest tests/system/test_netns.py`)")
     ns = Namespaces()
     try:
         ns.setup()

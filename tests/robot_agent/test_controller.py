@@ -9,49 +9,15 @@ import pytest
 
 from robot_agent import AgentOutput, RobotAgent
 from robot_agent.controller import STATES, wheels_from
-from tests.frames import sense_frame
+from tests.helpers import CFG, agent_at, forward
+from tests.helpers import frame_at as frame
+from tests.helpers import peer_at as peer
+from tests.helpers import run_at as run
 from twin.protocol import params as P
 from twin.protocol import site
-from twin.protocol.config import RunConfig
-from twin.protocol.wire import Act, AgentState, Peer, SenseFrame
+from twin.protocol.wire import Act, AgentState, Peer
 
-CFG = RunConfig()
 HOME1 = site.layout().home_slot(1)
-
-
-def frame(tick: int, xy, heading: float = 0.0, others=None, **kw) -> SenseFrame:
-    """Robot 1 at ``xy``: hears the beacon (within range) and ``others`` ({id: (x, y)}) exactly."""
-    rb = []
-    emitters = ([(0, P.BEACON_XY)] if math.hypot(*xy) < P.D_MAX else []) + sorted(
-        (others or {}).items()
-    )
-    for j, (ox, oy) in emitters:
-        dx, dy = ox - xy[0], oy - xy[1]
-        b = math.atan2(dy, dx) - heading
-        rb.append([j, math.hypot(dx, dy), (b + math.pi) % (2.0 * math.pi) - math.pi])
-    return sense_frame(tick, heading_rad=heading, rb=rb, **kw)
-
-
-def peer(robot: int, xy, state: str = "to_face", hops: int = 1) -> Peer:
-    return Peer(0, robot, xy[0], xy[1], 0.0, True, hops, [1], state, [], 1.0)
-
-
-def agent_at(xy, heading: float = 0.0, config: RunConfig = CFG) -> RobotAgent:
-    """Robot 1, believing (correctly) that it is at ``xy``."""
-    a = RobotAgent(1, config)
-    a.localisation.reset_pose(*xy)
-    return a
-
-
-def run(a: RobotAgent, xy, steps: int, tick0: int = 0, heading=0.0, peers=None, **kw):
-    out = None
-    for k in range(steps):
-        out = a.step(frame(tick0 + k, xy, heading, **kw), peers or {})
-    return out
-
-
-def forward(act: Act) -> float:
-    return 0.5 * (act.wheel_mps[0] + act.wheel_mps[1])
 
 
 # --- outputs ------------------------------------------------------------------------------------

@@ -23,7 +23,7 @@ from twin.launch.commands import main as cli
 
 distributed = pytest.importorskip("distributed")
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SWARM_TWIN = [sys.executable, "-m", "twin.launch"]
 
 # 2 configs x 2 replicates (small and short)

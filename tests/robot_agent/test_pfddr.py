@@ -12,21 +12,18 @@ from robot_agent.detectors.pfddr import (
     Pfddr,
     thresholds,
 )
-from tests.frames import sense_frame
+from tests.helpers import heard_peer as peer
+from tests.helpers import sense_frame
 from twin.protocol import equations
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.wire import Peer, SenseFrame
+from twin.protocol.wire import SenseFrame
 
 VMAX = P.V_MAX
 
 
 def frame(tick: int = 0, **kw) -> SenseFrame:
     return sense_frame(tick, **kw)
-
-
-def peer(robot: int, heard: list, tick: int = 0, state: str = "to_face") -> Peer:
-    return Peer(tick, robot, 1.0, 0.0, 0.0, True, 1, heard, state, [], 1.0)
 
 
 def drive(pf: Pfddr, rng, steps: int, cmd, dc=(0.0, 0.0), load=0.0, tick0=0, stop=True) -> int:

@@ -7,10 +7,11 @@ import pytest
 
 from robot_agent.drive_watch import MIN_ACTIVE, DriveWatch
 from robot_agent.traffic import passage_wait, passing_y
-from tests.test_controller import agent_at, frame, peer
-from twin.protocol import params as P
+from tests.helpers import agent_at
+from tests.helpers import frame_at as frame
+from tests.helpers import peer_at as peer
+from tests.helpers import stand as _stand
 from twin.protocol.config import RunConfig
-from twin.protocol.wire import Act
 from twin.world.degradation import MOTOR_LEFT, MOTOR_RIGHT
 from twin.world.world import World
 
@@ -84,16 +85,6 @@ def test_an_immobile_robot_is_passed_like_a_dead_one_and_not_followed():
     for k in range(20):
         b.step(frame(k, xy, others={3: (1.3, -0.2)}), moving)
     assert b.controller.hold == "spacing"
-
-
-def _stand(world: World, frames, seconds: float, wheels, state: str) -> dict:
-    """Robot 1 commands ``wheels`` in ``state``; the others stand at their slots depositing."""
-    for _ in range(round(seconds / P.DT)):
-        acts = {r: Act(f.tick, r, list(wheels) if r == 1 else [0.0, 0.0], False, False, False,
-                       [], True, state if r == 1 else "deposit")
-                for r, f in frames.items()}
-        frames = world.step(acts)
-    return world.results()
 
 
 @pytest.mark.parametrize("dead_motors", [False, True])

@@ -17,7 +17,7 @@ import pytest
 import zenoh
 
 from robot_agent.node import AgentNode
-from tests.test_world_commands import WorldClock
+from tests.helpers import WorldClock
 from twin.experiments.files import dumps_result
 from twin.experiments.lockstep import run_direct
 from twin.launch.runner import run_in_process, run_multiprocess

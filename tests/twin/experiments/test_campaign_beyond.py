@@ -9,7 +9,7 @@ import pytest
 
 import twin.experiments.plan as C
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 
 UNION = """
 name = "union"

@@ -12,7 +12,7 @@ from robot_agent.detectors.trend import (
     TrendPfddr,
     dc_of_multiplier,
 )
-from tests.frames import sense_frame
+from tests.helpers import sense_frame
 from twin.experiments.lockstep import run_direct
 from twin.protocol import equations
 from twin.protocol import params as P

@@ -52,7 +52,7 @@ def test_an_unusable_out_fails_before_the_run(tmp_path, out, why):
     (tmp_path / "afile").write_text("")
     r = subprocess.run([*CLI, "run", "--in-process", "--transport", "direct", "--out", out],
                        capture_output=True, text=True, timeout=60, cwd=tmp_path,
-                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[3])})
     assert r.returncode == 2 and "--out" in r.stderr and why in r.stderr, r.stderr
     assert "blocks_excavated" not in r.stdout  # nothing ran
 
@@ -151,7 +151,7 @@ def test_ctrl_c_stops_everything(tmp_path, run_id):
 def test_shipped_single_host_configs_load():
     from twin.protocol.transport import zenoh_config
 
-    root = Path(__file__).resolve().parent.parent / "deploy" / "single-host"
+    root = Path(__file__).resolve().parents[3] / "deploy" / "single-host"
     world = zenoh_config(config_file=root / "world.json5")
     client = zenoh_config(config_file=root / "client.json5")
     assert world.get_json("mode") == '"router"'

@@ -23,7 +23,7 @@ import zenoh
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 from twin.protocol.wire import MAX_PAYLOAD_BYTES, Keys
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 MULTI = DEPLOY / "multi-host"
 TLS = DEPLOY / "multi-host-tls"
@@ -634,7 +634,7 @@ def test_router_command_names_a_bad_flag(tmp_path):
 def test_lockstep_run_through_the_acl_router_equals_one_host(tmp_path):
     """Router, world and agents as separate processes logged in with their identities on
     loopback: the access-control table lets the whole protocol through (the results equal a
-    plain single-host run); tests/test_netns.py does the same across network namespaces."""
+    plain single-host run); tests/system/test_netns.py does the same across network namespaces."""
     from test_netns import deployed_run, single_host_run
 
     port = int(free_tcp_endpoint().rsplit(":", 1)[1])

@@ -8,50 +8,15 @@ import math
 import numpy as np
 import pytest
 
+from tests.helpers import act, world
+from tests.helpers import run_world as run
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.wire import Act, Event, SenseFrame, WorldState
+from twin.protocol.wire import Event, SenseFrame, WorldState
 from twin.world.degradation import Degradation, scenario_rates
 from twin.world.world import World
 
 AHEAD = P.PROXIMITY_ANGLES.index(0.0)
-
-
-def act(
-    robot,
-    wl=0.0,
-    wr=None,
-    *,
-    excavate=False,
-    deposit=False,
-    charge=False,
-    request=(),
-    localised=True,
-):
-    return Act(
-        tick=0,
-        robot=robot,
-        wheel_mps=[float(wl), float(wl if wr is None else wr)],
-        excavate=excavate,
-        deposit=deposit,
-        charge=charge,
-        maintenance_request=list(request),
-        localised=localised,
-        state="test",
-    )
-
-
-def world(**kw) -> World:
-    w = World(RunConfig(**kw))
-    w.reset()
-    return w
-
-
-def run(w, acts, steps):
-    frames = None
-    for _ in range(steps):
-        frames = w.step(acts)
-    return frames
 
 
 def kinds(events):

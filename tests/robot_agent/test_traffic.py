@@ -16,7 +16,10 @@ from robot_agent.traffic import (
     passing_y,
     rear_clear,
 )
-from tests.test_controller import agent_at, forward, frame, peer, run
+from tests.helpers import agent_at, forward
+from tests.helpers import frame_at as frame
+from tests.helpers import peer_at as peer
+from tests.helpers import run_at as run
 from twin.experiments.lockstep import run_direct
 from twin.protocol import site
 from twin.protocol.config import RunConfig
@@ -475,7 +478,7 @@ def test_a_robot_trapped_among_dead_robots_waits_for_a_person_and_tries_again_wh
 
 
 def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
-    from tests.test_drive_watch import _stand
+    from tests.helpers import stand as _stand
     from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=40.0))
@@ -493,7 +496,7 @@ def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
 
 
 def test_stands_for_a_person_a_moment_apart_are_one_stranded_episode():
-    from tests.test_drive_watch import _stand
+    from tests.helpers import stand as _stand
     from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=60.0))

@@ -19,7 +19,7 @@ import pytest
 from twin.launch.deploy import DeployError, RestartPolicy, load_deploy, parse_deploy
 from twin.protocol.transport import free_tcp_endpoint
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "deploy" / "launch").glob("*.toml")),

@@ -9,7 +9,7 @@ from robot_agent.agent import RobotAgent
 from robot_agent.controller import EXCAVATE, RECHARGE
 from robot_agent.detectors.pfddr import EXCAVATION_ARRAY, Pfddr
 from robot_agent.diagnostics import CHECK_STEPS, PERIOD_STEPS, ToolCheck
-from tests.test_pfddr import frame
+from tests.helpers import sense_frame as frame
 from twin.experiments.lockstep import run_direct
 from twin.protocol import equations
 from twin.protocol import params as P

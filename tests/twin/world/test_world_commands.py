@@ -8,8 +8,8 @@ import time
 import pytest
 import zenoh
 
-import twin.world.node
-from tests.test_world import act, run, world
+from tests.helpers import WorldClock, act, world
+from tests.helpers import run_world as run
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import in_memory_config
@@ -125,46 +125,6 @@ class Operator:
     def close(self):
         for s in self.subs:
             s.undeclare()
-
-
-class WorldClock:
-    """The world node's clock, moved only by the node's own pacing sleeps (and by the test).
-
-    Installed as ``twin.world.node.time``. Once started, the time the node computes between two
-    sleeps costs nothing on this clock, so what the node does per second of its clock (ticks
-    stepped, sleeps taken) is the same on an idle machine and on a loaded one. The sleeps still
-    take their time for real, so agents on the bus keep up as with the real clock. Until
-    :meth:`start` (``started=False``) it is the real clock.
-    """
-
-    def __init__(self, monkeypatch: pytest.MonkeyPatch, *, started: bool = True):
-        self._lock = threading.Lock()
-        self.now = time.monotonic()
-        self.started = started
-        self.sleeps: list[float] = []  # the node's pacing sleeps since the start
-        monkeypatch.setattr(twin.world.node, "time", self)
-
-    def start(self) -> None:
-        with self._lock:
-            self.now, self.started = time.monotonic(), True
-
-    def monotonic(self) -> float:
-        if not self.started:
-            return time.monotonic()
-        with self._lock:
-            return self.now
-
-    def sleep(self, seconds: float) -> None:
-        if self.started:
-            with self._lock:
-                self.now += seconds
-                self.sleeps.append(seconds)
-        time.sleep(seconds)
-
-    def advance(self, seconds: float) -> None:
-        """Time passes on the node's clock without the node (e.g. a long pause)."""
-        with self._lock:
-            self.now += seconds
 
 
 @pytest.fixture

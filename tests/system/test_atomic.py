@@ -24,7 +24,7 @@ from twin.experiments import plan as C
 from twin.experiments import runs as R
 from twin.experiments.files import dumps_result
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 # Version i of the results file: a pure function of i, so any complete file can be recognised.
 # Sizes vary from 100 kB to 2 MB, cheap to encode: most of a write's time is the write and the

@@ -13,7 +13,8 @@ from robot_agent.detectors.reactive import (
     SPEED_ARRAY,
     ReactiveFddr,
 )
-from tests.test_pfddr import frame, peer
+from tests.helpers import heard_peer as peer
+from tests.helpers import sense_frame as frame
 from twin.experiments.lockstep import run_direct
 from twin.protocol import equations
 from twin.protocol import params as P

@@ -33,7 +33,7 @@ from twin.protocol.transport import in_memory_config, zenoh_config
 from twin.protocol.wire import AgentState, WorldState
 from twin.world.node import WorldNode
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _free_port() -> int:

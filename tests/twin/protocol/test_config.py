@@ -19,7 +19,7 @@ from twin.protocol import params as P
 from twin.protocol import wire as W
 from twin.protocol.config import ConfigError, RunConfig, allowed
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 FAST = settings(max_examples=300, derandomize=True, deadline=None)
 
 

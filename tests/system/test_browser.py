@@ -26,7 +26,7 @@ import zenoh
 from twin.protocol.transport import zenoh_config
 from twin.protocol.wire import AgentState, Keys, WorldState, decode
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 TOKEN = "browser-test-token"
 CHROMIUM_ARGS = [

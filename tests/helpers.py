@@ -1,0 +1,184 @@
+"""Helpers the tests share: synthetic sensor frames and peers for the agent's unit tests, an agent
+placed by hand, short world runs, and a world node's clock moved by the test."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+import twin.world.node
+from robot_agent import RobotAgent
+from twin.protocol import params as P
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, Peer, SenseFrame
+from twin.world.world import World
+
+# --- synthetic frames: a robot that senses nothing unless told ---------------------------------
+
+
+def sense_frame(tick: int = 0, **fields) -> SenseFrame:
+    """Robot 1's frame at ``tick``: alive, idle, full battery, no contact, nobody heard;
+    ``fields`` override any of it."""
+    d = dict(
+        tick=tick,
+        t=tick * P.DT,
+        robot=1,
+        alive=True,
+        proximity_m=[1.0] * 7,
+        heading_rad=0.0,
+        wheel_mps=[0.0, 0.0],
+        battery=1.0,
+        payload=0.0,
+        tool_contact=False,
+        excavating=False,
+        power=[0.0, 0.0, P.SENSING_POWER, 0.0],
+        rb=[],
+        charging=False,
+        maintenance=[],
+        serviced=[],
+        waiting_operator=False,
+        recall=False,
+        peers_expected=[],
+    )
+    d.update(fields)
+    return SenseFrame(**d)
+
+
+# --- an agent on synthetic frames --------------------------------------------------------------
+
+CFG = RunConfig()
+
+
+def frame_at(tick: int, xy, heading: float = 0.0, others=None, **kw) -> SenseFrame:
+    """Robot 1 at ``xy``: hears the beacon (within range) and ``others`` ({id: (x, y)}) exactly."""
+    rb = []
+    emitters = ([(0, P.BEACON_XY)] if math.hypot(*xy) < P.D_MAX else []) + sorted(
+        (others or {}).items()
+    )
+    for j, (ox, oy) in emitters:
+        dx, dy = ox - xy[0], oy - xy[1]
+        b = math.atan2(dy, dx) - heading
+        rb.append([j, math.hypot(dx, dy), (b + math.pi) % (2.0 * math.pi) - math.pi])
+    return sense_frame(tick, heading_rad=heading, rb=rb, **kw)
+
+
+def peer_at(robot: int, xy, state: str = "to_face", hops: int = 1) -> Peer:
+    return Peer(0, robot, xy[0], xy[1], 0.0, True, hops, [1], state, [], 1.0)
+
+
+def heard_peer(robot: int, heard: list, tick: int = 0, state: str = "to_face") -> Peer:
+    return Peer(tick, robot, 1.0, 0.0, 0.0, True, 1, heard, state, [], 1.0)
+
+
+def agent_at(xy, heading: float = 0.0, config: RunConfig = CFG) -> RobotAgent:
+    """Robot 1, believing (correctly) that it is at ``xy``."""
+    a = RobotAgent(1, config)
+    a.localisation.reset_pose(*xy)
+    return a
+
+
+def run_at(a: RobotAgent, xy, steps: int, tick0: int = 0, heading=0.0, peers=None, **kw):
+    out = None
+    for k in range(steps):
+        out = a.step(frame_at(tick0 + k, xy, heading, **kw), peers or {})
+    return out
+
+
+def forward(act: Act) -> float:
+    return 0.5 * (act.wheel_mps[0] + act.wheel_mps[1])
+
+
+# --- the world, stepped by hand ----------------------------------------------------------------
+
+
+def act(
+    robot,
+    wl=0.0,
+    wr=None,
+    *,
+    excavate=False,
+    deposit=False,
+    charge=False,
+    request=(),
+    localised=True,
+):
+    return Act(
+        tick=0,
+        robot=robot,
+        wheel_mps=[float(wl), float(wl if wr is None else wr)],
+        excavate=excavate,
+        deposit=deposit,
+        charge=charge,
+        maintenance_request=list(request),
+        localised=localised,
+        state="test",
+    )
+
+
+def world(**kw) -> World:
+    w = World(RunConfig(**kw))
+    w.reset()
+    return w
+
+
+def run_world(w, acts, steps):
+    frames = None
+    for _ in range(steps):
+        frames = w.step(acts)
+    return frames
+
+
+def stand(world: World, frames, seconds: float, wheels, state: str) -> dict:
+    """Robot 1 commands ``wheels`` in ``state``; the others stand at their slots depositing."""
+    for _ in range(round(seconds / P.DT)):
+        acts = {r: Act(f.tick, r, list(wheels) if r == 1 else [0.0, 0.0], False, False, False,
+                       [], True, state if r == 1 else "deposit")
+                for r, f in frames.items()}
+        frames = world.step(acts)
+    return world.results()
+
+
+# --- a world node's clock ----------------------------------------------------------------------
+
+
+class WorldClock:
+    """The world node's clock, moved only by the node's own pacing sleeps (and by the test).
+
+    Installed as ``twin.world.node.time``. Once started, the time the node computes between two
+    sleeps costs nothing on this clock, so what the node does per second of its clock (ticks
+    stepped, sleeps taken) is the same on an idle machine and on a loaded one. The sleeps still
+    take their time for real, so agents on the bus keep up as with the real clock. Until
+    :meth:`start` (``started=False``) it is the real clock.
+    """
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, *, started: bool = True):
+        self._lock = threading.Lock()
+        self.now = time.monotonic()
+        self.started = started
+        self.sleeps: list[float] = []  # the node's pacing sleeps since the start
+        monkeypatch.setattr(twin.world.node, "time", self)
+
+    def start(self) -> None:
+        with self._lock:
+            self.now, self.started = time.monotonic(), True
+
+    def monotonic(self) -> float:
+        if not self.started:
+            return time.monotonic()
+        with self._lock:
+            return self.now
+
+    def sleep(self, seconds: float) -> None:
+        if self.started:
+            with self._lock:
+                self.now += seconds
+                self.sleeps.append(seconds)
+        time.sleep(seconds)
+
+    def advance(self, seconds: float) -> None:
+        """Time passes on the node's clock without the node (e.g. a long pause)."""
+        with self._lock:
+            self.now += seconds
