@@ -4,7 +4,8 @@
   (robot_agent, but its node) and the experiments (twin.experiments) import with no zenoh, viser,
   matplotlib or mcap: those are the shells' (and a figure's, at the moment it is drawn);
 - no import cycle, between files or between the packages, function-level imports included; the
-  contract imports nothing else of ours.
+  contract imports nothing else of ours;
+- no module is over 400 lines.
 """
 
 from __future__ import annotations
@@ -155,3 +156,9 @@ def test_the_core_imports_without_transport_ui_plots_or_recordings():
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert f"imported {len(names)}" in r.stdout
+
+
+def test_no_module_is_over_400_lines():
+    long = {name: n for name, path in _modules().items()
+            if (n := len(path.read_text().splitlines())) > 400}
+    assert long == {}
