@@ -114,123 +114,83 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
 # --- 2. the 20-robot, 100-block feed -------------------------------------------------------------
 
 
-def feed(
-    robots: int,
-    seconds: float,
-    browser: bool,
-    viewport: tuple[int, int] = (1600, 1000),
-    dpr: float | None = None,
-) -> dict:
-    """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
-    import zenoh
+def _record_tape(world, robots: int, periods: int) -> list[tuple[bytes, list[bytes]]]:
+    """``periods`` telemetry periods (0.1 simulated s) of the world, encoded up front, so
+    that making the feed costs the measurement nothing (a 20-robot world steps slowly)."""
+    from twin.protocol.wire import Act, AgentState
 
-    from dashboard.app import DashboardApp
-    from twin.protocol.config import RunConfig
-    from twin.protocol.transport import in_memory_config
-    from twin.protocol.wire import Act, AgentState, Keys
-    from twin.world.world import World
+    rng = random.Random(0)
+    cmds = {r: (0.2, 0.2) for r in range(1, robots + 1)}
+    out = []
+    for k in range(periods):
+        for _ in range(10):
+            if rng.random() < 0.05:
+                r = rng.randint(1, robots)
+                cmds[r] = (rng.uniform(-0.22, 0.22), rng.uniform(-0.22, 0.22))
+            acts = {r: Act(world.tick, r, list(c), True, False, False, [], True, "to_face")
+                    for r, c in cmds.items()}  # fmt: skip
+            world.step(acts)
+        row = k // 10 % world.layout.n_rows
+        if k % 10 == 0 and world._face[row] < world.layout.n_cols:
+            world._excavated(0, row)  # the soil changes too: a block a simulated second
+        ws = world.world_state()
+        states = [AgentState(
+            world.tick, world.t, r, "to_face", rob["x"], rob["y"], rob["heading_rad"],
+            r % 4 != 0, 1 + r % 3, rob["battery"], rob["payload"],
+            ["motor"] if r % 7 == 0 else [], True,
+            {"sensor": 0.0, "motor_both_empty": 0.0023}, {"sensor": 0.0,
+             "motor_both_empty": 0.0034}, {"sensor": 50, "motor_both_empty": 50},
+        ).to_msgpack() for r, rob in enumerate(ws.robots, start=1)]  # fmt: skip
+        out.append((ws.to_msgpack(), states))
+    return out
 
-    config = RunConfig(scenario="combined", robots=robots, seed=2, duration=86400.0,
-                       clock="realtime", maintenance="operator", run_id="benchfeed")  # fmt: skip
-    keys = Keys(config.run_id)
-    world = World(config)
-    world.reset()
-    session = zenoh.open(in_memory_config())
-    stop = threading.Event()
-    info = {"world_tps": 0.0}
 
-    def recording(periods: int) -> list[tuple[bytes, list[bytes]]]:
-        """``periods`` telemetry periods (0.1 simulated s) of the world, encoded up front, so
-        that making the feed costs the measurement nothing (a 20-robot world steps slowly)."""
-        rng = random.Random(0)
-        cmds = {r: (0.2, 0.2) for r in range(1, robots + 1)}
-        out = []
-        for k in range(periods):
-            for _ in range(10):
-                if rng.random() < 0.05:
-                    r = rng.randint(1, robots)
-                    cmds[r] = (rng.uniform(-0.22, 0.22), rng.uniform(-0.22, 0.22))
-                acts = {r: Act(world.tick, r, list(c), True, False, False, [], True, "to_face")
-                        for r, c in cmds.items()}  # fmt: skip
-                world.step(acts)
-            row = k // 10 % world.layout.n_rows
-            if k % 10 == 0 and world._face[row] < world.layout.n_cols:
-                world._excavated(0, row)  # the soil changes too: a block a simulated second
-            ws = world.world_state()
-            states = [AgentState(
-                world.tick, world.t, r, "to_face", rob["x"], rob["y"], rob["heading_rad"],
-                r % 4 != 0, 1 + r % 3, rob["battery"], rob["payload"],
-                ["motor"] if r % 7 == 0 else [], True,
-                {"sensor": 0.0, "motor_both_empty": 0.0023}, {"sensor": 0.0,
-                 "motor_both_empty": 0.0034}, {"sensor": 50, "motor_both_empty": 50},
-            ).to_msgpack() for r, rob in enumerate(ws.robots, start=1)]  # fmt: skip
-            out.append((ws.to_msgpack(), states))
-        return out
+def _publish_tape(session, keys, config, robots: int, tape, stop, info: dict) -> None:
+    """Play ``tape`` in a loop at 10 Hz onto the bus, as the world publishes, until ``stop``."""
+    from twin.protocol.wire import RunInfo
 
-    tape = recording(300)  # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
+    pub_state = session.declare_publisher(keys.world_state)
+    pub_run = session.declare_publisher(keys.world_run)
+    pubs = {r: session.declare_publisher(keys.state(r)) for r in range(1, robots + 1)}
+    run = RunInfo("running", 0, 0.0, config.to_dict(), "bench").to_msgpack()
+    period = 0.1  # 10 Hz, as the world publishes
+    next_t = t0 = time.monotonic()
+    sent = 0
+    while not stop.is_set():
+        ws, states = tape[sent % len(tape)]
+        pub_state.put(ws)
+        if sent % 10 == 0:
+            pub_run.put(run)
+        for r, st in enumerate(states, start=1):
+            pubs[r].put(st)
+        sent += 1
+        info["world_tps"] = 10 * sent / (time.monotonic() - t0)
+        next_t += period
+        stop.wait(max(0.0, next_t - time.monotonic()))
 
-    def publish() -> None:
-        from twin.protocol.wire import RunInfo
 
-        pub_state = session.declare_publisher(keys.world_state)
-        pub_run = session.declare_publisher(keys.world_run)
-        pubs = {r: session.declare_publisher(keys.state(r)) for r in range(1, robots + 1)}
-        run = RunInfo("running", 0, 0.0, config.to_dict(), "bench").to_msgpack()
-        period = 0.1  # 10 Hz, as the world publishes
-        next_t = t0 = time.monotonic()
-        sent = 0
-        while not stop.is_set():
-            ws, states = tape[sent % len(tape)]
-            pub_state.put(ws)
-            if sent % 10 == 0:
-                pub_run.put(run)
-            for r, st in enumerate(states, start=1):
-                pubs[r].put(st)
-            sent += 1
-            info["world_tps"] = 10 * sent / (time.monotonic() - t0)
-            next_t += period
-            stop.wait(max(0.0, next_t - time.monotonic()))
+def _open_browser_client(app, viewport: tuple[int, int], dpr: float | None):
+    """Headless chromium on the dashboard's page, counting refreshes rendered; (pw, page)."""
+    from playwright.sync_api import sync_playwright
 
-    app = DashboardApp(session, config.run_id, port=_free_port())
-    refreshes = []
-    cost = []
-    inner = app.update
+    pw = sync_playwright().start()
+    b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
+        "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--no-first-run", "--disable-quic",
+        "--js-flags=--expose-gc"])  # fmt: skip
+    page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.add_init_script(RENDERS_JS)
+    page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
+    page.wait_for_selector("text=/t = [0-9.]+ s/", timeout=60_000)
+    # viser's websocket lives in a web worker, out of Playwright's sight: count instead how
+    # often the page's own text of the world's clock changes, i.e. refreshes rendered
+    page.evaluate(COUNT_JS)
+    return pw, page
 
-    def timed_update() -> None:
-        seen = app._seen
-        t = time.perf_counter()
-        inner()
-        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
-            refreshes.append(time.monotonic())
-            cost.append(time.perf_counter() - t)
 
-    app.update = timed_update
-    pub = threading.Thread(target=publish, daemon=True)
-    pub.start()
-    page = pw = client = None
-    if browser:
-        from playwright.sync_api import sync_playwright
-
-        pw = sync_playwright().start()
-        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
-            "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-            "--disable-background-networking", "--no-first-run", "--disable-quic",
-            "--js-flags=--expose-gc"])  # fmt: skip
-        page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-        page.add_init_script(RENDERS_JS)
-        page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
-        page.wait_for_selector("text=/t = [0-9.]+ s/", timeout=60_000)
-        # viser's websocket lives in a web worker, out of Playwright's sight: count instead how
-        # often the page's own text of the world's clock changes, i.e. refreshes rendered
-        page.evaluate(COUNT_JS)
-    else:
-        client = WsClient(app.server.get_port())
-    profiler = None
-    if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
-        profiler = page.context.new_cdp_session(page)
-        profiler.send("Profiler.enable")
-        profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
-        profiler.send("Profiler.start")
+def _measure_feed(app, client, page, refreshes: list, cost: list, seconds: float, robots: int,
+                  info: dict) -> dict:  # fmt: skip
+    """Sample RSS (and the page's JS heap) once a second after warm-up; the feed's figures."""
     rss, heap = [], []
     t_end = time.monotonic() + seconds
     warm = time.monotonic() + min(10.0, seconds / 4)  # scene built, caches warm
@@ -251,7 +211,7 @@ def feed(
     n_frames = (client.frames if client else page.evaluate("window.__updates")) - f0[1]
     fps = (page.evaluate("window.__frames") - f0[3]) / (now - f0[0]) if page else float("nan")
     n_refresh = len(refreshes) - f0[2]
-    out = {
+    return {
         "robots": robots,
         "blocks": app.scene.total_blocks if app.scene else 0,
         "refresh_hz": n_refresh / (now - f0[0]),
@@ -266,6 +226,65 @@ def feed(
         "js_heap_mb": heap,
         "world_ticks_per_s": info["world_tps"],
     }
+
+
+def feed(
+    robots: int,
+    seconds: float,
+    browser: bool,
+    viewport: tuple[int, int] = (1600, 1000),
+    dpr: float | None = None,
+) -> dict:
+    """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
+    import zenoh
+
+    from dashboard.app import DashboardApp
+    from twin.protocol.config import RunConfig
+    from twin.protocol.transport import in_memory_config
+    from twin.protocol.wire import Keys
+    from twin.world.world import World
+
+    config = RunConfig(scenario="combined", robots=robots, seed=2, duration=86400.0,
+                       clock="realtime", maintenance="operator", run_id="benchfeed")  # fmt: skip
+    keys = Keys(config.run_id)
+    world = World(config)
+    world.reset()
+    session = zenoh.open(in_memory_config())
+    stop = threading.Event()
+    info = {"world_tps": 0.0}
+
+    # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
+    tape = _record_tape(world, robots, 300)
+
+    app = DashboardApp(session, config.run_id, port=_free_port())
+    refreshes = []
+    cost = []
+    inner = app.update
+
+    def timed_update() -> None:
+        seen = app._seen
+        t = time.perf_counter()
+        inner()
+        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
+            refreshes.append(time.monotonic())
+            cost.append(time.perf_counter() - t)
+
+    app.update = timed_update
+    pub = threading.Thread(target=_publish_tape, daemon=True,
+                           args=(session, keys, config, robots, tape, stop, info))  # fmt: skip
+    pub.start()
+    page = pw = client = None
+    if browser:
+        pw, page = _open_browser_client(app, viewport, dpr)
+    else:
+        client = WsClient(app.server.get_port())
+    profiler = None
+    if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
+        profiler = page.context.new_cdp_session(page)
+        profiler.send("Profiler.enable")
+        profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
+        profiler.send("Profiler.start")
+    out = _measure_feed(app, client, page, refreshes, cost, seconds, robots, info)
     if profiler is not None:
         print_js_profile(profiler.send("Profiler.stop")["profile"])
     stop.set()
@@ -302,54 +321,25 @@ def _child(args: list[str]) -> dict:
     return json.loads(lines[-1])
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.dashboard", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--duration", type=float, default=120.0, help="simulated s per twin run")
-    p.add_argument("--robots", type=int, default=5, help="swarm of the twin runs")
-    p.add_argument("--feed-robots", type=int, default=20)
-    p.add_argument("--feed-s", type=float, default=60.0, help="wall seconds of the feed test")
-    p.add_argument("--browser", action="store_true", help="headless chromium as the client")
-    p.add_argument("--viewport", type=_viewport, default=(1600, 1000), metavar="WxH",
-                   help="browser window in CSS pixels (default 1600x1000)")  # fmt: skip
-    p.add_argument("--dpr", type=float, default=None,
-                   help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
-                   "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
-    p.add_argument("--skip-twin", action="store_true", help="only the feed test")
-    p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
-    args = p.parse_args(argv)
-    if args.child == "feed":
-        print(
-            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
-        )
-        return 0
-    if args.child:
-        print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
-        return 0
-
-    print(
-        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}"
-    )
+def _report_twin(args) -> None:
+    """Part 1: the twin's real-time factor without and with a dashboard, in child processes."""
     common = ["--robots", str(args.robots), "--duration", str(args.duration)]
-    if not args.skip_twin:
-        print(
-            f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
-            "world + dashboard in one process, agents in their own"
-        )
-        base = _child(["--child", "twin", *common])
-        dash = _child(["--child", "twin-dashboard", *common])
-        print(f"{'without dashboard':<26}{base['rate']:8.2f} sim s / wall s")
-        print(f"{'with dashboard + client':<26}{dash['rate']:8.2f} sim s / wall s")
-        print(
-            f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
-            f"{'yes' if base['digest'] == dash['digest'] else 'NO'}"
-        )
-    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots), "--feed-s",
-             str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
-    fargs += ["--browser"] if args.browser else []
-    fargs += ["--dpr", str(args.dpr)] if args.dpr else []
-    f = _child(fargs)
+    print(
+        f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
+        "world + dashboard in one process, agents in their own"
+    )
+    base = _child(["--child", "twin", *common])
+    dash = _child(["--child", "twin-dashboard", *common])
+    print(f"{'without dashboard':<26}{base['rate']:8.2f} sim s / wall s")
+    print(f"{'with dashboard + client':<26}{dash['rate']:8.2f} sim s / wall s")
+    print(
+        f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
+        f"{'yes' if base['digest'] == dash['digest'] else 'NO'}"
+    )
+
+
+def _report_feed(args, f: dict) -> None:
+    """Part 2: print the feed's figures and whether the dashboard kept up in bounded memory."""
     rss = f["rss_mb"]
     client = "chromium" if args.browser else "websocket client"
     print(
@@ -388,6 +378,44 @@ def main(argv: list[str] | None = None) -> int:
         f"# a refresh for every WorldState (within 10 %) and bounded memory: "
         f"{'yes' if ok else 'NO'}"
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.dashboard", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--duration", type=float, default=120.0, help="simulated s per twin run")
+    p.add_argument("--robots", type=int, default=5, help="swarm of the twin runs")
+    p.add_argument("--feed-robots", type=int, default=20)
+    p.add_argument("--feed-s", type=float, default=60.0, help="wall seconds of the feed test")
+    p.add_argument("--browser", action="store_true", help="headless chromium as the client")
+    p.add_argument("--viewport", type=_viewport, default=(1600, 1000), metavar="WxH",
+                   help="browser window in CSS pixels (default 1600x1000)")  # fmt: skip
+    p.add_argument("--dpr", type=float, default=None,
+                   help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
+                   "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
+    p.add_argument("--skip-twin", action="store_true", help="only the feed test")
+    p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.child == "feed":
+        print(
+            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
+        )
+        return 0
+    if args.child:
+        print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
+        return 0
+
+    print(
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}"
+    )
+    if not args.skip_twin:
+        _report_twin(args)
+    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots), "--feed-s",
+             str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
+    fargs += ["--browser"] if args.browser else []
+    fargs += ["--dpr", str(args.dpr)] if args.dpr else []
+    _report_feed(args, _child(fargs))
     return 0
 
 
