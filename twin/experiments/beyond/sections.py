@@ -46,10 +46,8 @@ from twin.experiments.beyond.stats import (
 )
 
 
-def section_detectors(page: Page, runs: list[dict]) -> None:
-    combined, ideal = by_arm(runs, "combined"), by_arm(runs, "ideal")
-    L = page.lines
-    present = list(dict.fromkeys([*combined, *ideal]))
+def _note_absent_detectors(page: Page, combined: dict, ideal: dict) -> None:
+    """Name, in ``page.missing``, each arm with no runs in a scenario and how to make them."""
     absent = []
     for a in ARM_ORDER:
         scens = [s for s, got in (("combined", combined), ("ideal", ideal)) if a not in got]
@@ -59,8 +57,11 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
         page.missing.append(
             f"detectors: no runs of {'; '.join(absent)} (`{page.cmd(DETECTORS_CMD)}`)"
         )
-    control = ideal.get(CONTROL, [])
 
+
+def _item_reactive(page: Page, combined: dict, ideal: dict) -> None:
+    """Item 1: the reactive FDDR baseline against the paper's PFDDR."""
+    L = page.lines
     L += [
         "",
         "## 1. Reactive FDDR baseline against the paper's PFDDR",
@@ -90,6 +91,10 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
     else:
         L += ["", "_No runs of these detectors yet._"]
 
+
+def _item_diagnosis(page: Page, combined: dict, ideal: dict) -> None:
+    """Item 2: periodic self-diagnosis of the dig tool (excavation dc at detection)."""
+    L = page.lines
     L += [
         "",
         "## 2. Periodic self-diagnosis of the dig tool",
@@ -156,6 +161,10 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
     else:
         L += ["", "_No runs of these detectors yet._"]
 
+
+def _item_targets(page: Page, combined: dict, ideal: dict, present: list, control: list) -> None:
+    """Item 3: each detector against the targets."""
+    L = page.lines
     L += [
         "",
         "## 3. Each detector against the targets",
@@ -188,6 +197,17 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
     else:
         L += ["", "_No detector runs yet._"]
 
+
+def section_detectors(page: Page, runs: list[dict]) -> None:
+    combined, ideal = by_arm(runs, "combined"), by_arm(runs, "ideal")
+    L = page.lines
+    present = list(dict.fromkeys([*combined, *ideal]))
+    _note_absent_detectors(page, combined, ideal)
+    control = ideal.get(CONTROL, [])
+    _item_reactive(page, combined, ideal)
+    _item_diagnosis(page, combined, ideal)
+    _item_targets(page, combined, ideal, present, control)
+
     if present:
         L += ["", "### Every configuration of the campaign", ""]
         L += md_table(["", *(label(a) for a in present)], arm_rows(present, combined, ideal))
@@ -196,86 +216,85 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
         L += ["", f"(Runs of other scenarios in the store, not used here: {', '.join(others)}.)"]
 
 
-def section_scaling(page: Page, runs: list[dict]) -> None:
+def _scaling_table(page: Page, runs: list[dict]) -> None:
+    """Item 4's table, figure and headline of metrics against swarm size (``runs`` not empty)."""
     L = page.lines
-    L += ["", "## 4. Scaling: swarm size", ""]
-    if not runs:
-        L += ["_No scaling runs yet._"]
-        page.missing.append(f"scaling: no runs (`{page.cmd(SCALING_CMD)}`)")
-    else:
-        durations = sorted({float(cfg(r, "duration", 0)) for r in runs})
-        widths = sorted({float(cfg(r, "tunnel_width_m", 0)) for r in runs})
-        scen = sorted({str(cfg(r, "scenario", "?")) for r in runs})
-        L += [
-            f"Scenario {', '.join(f'`{s}`' for s in scen)}, "
-            f"{' / '.join(f'{d:g}' for d in durations)} s simulated, corridor "
-            f"{' / '.join(f'{w:g}' for w in widths)} m; mean ± sd over seeds.",
-            "",
-        ]
-        variant = scaling_variant(runs)
-        groups: dict[tuple[str, int, bool], list[dict]] = {}
-        for r in runs:
-            groups.setdefault(
-                (variant(r), int(cfg(r, "robots", 0)), bool(cfg(r, "pfddr", True))), []
-            ).append(r)
-        several = len({v for v, _, _ in groups}) > 1
-        rows = []
-        for (v, n, pf), rs in sorted(groups.items()):
-            rows.append(
-                [v] * several
-                + [
-                    str(n),
-                    "on" if pf else "off",
-                    str(len(rs)),
-                    fmt(values(rs, METRIC_GETTERS["blocks"])),
-                    fmt(values(rs, METRIC_GETTERS["depleted"]), 2),
-                    fmt(values(rs, METRIC_GETTERS["chain_breaks"])),
-                    fmt(values(rs, METRIC_GETTERS["localisation_losses"])),
-                    fmt(values(rs, METRIC_GETTERS["power"]), 0),
-                ]
-            )
-        L += md_table(
-            ["variant"] * several
+    durations = sorted({float(cfg(r, "duration", 0)) for r in runs})
+    widths = sorted({float(cfg(r, "tunnel_width_m", 0)) for r in runs})
+    scen = sorted({str(cfg(r, "scenario", "?")) for r in runs})
+    L += [
+        f"Scenario {', '.join(f'`{s}`' for s in scen)}, "
+        f"{' / '.join(f'{d:g}' for d in durations)} s simulated, corridor "
+        f"{' / '.join(f'{w:g}' for w in widths)} m; mean ± sd over seeds.",
+        "",
+    ]
+    variant = scaling_variant(runs)
+    groups: dict[tuple[str, int, bool], list[dict]] = {}
+    for r in runs:
+        groups.setdefault(
+            (variant(r), int(cfg(r, "robots", 0)), bool(cfg(r, "pfddr", True))), []
+        ).append(r)
+    several = len({v for v, _, _ in groups}) > 1
+    rows = []
+    for (v, n, pf), rs in sorted(groups.items()):
+        rows.append(
+            [v] * several
             + [
-                "robots",
-                "PFDDR",
-                "runs",
-                "blocks",
-                "robots depleted",
-                "comm-chain breaks",
-                "localisation losses",
-                "power %",
-            ],
-            rows,
+                str(n),
+                "on" if pf else "off",
+                str(len(rs)),
+                fmt(values(rs, METRIC_GETTERS["blocks"])),
+                fmt(values(rs, METRIC_GETTERS["depleted"]), 2),
+                fmt(values(rs, METRIC_GETTERS["chain_breaks"])),
+                fmt(values(rs, METRIC_GETTERS["localisation_losses"])),
+                fmt(values(rs, METRIC_GETTERS["power"]), 0),
+            ]
         )
-        page.figure(fig_scaling(runs), "scaling", "scaling: metrics against swarm size")
-        big = max(n for _, n, _ in groups)
-        parts = []
-        for v, n, pf in sorted(groups):
-            if n == big:
-                rs = groups[v, n, pf]
-                b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
-                parts.append(
-                    f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
-                    + (f"{b[0]:.1f} blocks" if b else "-")
-                    + ", "
-                    f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
-                    f"{len(rs)} runs"
-                )
-        page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
-        have = {(n, pf) for _, n, pf in groups}
-        absent = [
-            f"{want} robots PFDDR {'on' if pf else 'off'}"
-            for want in (5, 10, 20, 50)
-            for pf in (False, True)
-            if (want, pf) not in have
-        ]
-        if absent:
-            page.missing.append(
-                f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)"
+    L += md_table(
+        ["variant"] * several
+        + [
+            "robots",
+            "PFDDR",
+            "runs",
+            "blocks",
+            "robots depleted",
+            "comm-chain breaks",
+            "localisation losses",
+            "power %",
+        ],
+        rows,
+    )
+    page.figure(fig_scaling(runs), "scaling", "scaling: metrics against swarm size")
+    big = max(n for _, n, _ in groups)
+    parts = []
+    for v, n, pf in sorted(groups):
+        if n == big:
+            rs = groups[v, n, pf]
+            b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
+            parts.append(
+                f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
+                + (f"{b[0]:.1f} blocks" if b else "-")
+                + ", "
+                f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
+                f"{len(rs)} runs"
             )
+    page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
+    have = {(n, pf) for _, n, pf in groups}
+    absent = [
+        f"{want} robots PFDDR {'on' if pf else 'off'}"
+        for want in (5, 10, 20, 50)
+        for pf in (False, True)
+        if (want, pf) not in have
+    ]
+    if absent:
+        page.missing.append(
+            f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)"
+        )
 
-    L += ["", "### Real-time factor against swarm size", ""]
+
+def _rtf_table(page: Page) -> None:
+    """The real-time factor against swarm size, from ``rtf.json`` of ``bench.scaling``."""
+    L = page.lines
     rtf_json, rtf_png = page.results / "rtf.json", page.results / "rtf.png"
     doc = read_rtf(rtf_json) if rtf_json.is_file() else None
     if doc is None:
@@ -314,3 +333,16 @@ def section_scaling(page: Page, runs: list[dict]) -> None:
                 ns[-1], ", ".join(f"{m} {cell(ns[-1], m)}" for m in modes if cell(ns[-1], m) != "-")
             )
         )
+
+
+def section_scaling(page: Page, runs: list[dict]) -> None:
+    L = page.lines
+    L += ["", "## 4. Scaling: swarm size", ""]
+    if not runs:
+        L += ["_No scaling runs yet._"]
+        page.missing.append(f"scaling: no runs (`{page.cmd(SCALING_CMD)}`)")
+    else:
+        _scaling_table(page, runs)
+
+    L += ["", "### Real-time factor against swarm size", ""]
+    _rtf_table(page)
