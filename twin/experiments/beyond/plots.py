@@ -56,21 +56,8 @@ def spread(n: int) -> list[float]:
     return [((k * 0.618034) % 1.0 - 0.5) * 0.3 for k in range(n)]
 
 
-def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
-    """Bars (mean ± sd, each run a dot) of blocks, power, depleted, and the dc at detection."""
-    from matplotlib.figure import Figure
-
-    metrics = [
-        ("blocks", "blocks excavated"),
-        ("power", "power consumed (% of a battery)"),
-        ("depleted", "robots depleted per run"),
-    ]
-    delays = [(a, [x for r in combined.get(a, []) for x in repair_delays(r)]) for a in arms]
-    delays = [(a, xs) for a, xs in delays if xs]
-    fig = Figure(figsize=(15 + 3 * bool(delays), 3.8), layout="constrained")
-    axes = fig.subplots(
-        1, 4 + bool(delays), gridspec_kw={"width_ratios": [1, 1, 1, 1.6] + [1] * bool(delays)}
-    )
+def _metric_bars(axes, metrics, arms: list[Arm], combined: dict[Arm, list[dict]]) -> None:
+    """One panel per metric: a bar (mean ± sd) per arm, each run a dot."""
     for ax, (key, ylabel) in zip(axes[:3], metrics, strict=True):
         for i, a in enumerate(arms):
             ys = values(combined.get(a, []), METRIC_GETTERS[key])
@@ -86,7 +73,10 @@ def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
         )
         ax.set_ylabel(ylabel)
         ax.grid(axis="y", alpha=0.3)
-    ax = axes[3]
+
+
+def _dc_at_detection_boxes(ax, arms: list[Arm], combined: dict[Arm, list[dict]]) -> None:
+    """Boxes of the dc at detection per subsystem, one per detecting arm, dotted at LATE_DC."""
     detecting = [a for a in arms if a[0]]
     width = 0.8 / max(1, len(detecting))
     for k, a in enumerate(detecting):
@@ -117,25 +107,48 @@ def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
     ax.grid(axis="y", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="x-small", loc="best")
-    if delays:
-        ax = axes[4]
-        ax.boxplot([xs for _, xs in delays], showfliers=False)
-        for i, (a, xs) in enumerate(delays, start=1):
-            ax.scatter(
-                [i + j for j in spread(len(xs))],
-                xs,
-                s=6,
-                alpha=0.3,
-                color=COLOURS.get(a, "tab:grey"),
-                zorder=3,
-            )
-        ax.set_xticks(
-            range(1, len(delays) + 1),
-            [label(a).replace(" (", "\n(") for a, _ in delays],
-            fontsize="small",
+
+
+def _repair_delay_boxes(ax, delays: list) -> None:
+    """Boxes (each repair a dot) of the time from detection to repair, per arm."""
+    ax.boxplot([xs for _, xs in delays], showfliers=False)
+    for i, (a, xs) in enumerate(delays, start=1):
+        ax.scatter(
+            [i + j for j in spread(len(xs))],
+            xs,
+            s=6,
+            alpha=0.3,
+            color=COLOURS.get(a, "tab:grey"),
+            zorder=3,
         )
-        ax.set_ylabel("detection to repair (s)")
-        ax.grid(axis="y", alpha=0.3)
+    ax.set_xticks(
+        range(1, len(delays) + 1),
+        [label(a).replace(" (", "\n(") for a, _ in delays],
+        fontsize="small",
+    )
+    ax.set_ylabel("detection to repair (s)")
+    ax.grid(axis="y", alpha=0.3)
+
+
+def fig_compare(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure:
+    """Bars (mean ± sd, each run a dot) of blocks, power, depleted, and the dc at detection."""
+    from matplotlib.figure import Figure
+
+    metrics = [
+        ("blocks", "blocks excavated"),
+        ("power", "power consumed (% of a battery)"),
+        ("depleted", "robots depleted per run"),
+    ]
+    delays = [(a, [x for r in combined.get(a, []) for x in repair_delays(r)]) for a in arms]
+    delays = [(a, xs) for a, xs in delays if xs]
+    fig = Figure(figsize=(15 + 3 * bool(delays), 3.8), layout="constrained")
+    axes = fig.subplots(
+        1, 4 + bool(delays), gridspec_kw={"width_ratios": [1, 1, 1, 1.6] + [1] * bool(delays)}
+    )
+    _metric_bars(axes, metrics, arms, combined)
+    _dc_at_detection_boxes(axes[3], arms, combined)
+    if delays:
+        _repair_delay_boxes(axes[4], delays)
     fig.suptitle(
         "combined scenario: mean ± sd over seeds (dots: runs); dc at detection per "
         "subsystem (dotted: dc 0.3)" + ("; time from detection to repair" if delays else "")
