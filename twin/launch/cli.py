@@ -74,15 +74,26 @@ def _scheduler(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from robot_agent.node import add_agent_args
-    from twin.protocol import params as P
-
     p = argparse.ArgumentParser(prog="swarm-twin", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"swarm-twin {__version__}")
     p.add_argument("--log-level", default=os.environ.get("SWARM_TWIN_LOG", "WARNING"),
                    choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    _add_run_parsers(sub)
+    _add_maintain_parser(sub)
+    _add_experiment_parsers(sub)
+    _add_dashboard_parsers(sub)
+    from twin.launch.router import add_router_parser
+
+    add_router_parser(sub)
+    return p
+
+
+def _add_run_parsers(sub) -> None:
+    """The processes of one run: run (all of it), replay, world and agent alone."""
+    from robot_agent.node import add_agent_args
 
     run = sub.add_parser("run", help="run one experiment: world + one agent process per robot")
     add_config_args(run)
@@ -127,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
     agent = sub.add_parser("agent", help="run one robot's agent process")
     add_agent_args(agent)
 
+
+def _add_maintain_parser(sub) -> None:
+    """The operator's command: service a robot's flagged subsystems."""
+    from twin.protocol import params as P
+
     maintain = sub.add_parser("maintain", help="operator: service a robot's flagged subsystems")
     maintain.add_argument("--robot", type=robot_id, required=True)
     maintain.add_argument("--subsystem", action="append", choices=P.SUBSYSTEMS,
@@ -135,6 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
     maintain.add_argument("--run-id", default="default", type=typed("run_id"))
     maintain.add_argument("--timeout", type=float, default=5.0)
     _zenoh(maintain, "client")
+
+
+def _add_experiment_parsers(sub) -> None:
+    """The experiments: the paper's outcomes, campaigns, the beyond-the-paper page."""
+    from twin.protocol import params as P
+
     out = sub.add_parser("outcomes", help="the paper's experiments, checked against its outcomes")
     out.add_argument("--seeds", type=_positive_int, default=10)
     out.add_argument("--duration", type=typed("duration"), default=P.RUN_DURATION)
@@ -164,11 +186,6 @@ def build_parser() -> argparse.ArgumentParser:
                           "DIR/figures/ (default: docs/results/beyond)")
     bey.add_argument("--out", default="docs/results/beyond.md", metavar="PAGE.md",
                      help="the page (default: docs/results/beyond.md)")
-    _add_dashboard_parsers(sub)
-    from twin.launch.router import add_router_parser
-
-    add_router_parser(sub)
-    return p
 
 
 def _add_dashboard_parsers(sub) -> None:
