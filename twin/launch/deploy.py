@@ -137,11 +137,10 @@ def _has_command(name: str) -> bool:
     return name in sub
 
 
-def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
-    """A :class:`Deployment` from the TOML tables; raises :class:`DeployError`."""
+def _parse_host(data: dict[str, Any]) -> tuple[str, list[str], str | None]:
+    """The [host] table: (run_id, zenoh flags for the others, topic prefix)."""
     from twin.protocol.config import ConfigError, _check
 
-    _unknown("deploy", data, ("host", "process", "restart"))
     host = data.get("host", {})
     if not isinstance(host, dict):
         raise DeployError("host: must be a table ([host])")
@@ -155,7 +154,11 @@ def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
     prefix = host.get("prefix")
     if prefix is not None and (not isinstance(prefix, str) or not prefix):
         raise DeployError(f"host.prefix: must be a non-empty string, got {prefix!r}")
+    return run_id, host_zenoh, prefix
 
+
+def _parse_restart(data: dict[str, Any]) -> RestartPolicy:
+    """The [restart] table: the supervisor's back-off, each key in its range."""
     rtable = data.get("restart", {})
     if not isinstance(rtable, dict):
         raise DeployError("restart: must be a table ([restart])")
@@ -169,7 +172,59 @@ def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
     if values["backoff_max_s"] < values["backoff_initial_s"]:
         raise DeployError(f"restart.backoff_max_s: must be >= backoff_initial_s "
                           f"({values['backoff_initial_s']:g}), got {values['backoff_max_s']:g}")
-    policy = RestartPolicy(**values)
+    return RestartPolicy(**values)
+
+
+def _parse_process(where: str, p: Any, check_cli: bool, run_id: str, host_zenoh: list[str],
+                   prefix: str | None) -> list[ProcessSpec]:
+    """One [[process]] table checked: its process, or one per robot for kind = "agent"."""
+    if not isinstance(p, dict):
+        raise DeployError(f"{where}: must be a table ([[process]])")
+    _unknown(where, p, _PROCESS_KEYS)
+    kind = p.get("kind")
+    if kind not in KINDS:
+        raise DeployError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind == "router" and check_cli and not _has_command("router"):
+        raise DeployError(f"{where}.kind: 'router' needs the `swarm-twin router` command, "
+                          "which this install lacks; allowed here: world, agent, dashboard")
+    args = _strings(f"{where}.args", p.get("args", []))
+    # the router serves the others: [host] zenoh (how to reach it) is not its own
+    zflags = _strings(f"{where}.zenoh",
+                      p.get("zenoh", [] if kind == "router" else host_zenoh))
+    for a in args + zflags:
+        if a.split("=", 1)[0] in _RESERVED_ARGS:
+            raise DeployError(f"{where}.args: {a.split('=', 1)[0]} is set by the supervisor "
+                              "(use [host] run_id / prefix, process.robots)")
+    restart = p.get("restart", "on-failure")
+    if restart not in RESTART_POLICIES:
+        raise DeployError(f"{where}.restart: must be one of {', '.join(RESTART_POLICIES)}, "
+                          f"got {restart!r}")
+    if "robots" in p and kind != "agent":
+        raise DeployError(f"{where}.robots: only for kind = \"agent\", not {kind!r}")
+    name = p.get("name", kind)
+    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
+        raise DeployError(f"{where}.name: must be a non-empty word, got {name!r}")
+    common = [*zflags, *(["--prefix", prefix] if prefix else [])]
+    if kind == "agent":
+        robots = _robots(f"{where}.robots", p.get("robots", 1))
+        # "{id}" in a flag is the robot's id: --user robot{id} logs each in as itself
+        new = [ProcessSpec(f"{name}-{r}", kind,
+                           tuple(a.replace("{id}", str(r)) for a in
+                                 ("agent", "--id", str(r), "--run-id", run_id, *common, *args)),
+                           restart)
+               for r in robots]
+    elif kind == "router":
+        new = [ProcessSpec(name, kind, ("router", *zflags, *args), restart)]
+    else:
+        new = [ProcessSpec(name, kind, (kind, "--run-id", run_id, *common, *args), restart)]
+    return new
+
+
+def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
+    """A :class:`Deployment` from the TOML tables; raises :class:`DeployError`."""
+    _unknown("deploy", data, ("host", "process", "restart"))
+    run_id, host_zenoh, prefix = _parse_host(data)
+    policy = _parse_restart(data)
 
     tables = data.get("process", [])
     if not isinstance(tables, list) or not tables:
@@ -177,45 +232,7 @@ def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
     specs: list[ProcessSpec] = []
     for i, p in enumerate(tables):
         where = f"process[{i}]"
-        if not isinstance(p, dict):
-            raise DeployError(f"{where}: must be a table ([[process]])")
-        _unknown(where, p, _PROCESS_KEYS)
-        kind = p.get("kind")
-        if kind not in KINDS:
-            raise DeployError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
-        if kind == "router" and check_cli and not _has_command("router"):
-            raise DeployError(f"{where}.kind: 'router' needs the `swarm-twin router` command, "
-                              "which this install lacks; allowed here: world, agent, dashboard")
-        args = _strings(f"{where}.args", p.get("args", []))
-        # the router serves the others: [host] zenoh (how to reach it) is not its own
-        zflags = _strings(f"{where}.zenoh",
-                          p.get("zenoh", [] if kind == "router" else host_zenoh))
-        for a in args + zflags:
-            if a.split("=", 1)[0] in _RESERVED_ARGS:
-                raise DeployError(f"{where}.args: {a.split('=', 1)[0]} is set by the supervisor "
-                                  "(use [host] run_id / prefix, process.robots)")
-        restart = p.get("restart", "on-failure")
-        if restart not in RESTART_POLICIES:
-            raise DeployError(f"{where}.restart: must be one of {', '.join(RESTART_POLICIES)}, "
-                              f"got {restart!r}")
-        if "robots" in p and kind != "agent":
-            raise DeployError(f"{where}.robots: only for kind = \"agent\", not {kind!r}")
-        name = p.get("name", kind)
-        if not isinstance(name, str) or not name or any(c.isspace() for c in name):
-            raise DeployError(f"{where}.name: must be a non-empty word, got {name!r}")
-        common = [*zflags, *(["--prefix", prefix] if prefix else [])]
-        if kind == "agent":
-            robots = _robots(f"{where}.robots", p.get("robots", 1))
-            # "{id}" in a flag is the robot's id: --user robot{id} logs each in as itself
-            new = [ProcessSpec(f"{name}-{r}", kind,
-                               tuple(a.replace("{id}", str(r)) for a in
-                                     ("agent", "--id", str(r), "--run-id", run_id, *common, *args)),
-                               restart)
-                   for r in robots]
-        elif kind == "router":
-            new = [ProcessSpec(name, kind, ("router", *zflags, *args), restart)]
-        else:
-            new = [ProcessSpec(name, kind, (kind, "--run-id", run_id, *common, *args), restart)]
+        new = _parse_process(where, p, check_cli, run_id, host_zenoh, prefix)
         for spec in new:
             if any(s.name == spec.name for s in specs):
                 raise DeployError(f"{where}.name: {spec.name!r} is used twice; names must be "
