@@ -119,6 +119,33 @@ def pending_runs(campaign: Campaign, out_dir: str | Path) -> list[RunConfig]:
             and not (store / f"{c.digest()}.failed.json").is_file()]
 
 
+def _take_result(fut: cf.Future, config: RunConfig, digest: str, attempts: dict[str, int],
+                 pending: list[RunConfig], store: Path, session: dict,
+                 progress: Progress) -> None:
+    """One finished run: its result stored, or retried once, or recorded as failed."""
+    attempts[digest] += 1
+    try:
+        result = fut.result()
+    except Exception as e:  # a crashed run or a killed worker
+        # A broken local pool (a killed worker) fails every run it held, not
+        # only the culprit: each is charged its one retry. A run recorded as
+        # failed is tried again by `--retry-failed`.
+        err = "".join(traceback.format_exception_only(type(e), e)).strip()
+        if attempts[digest] < 2:
+            progress.note(f"retrying {config.scenario} seed {config.seed} "
+                          f"({digest}): {err.splitlines()[-1][:160]}")
+            pending.append(config)
+            return
+        atomic_write_bytes(store / f"{digest}.failed.json", json.dumps(
+            {"config": config.to_dict(), "error": err}, indent=2).encode())
+        session["failed"] += 1
+        progress.update(False)
+        return
+    write_result(store / f"{digest}.json", result)
+    session["executed"] += 1
+    progress.update(True)
+
+
 def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
                  executor: cf.Executor | None = None, where: str = "") -> list[dict]:
     """Run every run not already stored; returns the runs.csv rows (also written).
@@ -151,27 +178,8 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
                 for fut in cf.as_completed(futures):
                     digest = futures[fut]
                     config = by_digest[digest]
-                    attempts[digest] += 1
-                    try:
-                        result = fut.result()
-                    except Exception as e:  # a crashed run or a killed worker
-                        # A broken local pool (a killed worker) fails every run it held, not
-                        # only the culprit: each is charged its one retry. A run recorded as
-                        # failed is tried again by `--retry-failed`.
-                        err = "".join(traceback.format_exception_only(type(e), e)).strip()
-                        if attempts[digest] < 2:
-                            progress.note(f"retrying {config.scenario} seed {config.seed} "
-                                          f"({digest}): {err.splitlines()[-1][:160]}")
-                            pending.append(config)
-                            continue
-                        atomic_write_bytes(store / f"{digest}.failed.json", json.dumps(
-                            {"config": config.to_dict(), "error": err}, indent=2).encode())
-                        session["failed"] += 1
-                        progress.update(False)
-                        continue
-                    write_result(store / f"{digest}.json", result)
-                    session["executed"] += 1
-                    progress.update(True)
+                    _take_result(fut, config, digest, attempts, pending, store, session,
+                                 progress)
             except BaseException:
                 _abandon(pool, futures)
                 raise
