@@ -29,6 +29,20 @@ def _endpoint_free(endpoint: str) -> bool:
     return True
 
 
+def _print_banner(config: RunConfig, endpoint: str, demo: bool, app) -> None:
+    """What ``up`` is running and where: the swarm, the dashboard's address, its token."""
+    print(
+        f"swarm-twin up: {config.robots} robots, scenario {config.scenario}, "
+        f"seed {config.seed}, zenoh {endpoint}" + (", demo mode" if demo else ""),
+        flush=True,
+    )
+    print(f"dashboard: {app.url}", flush=True)
+    # a browser drawing in software (no GPU) keeps up better with a quarter the pixels
+    print(f"  (no GPU? {app.url.rstrip('/')}/?fixedDpr=0.5)", flush=True)
+    if app.require_token:
+        print(f"operator token: {app.token}", flush=True)
+
+
 def serve_up(
     config: RunConfig,
     *,
@@ -72,16 +86,7 @@ def serve_up(
                     port=port,
                     token=operator_token,
                 )
-                print(
-                    f"swarm-twin up: {config.robots} robots, scenario {config.scenario}, "
-                    f"seed {config.seed}, zenoh {endpoint}" + (", demo mode" if demo else ""),
-                    flush=True,
-                )
-                print(f"dashboard: {app.url}", flush=True)
-                # a browser drawing in software (no GPU) keeps up better with a quarter the pixels
-                print(f"  (no GPU? {app.url.rstrip('/')}/?fixedDpr=0.5)", flush=True)
-                if app.require_token:
-                    print(f"operator token: {app.token}", flush=True)
+                _print_banner(config, endpoint, demo, app)
                 wait_forever(world)
             finally:
                 node.stop()
