@@ -110,22 +110,7 @@ class World(Operations, Soil, Watches):
         self.sensors = Sensors(n, np.vstack([self._wall_boxes, np.zeros((lay.n_rows, 4))]))
         for row in range(lay.n_rows):
             self._place_soil(row)
-        self._bodies, self._drives, self._joints = [], [], []
-        moment = pymunk.moment_for_circle(P.ROBOT_MASS_KG, 0.0, P.ROBOT_RADIUS)
-        for rid in range(1, n + 1):
-            body = pymunk.Body(P.ROBOT_MASS_KG, moment)
-            body.position, body.angle = lay.home_slot(rid), 0.0
-            shape = pymunk.Circle(body, P.ROBOT_RADIUS)
-            shape.elasticity = shape.friction = 0.0
-            drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)  # carries the commanded motion
-            pivot = pymunk.PivotJoint(drive, body, (0.0, 0.0), (0.0, 0.0))
-            gear = pymunk.GearJoint(drive, body, 0.0, 1.0)
-            pivot.max_bias = gear.max_bias = 0.0  # velocity constraints only
-            pivot.max_force, gear.max_force = DRIVE_FORCE_N, DRIVE_TORQUE_NM
-            space.add(body, shape, drive, pivot, gear)
-            self._bodies.append(body)
-            self._drives.append(drive)
-            self._joints.append((drive, pivot, gear))
+        self._add_robots(space, lay, n)
 
         self.battery, self.payload = [1.0] * n, [0.0] * n
         self.alive, self.responsive = [True] * n, [True] * n
@@ -144,6 +129,26 @@ class World(Operations, Soil, Watches):
         frames = self._frames(self._rng.standard_normal(self._nz))
         self._chain = self._chain_state()
         return frames
+
+    def _add_robots(self, space: pymunk.Space, lay, n: int) -> None:
+        """Each robot's body at its home slot, driven through velocity joints by a kinematic
+        body that carries the commanded motion; added to ``space`` in robot order."""
+        self._bodies, self._drives, self._joints = [], [], []
+        moment = pymunk.moment_for_circle(P.ROBOT_MASS_KG, 0.0, P.ROBOT_RADIUS)
+        for rid in range(1, n + 1):
+            body = pymunk.Body(P.ROBOT_MASS_KG, moment)
+            body.position, body.angle = lay.home_slot(rid), 0.0
+            shape = pymunk.Circle(body, P.ROBOT_RADIUS)
+            shape.elasticity = shape.friction = 0.0
+            drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)  # carries the commanded motion
+            pivot = pymunk.PivotJoint(drive, body, (0.0, 0.0), (0.0, 0.0))
+            gear = pymunk.GearJoint(drive, body, 0.0, 1.0)
+            pivot.max_bias = gear.max_bias = 0.0  # velocity constraints only
+            pivot.max_force, gear.max_force = DRIVE_FORCE_N, DRIVE_TORQUE_NM
+            space.add(body, shape, drive, pivot, gear)
+            self._bodies.append(body)
+            self._drives.append(drive)
+            self._joints.append((drive, pivot, gear))
 
     def step(self, acts: Mapping[int, Act]) -> dict[int, SenseFrame]:
         """Apply each robot's act for this tick, advance ``DT``, return the new tick's frames.
