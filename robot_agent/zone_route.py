@@ -67,46 +67,12 @@ def _line_free(lay, a, b, obstacles, side: float = 0.0) -> bool:
     return True
 
 
-def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
-         obstacles: Sequence[tuple[float, float, float]],
-         side: float = 0.0) -> list[tuple[float, float]] | None:
-    """Waypoints from ``start`` to ``goal`` (the last one is ``goal``) keeping clear of the
-    walls and of ``obstacles`` (robot centres, each with the clearance it needs: a
-    ``BODY_CLEAR_M`` or ``PARKED_CLEAR_M``), or None when no such way exists. ``side`` (+1 or
-    -1) keeps the route in the corridor on that side of the axis where it can (the lanes: +1
-    coming home, -1 going out), at up to ``WRONG_SIDE_COST`` times the length.
-
-    The start may itself be too near an obstacle (a robot that stopped beside a dead one): the
-    search then starts from the free cells around it."""
-    if not _free(lay, goal[0], goal[1], obstacles):
-        return None
-    x0, y0 = lay.zone_x_min, -lay.zone_half_width
-    nx = int(math.ceil((CORRIDOR_REACH_M - x0) / CELL_M)) + 1
-    ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
-
-    def centre(i: int, j: int) -> tuple[float, float]:
-        return x0 + i * CELL_M, y0 + j * CELL_M
-
-    def cell(p) -> tuple[int, int]:
-        return (min(nx - 1, max(0, round((p[0] - x0) / CELL_M))),
-                min(ny - 1, max(0, round((p[1] - y0) / CELL_M))))
-
-    free: dict[tuple[int, int], bool] = {}
-
-    def is_free(c) -> bool:
-        v = free.get(c)
-        if v is None:
-            v = free[c] = _free(lay, *centre(*c), obstacles)
-        return v
-
-    gi, gj = cell(goal)
-    si, sj = cell(start)
-    starts = [(si, sj)] if is_free((si, sj)) else [
-        (si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
-        if 0 <= si + di < nx and 0 <= sj + dj < ny and is_free((si + di, sj + dj))
-    ]
-    if not starts:
-        return None
+def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
+            start: tuple[float, float], centre, is_free, nx: int, ny: int,
+            side: float) -> list[tuple[int, int]] | None:
+    """8-connected A* on the grid from ``starts`` (each at its distance from ``start``) to
+    ``goal_cell``, no corner cutting, the wrong side of the corridor dearer; its cells."""
+    gi, gj = goal_cell
 
     def h(c) -> float:
         dx, dy = abs(c[0] - gi), abs(c[1] - gj)
@@ -148,8 +114,14 @@ def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
         cells.append(c)
         c = came[c]
     cells.reverse()
-    pts = [centre(*c) for c in cells[:-1]] + [goal]
-    # string-pulling: from each kept point, on to the furthest one in plain sight
+    return cells
+
+
+def _string_pull(lay: Layout, start: tuple[float, float], pts: list[tuple[float, float]],
+                 obstacles: Sequence[tuple[float, float, float]],
+                 side: float) -> list[tuple[float, float]]:
+    """The grid path cut to a few waypoints: from each kept point, on to the furthest one in
+    plain sight."""
     out: list[tuple[float, float]] = []
     here, k = start, -1
     while k < len(pts) - 1:
@@ -161,3 +133,51 @@ def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
         out.append(pts[nxt])
         here, k = pts[nxt], nxt
     return out
+
+
+def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
+         obstacles: Sequence[tuple[float, float, float]],
+         side: float = 0.0) -> list[tuple[float, float]] | None:
+    """Waypoints from ``start`` to ``goal`` (the last one is ``goal``) keeping clear of the
+    walls and of ``obstacles`` (robot centres, each with the clearance it needs: a
+    ``BODY_CLEAR_M`` or ``PARKED_CLEAR_M``), or None when no such way exists. ``side`` (+1 or
+    -1) keeps the route in the corridor on that side of the axis where it can (the lanes: +1
+    coming home, -1 going out), at up to ``WRONG_SIDE_COST`` times the length.
+
+    The start may itself be too near an obstacle (a robot that stopped beside a dead one): the
+    search then starts from the free cells around it."""
+    if not _free(lay, goal[0], goal[1], obstacles):
+        return None
+    x0, y0 = lay.zone_x_min, -lay.zone_half_width
+    nx = int(math.ceil((CORRIDOR_REACH_M - x0) / CELL_M)) + 1
+    ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
+
+    def centre(i: int, j: int) -> tuple[float, float]:
+        return x0 + i * CELL_M, y0 + j * CELL_M
+
+    def cell(p) -> tuple[int, int]:
+        return (min(nx - 1, max(0, round((p[0] - x0) / CELL_M))),
+                min(ny - 1, max(0, round((p[1] - y0) / CELL_M))))
+
+    free: dict[tuple[int, int], bool] = {}
+
+    def is_free(c) -> bool:
+        v = free.get(c)
+        if v is None:
+            v = free[c] = _free(lay, *centre(*c), obstacles)
+        return v
+
+    gi, gj = cell(goal)
+    si, sj = cell(start)
+    starts = [(si, sj)] if is_free((si, sj)) else [
+        (si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
+        if 0 <= si + di < nx and 0 <= sj + dj < ny and is_free((si + di, sj + dj))
+    ]
+    if not starts:
+        return None
+
+    cells = _a_star(starts, (gi, gj), start, centre, is_free, nx, ny, side)
+    if cells is None:
+        return None
+    pts = [centre(*c) for c in cells[:-1]] + [goal]
+    return _string_pull(lay, start, pts, obstacles, side)
