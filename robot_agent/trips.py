@@ -82,36 +82,54 @@ class Trips:
         passage = x > MOUTH_X and passage_wait(x, 1.0, self.face_half, self._mouth_hi, peers)
         if passage:
             self.hold = "passage"
-        if task == TO_FACE or (self._departed and x > ZONE_ENTRY_X):
-            # right of way: a robot heading home goes first; this one backs out of its path
-            other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
-            if other is not None and self._mouth_dead and self._waits_at_mouth(loc, other, peers):
-                other = None  # it waits outside the one-way mouth for this robot to come out
-            if other is not None and self._waits_for_aisle(other, peers):
-                other = None  # it waits at the mouth for the aisle, which this robot frees
-            if other is not None and self._waits_at_passage(loc, other, peers):
-                other = None  # it waits at a one-line passage for this robot to come out
-            self._yielding = other is not None
-            if other is not None:
-                self.hold = "yield"
-                self._update_blocked(f, loc, 0.0, True, False)
-                # the homeward lane is +y: give way towards -y unless it comes the other way
-                y_t = -self.lane if other.y > -0.5 * self.lane else self.lane
-                if x > YIELD_MIN_X and rear_clear(loc, peers):
-                    return self._reverse(loc, y_t)
-                if x < MOUTH_X:
-                    return self._step_aside(f, loc, other)
-                return 0.0, 0.0
-            ahead = outgoing_close_ahead(loc, peers)
-            if ahead is not None and rear_clear(loc, peers):
-                # "maintain a distance greater than 1m": a robot that has come this close (one it
-                # could not hear, a degraded emitter) backs off, making room if the one ahead
-                # must give way
-                self.hold = "spacing"
-                self._update_blocked(f, loc, 0.0, True, False)
-                if x > YIELD_MIN_X:
-                    return self._reverse(loc, -self.lane)
-                return self._step_aside(f, loc, ahead)
+        cmd = self._give_way_out(f, loc, x, task, peers)
+        if cmd is not None:
+            return cmd
+        cmd = self._retreat_or_leave(f, loc, x, y, task, peers)
+        if cmd is not None:
+            return cmd
+        return self._route_lane_face(f, loc, x, y, task, peers, ahead2, passage)
+
+    def _give_way_out(self, f, loc, x: float, task: str, peers) -> tuple[float, float] | None:
+        """Right of way and spacing on the way out: a command to back off or step aside, or
+        None to drive on."""
+        if not (task == TO_FACE or (self._departed and x > ZONE_ENTRY_X)):
+            return None
+        # right of way: a robot heading home goes first; this one backs out of its path
+        other = homeward_ahead(loc, peers, YIELD_RELEASE_M if self._yielding else YIELD_M)
+        if other is not None and self._mouth_dead and self._waits_at_mouth(loc, other, peers):
+            other = None  # it waits outside the one-way mouth for this robot to come out
+        if other is not None and self._waits_for_aisle(other, peers):
+            other = None  # it waits at the mouth for the aisle, which this robot frees
+        if other is not None and self._waits_at_passage(loc, other, peers):
+            other = None  # it waits at a one-line passage for this robot to come out
+        self._yielding = other is not None
+        if other is not None:
+            self.hold = "yield"
+            self._update_blocked(f, loc, 0.0, True, False)
+            # the homeward lane is +y: give way towards -y unless it comes the other way
+            y_t = -self.lane if other.y > -0.5 * self.lane else self.lane
+            if x > YIELD_MIN_X and rear_clear(loc, peers):
+                return self._reverse(loc, y_t)
+            if x < MOUTH_X:
+                return self._step_aside(f, loc, other)
+            return 0.0, 0.0
+        ahead = outgoing_close_ahead(loc, peers)
+        if ahead is not None and rear_clear(loc, peers):
+            # "maintain a distance greater than 1m": a robot that has come this close (one it
+            # could not hear, a degraded emitter) backs off, making room if the one ahead
+            # must give way
+            self.hold = "spacing"
+            self._update_blocked(f, loc, 0.0, True, False)
+            if x > YIELD_MIN_X:
+                return self._reverse(loc, -self.lane)
+            return self._step_aside(f, loc, ahead)
+        return None
+
+    def _retreat_or_leave(self, f, loc, x: float, y: float, task: str,
+                          peers) -> tuple[float, float] | None:
+        """Back to the slot when one coming home has the aisle, and the wait to leave the zone:
+        a command while retreating, or None to go on out."""
         met = (not self._retreat and (task == TO_FACE or self._departed) and x < ZONE_ENTRY_X
                and self._homeward_in_aisle(x, y, peers))
         if met:
@@ -142,6 +160,11 @@ class Trips:
                 self.hold = "zone"
             else:
                 self._departed = True
+        return None
+
+    def _route_lane_face(self, f, loc, x: float, y: float, task: str, peers, ahead2: float,
+                         passage: bool) -> tuple[float, float]:
+        """The route out of the zone, then the outgoing lane (round dead robots) and the face."""
         if self._wps and x > MOUTH_X:  # already in the corridor (e.g. pushed there)
             self._wps = None
         if (self._wps or x < 0.0) and self._mouth_dead != self._route_dead:
