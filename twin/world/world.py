@@ -223,17 +223,7 @@ class World(Operations, Soil, Watches):
         self.metrics.energy[i] += energy
         battery = self.battery[i] - energy
 
-        excavating = False
-        if dig and load < 1.0:
-            row, face = self._contact[i]
-            if row >= 0 and self._face[row] == face:
-                excavating = True
-                rate = equations.excavation_rate(dc[EXCAVATION], z[k + 6]) * _DT
-                amount = min(rate, 1.0 - load, self._face_mass[row])
-                self.payload[i] = min(1.0, load + amount)
-                self._face_mass[row] -= amount
-                if self._face_mass[row] <= 1e-9:
-                    self._excavated(i, row)
+        excavating = self._dig(i, dc, load, z, k) if dig and load < 1.0 else False
         if deposit and in_zone and self.payload[i] > 0.0:
             self.metrics.mass_deposited += self.payload[i]
             self.payload[i] = 0.0
@@ -244,17 +234,43 @@ class World(Operations, Soil, Watches):
                 self.metrics.recharges[i] += 1  # one recharge per charging session
         self._charging[i] = charging
 
+        if self._drive_or_deplete(i, battery, dl, dr):
+            dl = dr = 0.0
+        serviced = self._advance_service(i, maint)
+        self._out[i] = ([dl, dr], [pl, pr, ps, pe], excavating, serviced)
+
+    def _dig(self, i: int, dc, load: float, z: list[float], k: int) -> bool:
+        """The tool at the face of the row it touches takes soil into the payload; whether it
+        excavated (it touches none, or not that row's face: it did not)."""
+        row, face = self._contact[i]
+        if row >= 0 and self._face[row] == face:
+            rate = equations.excavation_rate(dc[EXCAVATION], z[k + 6]) * _DT
+            amount = min(rate, 1.0 - load, self._face_mass[row])
+            self.payload[i] = min(1.0, load + amount)
+            self._face_mass[row] -= amount
+            if self._face_mass[row] <= 1e-9:
+                self._excavated(i, row)
+            return True
+        return False
+
+    def _drive_or_deplete(self, i: int, battery: float, dl: float, dr: float) -> bool:
+        """The step's battery level kept and the commanded motion handed to the robot's drive;
+        True when the battery is depleted (the robot dies, a fixed obstacle for the run)."""
         if battery <= 0.0:  # depleted: a fixed obstacle for the rest of the run
             self.battery[i] = 0.0
             self._die(i)
-            dl = dr = 0.0
-        else:
-            self.battery[i] = battery
-            if dl or dr or self._moving[i]:  # a parked robot's drive is already at rest
-                v, th, drive = 0.5 * (dl + dr), self._th[i], self._drives[i]
-                _set_velocity(drive, (v * math.cos(th), v * math.sin(th)))
-                _set_angular_velocity(drive, (dr - dl) / P.WHEEL_BASE)
-                self._moving[i] = bool(dl or dr)
+            return True
+        self.battery[i] = battery
+        if dl or dr or self._moving[i]:  # a parked robot's drive is already at rest
+            v, th, drive = 0.5 * (dl + dr), self._th[i], self._drives[i]
+            _set_velocity(drive, (v * math.cos(th), v * math.sin(th)))
+            _set_angular_velocity(drive, (dr - dl) / P.WHEEL_BASE)
+            self._moving[i] = bool(dl or dr)
+        return False
+
+    def _advance_service(self, i: int, maint: Maintenance) -> list:
+        """One step of the robot's maintenance; the subsystem serviced in it, if any (in a list:
+        this step's frame reports it, once)."""
         serviced = []
         if maint.queue[i]:
             done = maint.advance(i, self.degradation)
@@ -263,7 +279,7 @@ class World(Operations, Soil, Watches):
                 # Repaired as of the frame that reports it: the step's end, not its start.
                 self.metrics.repaired(i + 1, done, (self.tick + 1) * P.DT)
                 self._event("maintenance_done", i + 1, done)
-        self._out[i] = ([dl, dr], [pl, pr, ps, pe], excavating, serviced)
+        return serviced
 
     def _die(self, i: int) -> None:
         self._space.remove(*self._joints[i])
