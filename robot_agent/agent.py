@@ -94,19 +94,7 @@ class RobotAgent:
         loc = self.localisation
         pf = self.pfddr
         if sense.alive:
-            if sense.serviced:
-                pf.serviced(sense.serviced, tick)
-            pf.observe(sense, self._wheel_cmd)
-            if self._tool_check and self._record_check is not None:
-                self._record_check(sense)
-            loc.update(sense, peers)
-            if self._after_loc is not None:
-                self._after_loc(loc)
-            if peer_tick:
-                pf.handshake(sense, peers)
-            if any(s.startswith("motor") for s in sense.serviced):
-                self.drive.reset()  # its motors are as new
-            self.drive.observe(self._wheel_cmd, sense.wheel_mps)
+            self._sense(sense, peers, tick, peer_tick, loc, pf)
         self.controller.immobile = self.drive.immobile
         left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
         if self.drive.immobile and state in MOVING:
@@ -120,6 +108,30 @@ class RobotAgent:
         act = Act(tick, self.robot_id, [left, right], dig, deposit, charge, flags, localised, state)
         if not peer_tick:
             return AgentOutput(act, None, None)
+        return self._with_peer_messages(act, sense, tick, state, flags, localised, alive, loc, pf)
+
+    def _sense(self, sense: SenseFrame, peers: Mapping[int, Peer], tick: int, peer_tick: bool,
+               loc, pf) -> None:
+        """A living robot's frame taken in: PFDDR's observations, localisation, the handshake
+        on peer ticks, and the drive watch."""
+        if sense.serviced:
+            pf.serviced(sense.serviced, tick)
+        pf.observe(sense, self._wheel_cmd)
+        if self._tool_check and self._record_check is not None:
+            self._record_check(sense)
+        loc.update(sense, peers)
+        if self._after_loc is not None:
+            self._after_loc(loc)
+        if peer_tick:
+            pf.handshake(sense, peers)
+        if any(s.startswith("motor") for s in sense.serviced):
+            self.drive.reset()  # its motors are as new
+        self.drive.observe(self._wheel_cmd, sense.wheel_mps)
+
+    def _with_peer_messages(self, act: Act, sense: SenseFrame, tick: int, state: str,
+                            flags: list, localised: bool, alive: bool, loc,
+                            pf) -> AgentOutput:
+        """On a peer tick: the act with this robot's peer message and its telemetry."""
         hops = loc.hops if localised else 255
         x, y, heading = _coord(loc.x), _coord(loc.y), loc.heading
         battery = sense.battery
