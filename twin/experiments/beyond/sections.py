@@ -92,6 +92,38 @@ def _item_reactive(page: Page, combined: dict, ideal: dict) -> None:
         L += ["", "_No runs of these detectors yet._"]
 
 
+def _diagnosis_row(page: Page, a, pair: tuple, combined: dict, ideal: dict) -> list[str]:
+    """Item 2's table row of one detector; a headline for the periodic one (against the
+    same detector without diagnostics, ``pair[0]``)."""
+    share, n = share_below(combined.get(a, []), "excavation")
+    fa = false_alarms(ideal[a]) if a in ideal else None
+    m = values(combined.get(a, []), lambda r: run_mean_dc(r, "excavation"))
+    row = [
+        label(a),
+        str(len(combined.get(a, []))),
+        str(n),
+        fmt(m, 3),
+        pct(share),
+        "no data"
+        if share is None
+        else "met"
+        if share >= TARGET_EXCAVATION_SHARE
+        else "not met",
+        "-" if fa is None else str(fa),
+        "no data" if fa is None else "met" if fa == 0 else "not met",
+    ]
+    if a[2] == "periodic" and share is not None:
+        off, n_off = share_below(combined.get(pair[0], []), "excavation")
+        page.headline.append(
+            f"**{label(a)}**: {share:.0%} of {n} excavation detections below dc_E "
+            f"{LATE_DC} (target ≥ {TARGET_EXCAVATION_SHARE:.0%}: "
+            f"{'met' if share >= TARGET_EXCAVATION_SHARE else 'not met'}; without "
+            f"diagnostics {pct(off)} of {n_off}); false alarms in ideal runs: "
+            f"{'-' if fa is None else fa} (target 0)."
+        )
+    return row
+
+
 def _item_diagnosis(page: Page, combined: dict, ideal: dict) -> None:
     """Item 2: periodic self-diagnosis of the dig tool (excavation dc at detection)."""
     L = page.lines
@@ -111,34 +143,7 @@ def _item_diagnosis(page: Page, combined: dict, ideal: dict) -> None:
     for pair in pairs:
         for a in pair:
             arms2.append(a)
-            share, n = share_below(combined.get(a, []), "excavation")
-            fa = false_alarms(ideal[a]) if a in ideal else None
-            m = values(combined.get(a, []), lambda r: run_mean_dc(r, "excavation"))
-            rows.append(
-                [
-                    label(a),
-                    str(len(combined.get(a, []))),
-                    str(n),
-                    fmt(m, 3),
-                    pct(share),
-                    "no data"
-                    if share is None
-                    else "met"
-                    if share >= TARGET_EXCAVATION_SHARE
-                    else "not met",
-                    "-" if fa is None else str(fa),
-                    "no data" if fa is None else "met" if fa == 0 else "not met",
-                ]
-            )
-            if a[2] == "periodic" and share is not None:
-                off, n_off = share_below(combined.get(pair[0], []), "excavation")
-                page.headline.append(
-                    f"**{label(a)}**: {share:.0%} of {n} excavation detections below dc_E "
-                    f"{LATE_DC} (target ≥ {TARGET_EXCAVATION_SHARE:.0%}: "
-                    f"{'met' if share >= TARGET_EXCAVATION_SHARE else 'not met'}; without "
-                    f"diagnostics {pct(off)} of {n_off}); false alarms in ideal runs: "
-                    f"{'-' if fa is None else fa} (target 0)."
-                )
+            rows.append(_diagnosis_row(page, a, pair, combined, ideal))
     if rows:
         L += [""] + md_table(
             [
@@ -216,6 +221,36 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
         L += ["", f"(Runs of other scenarios in the store, not used here: {', '.join(others)}.)"]
 
 
+def _scaling_headline(page: Page, groups: dict[tuple[str, int, bool], list[dict]]) -> None:
+    """The headline at the largest swarm run, and the swarm sizes of the campaign not run yet."""
+    big = max(n for _, n, _ in groups)
+    parts = []
+    for v, n, pf in sorted(groups):
+        if n == big:
+            rs = groups[v, n, pf]
+            b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
+            parts.append(
+                f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
+                + (f"{b[0]:.1f} blocks" if b else "-")
+                + ", "
+                f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
+                f"{len(rs)} runs"
+            )
+    page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
+    have = {(n, pf) for _, n, pf in groups}
+    absent = [
+        f"{want} robots PFDDR {'on' if pf else 'off'}"
+        for want in (5, 10, 20, 50)
+        for pf in (False, True)
+        if (want, pf) not in have
+    ]
+    if absent:
+        page.missing.append(
+            f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)"
+        )
+
+
+
 def _scaling_table(page: Page, runs: list[dict]) -> None:
     """Item 4's table, figure and headline of metrics against swarm size (``runs`` not empty)."""
     L = page.lines
@@ -265,31 +300,7 @@ def _scaling_table(page: Page, runs: list[dict]) -> None:
         rows,
     )
     page.figure(fig_scaling(runs), "scaling", "scaling: metrics against swarm size")
-    big = max(n for _, n, _ in groups)
-    parts = []
-    for v, n, pf in sorted(groups):
-        if n == big:
-            rs = groups[v, n, pf]
-            b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
-            parts.append(
-                f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
-                + (f"{b[0]:.1f} blocks" if b else "-")
-                + ", "
-                f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
-                f"{len(rs)} runs"
-            )
-    page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
-    have = {(n, pf) for _, n, pf in groups}
-    absent = [
-        f"{want} robots PFDDR {'on' if pf else 'off'}"
-        for want in (5, 10, 20, 50)
-        for pf in (False, True)
-        if (want, pf) not in have
-    ]
-    if absent:
-        page.missing.append(
-            f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)"
-        )
+    _scaling_headline(page, groups)
 
 
 def _rtf_table(page: Page) -> None:
