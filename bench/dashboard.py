@@ -173,6 +173,31 @@ def _measure_feed(app, client, page, refreshes: list, cost: list, seconds: float
     }
 
 
+def _time_refreshes(app, refreshes: list[float], cost: list[float]) -> None:
+    """Wrap ``app.update``: each refresh with new data (not an idle tick of the loop) appends
+    its time to ``refreshes`` and its cost to ``cost``."""
+    inner = app.update
+
+    def timed_update() -> None:
+        seen = app._seen
+        t = time.perf_counter()
+        inner()
+        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
+            refreshes.append(time.monotonic())
+            cost.append(time.perf_counter() - t)
+
+    app.update = timed_update
+
+
+def _start_js_profiler(page):
+    """Chromium's sampling profiler on the page (1 ms), started; read with Profiler.stop."""
+    profiler = page.context.new_cdp_session(page)
+    profiler.send("Profiler.enable")
+    profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
+    profiler.send("Profiler.start")
+    return profiler
+
+
 def feed(
     robots: int,
     seconds: float,
@@ -202,19 +227,9 @@ def feed(
     tape = record_tape(world, robots, 300)
 
     app = DashboardApp(session, config.run_id, port=_free_port())
-    refreshes = []
-    cost = []
-    inner = app.update
-
-    def timed_update() -> None:
-        seen = app._seen
-        t = time.perf_counter()
-        inner()
-        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
-            refreshes.append(time.monotonic())
-            cost.append(time.perf_counter() - t)
-
-    app.update = timed_update
+    refreshes: list[float] = []
+    cost: list[float] = []
+    _time_refreshes(app, refreshes, cost)
     pub = threading.Thread(target=publish_tape, daemon=True,
                            args=(session, keys, config, robots, tape, stop, info))  # fmt: skip
     pub.start()
@@ -225,10 +240,7 @@ def feed(
         client = WsClient(app.server.get_port())
     profiler = None
     if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
-        profiler = page.context.new_cdp_session(page)
-        profiler.send("Profiler.enable")
-        profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
-        profiler.send("Profiler.start")
+        profiler = _start_js_profiler(page)
     out = _measure_feed(app, client, page, refreshes, cost, seconds, robots, info)
     if profiler is not None:
         print_js_profile(profiler.send("Profiler.stop")["profile"])
