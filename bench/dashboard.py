@@ -25,18 +25,18 @@ agents, and RSS is then the dashboard's own).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
 import json
 import os
 import platform
-import random
 import subprocess
 import sys
 import threading
 import time
 
 from bench.browser_probe import COUNT_JS, RENDERS_JS, print_js_profile
+from bench.feed_tape import publish_tape, record_tape
+from bench.ws_client import WsClient
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -57,42 +57,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class WsClient:
-    """A websocket client speaking just enough of viser's protocol to count as a browser."""
-
-    def __init__(self, port: int):
-        import msgspec
-        import viser
-        import websockets.sync.client as wsc
-        from viser import _messages as vm
-
-        self.ws = wsc.connect(
-            f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None
-        )
-        msg = vm.ViewerCameraMessage(
-            wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 3.0), fov=1.0, near=0.01, far=100.0,
-            image_height=600, image_width=800, look_at=(0.0, 0.0, 0.0),
-            up_direction=(0.0, 0.0, 1.0),
-        )  # fmt: skip
-        d = msg.as_serializable_dict()
-        d["type"] = type(msg).__name__
-        self.ws.send(msgspec.msgpack.encode(d))
-        self.frames = 0
-        self.bytes = 0
-        threading.Thread(target=self._drain, daemon=True).start()
-
-    def _drain(self) -> None:
-        with contextlib.suppress(Exception):
-            while True:
-                m = self.ws.recv()
-                self.frames += 1
-                self.bytes += len(m)
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.ws.close()
-
-
 # --- 1. real-time factor with and without a dashboard --------------------------------------------
 
 
@@ -100,11 +64,11 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
     """Run one lockstep twin the way ``swarm-twin up`` wires it; returns the figures."""
     import zenoh
 
-    from twin.config import RunConfig
-    from twin.results import dumps_result
-    from twin.runner import spawn_agents, stop_processes
-    from twin.transport import free_tcp_endpoint, zenoh_config
-    from twin.world_node import WorldNode
+    from twin.experiments.files import dumps_result
+    from twin.launch.runner import spawn_agents, stop_processes
+    from twin.protocol.config import RunConfig
+    from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+    from twin.world.node import WorldNode
 
     config = RunConfig(scenario="combined", robots=robots, seed=1, duration=duration,
                        clock="lockstep", maintenance="auto",
@@ -150,123 +114,28 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
 # --- 2. the 20-robot, 100-block feed -------------------------------------------------------------
 
 
-def feed(
-    robots: int,
-    seconds: float,
-    browser: bool,
-    viewport: tuple[int, int] = (1600, 1000),
-    dpr: float | None = None,
-) -> dict:
-    """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
-    import zenoh
+def _open_browser_client(app, viewport: tuple[int, int], dpr: float | None):
+    """Headless chromium on the dashboard's page, counting refreshes rendered; (pw, page)."""
+    from playwright.sync_api import sync_playwright
 
-    from dashboard.app import DashboardApp
-    from twin.config import RunConfig
-    from twin.transport import in_memory_config
-    from twin.wire import Act, AgentState, Keys
-    from twin.world import World
+    pw = sync_playwright().start()
+    b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
+        "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--no-first-run", "--disable-quic",
+        "--js-flags=--expose-gc"])  # fmt: skip
+    page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.add_init_script(RENDERS_JS)
+    page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
+    page.wait_for_selector("text=/t = [0-9.]+ s/", timeout=60_000)
+    # viser's websocket lives in a web worker, out of Playwright's sight: count instead how
+    # often the page's own text of the world's clock changes, i.e. refreshes rendered
+    page.evaluate(COUNT_JS)
+    return pw, page
 
-    config = RunConfig(scenario="combined", robots=robots, seed=2, duration=86400.0,
-                       clock="realtime", maintenance="operator", run_id="benchfeed")  # fmt: skip
-    keys = Keys(config.run_id)
-    world = World(config)
-    world.reset()
-    session = zenoh.open(in_memory_config())
-    stop = threading.Event()
-    info = {"world_tps": 0.0}
 
-    def recording(periods: int) -> list[tuple[bytes, list[bytes]]]:
-        """``periods`` telemetry periods (0.1 simulated s) of the world, encoded up front, so
-        that making the feed costs the measurement nothing (a 20-robot world steps slowly)."""
-        rng = random.Random(0)
-        cmds = {r: (0.2, 0.2) for r in range(1, robots + 1)}
-        out = []
-        for k in range(periods):
-            for _ in range(10):
-                if rng.random() < 0.05:
-                    r = rng.randint(1, robots)
-                    cmds[r] = (rng.uniform(-0.22, 0.22), rng.uniform(-0.22, 0.22))
-                acts = {r: Act(world.tick, r, list(c), True, False, False, [], True, "to_face")
-                        for r, c in cmds.items()}  # fmt: skip
-                world.step(acts)
-            row = k // 10 % world.layout.n_rows
-            if k % 10 == 0 and world._face[row] < world.layout.n_cols:
-                world._excavated(0, row)  # the soil changes too: a block a simulated second
-            ws = world.world_state()
-            states = [AgentState(
-                world.tick, world.t, r, "to_face", rob["x"], rob["y"], rob["heading_rad"],
-                r % 4 != 0, 1 + r % 3, rob["battery"], rob["payload"],
-                ["motor"] if r % 7 == 0 else [], True,
-                {"sensor": 0.0, "motor_both_empty": 0.0023}, {"sensor": 0.0,
-                 "motor_both_empty": 0.0034}, {"sensor": 50, "motor_both_empty": 50},
-            ).to_msgpack() for r, rob in enumerate(ws.robots, start=1)]  # fmt: skip
-            out.append((ws.to_msgpack(), states))
-        return out
-
-    tape = recording(300)  # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
-
-    def publish() -> None:
-        from twin.wire import RunInfo
-
-        pub_state = session.declare_publisher(keys.world_state)
-        pub_run = session.declare_publisher(keys.world_run)
-        pubs = {r: session.declare_publisher(keys.state(r)) for r in range(1, robots + 1)}
-        run = RunInfo("running", 0, 0.0, config.to_dict(), "bench").to_msgpack()
-        period = 0.1  # 10 Hz, as the world publishes
-        next_t = t0 = time.monotonic()
-        sent = 0
-        while not stop.is_set():
-            ws, states = tape[sent % len(tape)]
-            pub_state.put(ws)
-            if sent % 10 == 0:
-                pub_run.put(run)
-            for r, st in enumerate(states, start=1):
-                pubs[r].put(st)
-            sent += 1
-            info["world_tps"] = 10 * sent / (time.monotonic() - t0)
-            next_t += period
-            stop.wait(max(0.0, next_t - time.monotonic()))
-
-    app = DashboardApp(session, config.run_id, port=_free_port())
-    refreshes = []
-    cost = []
-    inner = app.update
-
-    def timed_update() -> None:
-        seen = app._seen
-        t = time.perf_counter()
-        inner()
-        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
-            refreshes.append(time.monotonic())
-            cost.append(time.perf_counter() - t)
-
-    app.update = timed_update
-    pub = threading.Thread(target=publish, daemon=True)
-    pub.start()
-    page = pw = client = None
-    if browser:
-        from playwright.sync_api import sync_playwright
-
-        pw = sync_playwright().start()
-        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
-            "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-            "--disable-background-networking", "--no-first-run", "--disable-quic",
-            "--js-flags=--expose-gc"])  # fmt: skip
-        page = b.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-        page.add_init_script(RENDERS_JS)
-        page.goto(app.url + (f"/?fixedDpr={dpr:g}" if dpr else ""))
-        page.wait_for_selector("text=/t = [0-9.]+ s/", timeout=60_000)
-        # viser's websocket lives in a web worker, out of Playwright's sight: count instead how
-        # often the page's own text of the world's clock changes, i.e. refreshes rendered
-        page.evaluate(COUNT_JS)
-    else:
-        client = WsClient(app.server.get_port())
-    profiler = None
-    if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
-        profiler = page.context.new_cdp_session(page)
-        profiler.send("Profiler.enable")
-        profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
-        profiler.send("Profiler.start")
+def _measure_feed(app, client, page, refreshes: list, cost: list, seconds: float, robots: int,
+                  info: dict) -> dict:  # fmt: skip
+    """Sample RSS (and the page's JS heap) once a second after warm-up; the feed's figures."""
     rss, heap = [], []
     t_end = time.monotonic() + seconds
     warm = time.monotonic() + min(10.0, seconds / 4)  # scene built, caches warm
@@ -287,7 +156,7 @@ def feed(
     n_frames = (client.frames if client else page.evaluate("window.__updates")) - f0[1]
     fps = (page.evaluate("window.__frames") - f0[3]) / (now - f0[0]) if page else float("nan")
     n_refresh = len(refreshes) - f0[2]
-    out = {
+    return {
         "robots": robots,
         "blocks": app.scene.total_blocks if app.scene else 0,
         "refresh_hz": n_refresh / (now - f0[0]),
@@ -302,6 +171,77 @@ def feed(
         "js_heap_mb": heap,
         "world_ticks_per_s": info["world_tps"],
     }
+
+
+def _time_refreshes(app, refreshes: list[float], cost: list[float]) -> None:
+    """Wrap ``app.update``: each refresh with new data (not an idle tick of the loop) appends
+    its time to ``refreshes`` and its cost to ``cost``."""
+    inner = app.update
+
+    def timed_update() -> None:
+        seen = app._seen
+        t = time.perf_counter()
+        inner()
+        if app._seen != seen:  # a refresh with new data (not an idle tick of the loop)
+            refreshes.append(time.monotonic())
+            cost.append(time.perf_counter() - t)
+
+    app.update = timed_update
+
+
+def _start_js_profiler(page):
+    """Chromium's sampling profiler on the page (1 ms), started; read with Profiler.stop."""
+    profiler = page.context.new_cdp_session(page)
+    profiler.send("Profiler.enable")
+    profiler.send("Profiler.setSamplingInterval", {"interval": 1000})
+    profiler.send("Profiler.start")
+    return profiler
+
+
+def feed(
+    robots: int,
+    seconds: float,
+    browser: bool,
+    viewport: tuple[int, int] = (1600, 1000),
+    dpr: float | None = None,
+) -> dict:
+    """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
+    import zenoh
+
+    from dashboard.app import DashboardApp
+    from twin.protocol.config import RunConfig
+    from twin.protocol.transport import in_memory_config
+    from twin.protocol.wire import Keys
+    from twin.world.world import World
+
+    config = RunConfig(scenario="combined", robots=robots, seed=2, duration=86400.0,
+                       clock="realtime", maintenance="operator", run_id="benchfeed")  # fmt: skip
+    keys = Keys(config.run_id)
+    world = World(config)
+    world.reset()
+    session = zenoh.open(in_memory_config())
+    stop = threading.Event()
+    info = {"world_tps": 0.0}
+
+    # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
+    tape = record_tape(world, robots, 300)
+
+    app = DashboardApp(session, config.run_id, port=_free_port())
+    refreshes: list[float] = []
+    cost: list[float] = []
+    _time_refreshes(app, refreshes, cost)
+    pub = threading.Thread(target=publish_tape, daemon=True,
+                           args=(session, keys, config, robots, tape, stop, info))  # fmt: skip
+    pub.start()
+    page = pw = client = None
+    if browser:
+        pw, page = _open_browser_client(app, viewport, dpr)
+    else:
+        client = WsClient(app.server.get_port())
+    profiler = None
+    if page is not None and os.environ.get("SWARM_TWIN_PROFILE_JS"):
+        profiler = _start_js_profiler(page)
+    out = _measure_feed(app, client, page, refreshes, cost, seconds, robots, info)
     if profiler is not None:
         print_js_profile(profiler.send("Profiler.stop")["profile"])
     stop.set()
@@ -338,54 +278,25 @@ def _child(args: list[str]) -> dict:
     return json.loads(lines[-1])
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.dashboard", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--duration", type=float, default=120.0, help="simulated s per twin run")
-    p.add_argument("--robots", type=int, default=5, help="swarm of the twin runs")
-    p.add_argument("--feed-robots", type=int, default=20)
-    p.add_argument("--feed-s", type=float, default=60.0, help="wall seconds of the feed test")
-    p.add_argument("--browser", action="store_true", help="headless chromium as the client")
-    p.add_argument("--viewport", type=_viewport, default=(1600, 1000), metavar="WxH",
-                   help="browser window in CSS pixels (default 1600x1000)")  # fmt: skip
-    p.add_argument("--dpr", type=float, default=None,
-                   help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
-                   "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
-    p.add_argument("--skip-twin", action="store_true", help="only the feed test")
-    p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
-    args = p.parse_args(argv)
-    if args.child == "feed":
-        print(
-            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
-        )
-        return 0
-    if args.child:
-        print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
-        return 0
-
-    print(
-        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}"
-    )
+def _report_twin(args) -> None:
+    """Part 1: the twin's real-time factor without and with a dashboard, in child processes."""
     common = ["--robots", str(args.robots), "--duration", str(args.duration)]
-    if not args.skip_twin:
-        print(
-            f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
-            "world + dashboard in one process, agents in their own"
-        )
-        base = _child(["--child", "twin", *common])
-        dash = _child(["--child", "twin-dashboard", *common])
-        print(f"{'without dashboard':<26}{base['rate']:8.2f} sim s / wall s")
-        print(f"{'with dashboard + client':<26}{dash['rate']:8.2f} sim s / wall s")
-        print(
-            f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
-            f"{'yes' if base['digest'] == dash['digest'] else 'NO'}"
-        )
-    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots), "--feed-s",
-             str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
-    fargs += ["--browser"] if args.browser else []
-    fargs += ["--dpr", str(args.dpr)] if args.dpr else []
-    f = _child(fargs)
+    print(
+        f"# 1. {args.robots} robots, combined, {args.duration:.0f} simulated s, lockstep, "
+        "world + dashboard in one process, agents in their own"
+    )
+    base = _child(["--child", "twin", *common])
+    dash = _child(["--child", "twin-dashboard", *common])
+    print(f"{'without dashboard':<26}{base['rate']:8.2f} sim s / wall s")
+    print(f"{'with dashboard + client':<26}{dash['rate']:8.2f} sim s / wall s")
+    print(
+        f"# with / without: {dash['rate'] / base['rate']:.3f}; identical results: "
+        f"{'yes' if base['digest'] == dash['digest'] else 'NO'}"
+    )
+
+
+def _report_feed(args, f: dict) -> None:
+    """Part 2: print the feed's figures and whether the dashboard kept up in bounded memory."""
     rss = f["rss_mb"]
     client = "chromium" if args.browser else "websocket client"
     print(
@@ -424,6 +335,44 @@ def main(argv: list[str] | None = None) -> int:
         f"# a refresh for every WorldState (within 10 %) and bounded memory: "
         f"{'yes' if ok else 'NO'}"
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.dashboard", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--duration", type=float, default=120.0, help="simulated s per twin run")
+    p.add_argument("--robots", type=int, default=5, help="swarm of the twin runs")
+    p.add_argument("--feed-robots", type=int, default=20)
+    p.add_argument("--feed-s", type=float, default=60.0, help="wall seconds of the feed test")
+    p.add_argument("--browser", action="store_true", help="headless chromium as the client")
+    p.add_argument("--viewport", type=_viewport, default=(1600, 1000), metavar="WxH",
+                   help="browser window in CSS pixels (default 1600x1000)")  # fmt: skip
+    p.add_argument("--dpr", type=float, default=None,
+                   help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
+                   "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
+    p.add_argument("--skip-twin", action="store_true", help="only the feed test")
+    p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.child == "feed":
+        print(
+            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
+        )
+        return 0
+    if args.child:
+        print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
+        return 0
+
+    print(
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"python {platform.python_version()}, load average {os.getloadavg()[0]:.1f}"
+    )
+    if not args.skip_twin:
+        _report_twin(args)
+    fargs = ["--child", "feed", "--feed-robots", str(args.feed_robots), "--feed-s",
+             str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
+    fargs += ["--browser"] if args.browser else []
+    fargs += ["--dpr", str(args.dpr)] if args.dpr else []
+    _report_feed(args, _child(fargs))
     return 0
 
 

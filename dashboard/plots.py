@@ -6,7 +6,7 @@ History is sampled once per simulated second from ``WorldState`` (ground truth) 
 second, so neither the memory nor the browser's work grows with the run's length.
 
 What PFDDR believes, on the dc scale: a power array's median is a draw, ``p(dc)`` times the
-nominal one (``twin.model.power_multiplier``), and its threshold is the draw at
+nominal one (``twin.protocol.equations.power_multiplier``), and its threshold is the draw at
 ``threshold_dc``; so ``dc_at_power_multiplier(median / threshold * p(threshold_dc))`` is the dc
 the median implies (motor: the worst of its four arrays). The sensing-handshake array records
 0/1 failures against a threshold of 0: it has no dc to read, so its curve sits at
@@ -22,8 +22,8 @@ from collections import deque
 import numpy as np
 import viser
 
-from twin import model
-from twin.wire import AgentState, WorldState
+from twin.protocol import equations
+from twin.protocol.wire import AgentState, WorldState
 
 HISTORY = 900  # samples kept (one per simulated second: the paper's 15-minute run)
 SAMPLE_EVERY_S = 1.0  # simulated seconds between samples
@@ -51,14 +51,14 @@ def believed_dc(agent: AgentState | None, subsystem: str, threshold_dc: float) -
         if med is None:
             return 0.0
         return threshold_dc if med > agent.thresholds.get("sensor", 0.0) else 0.0
-    p_thr = model.power_multiplier(threshold_dc)
+    p_thr = equations.power_multiplier(threshold_dc)
     best = 0.0
     for k in names:
         med, thr = agent.medians.get(k), agent.thresholds.get(k, 0.0)
         if med is None or thr <= 0.0:
             continue
         p = min(1.999, max(1.0, med / thr * p_thr))
-        dc = model.dc_at_power_multiplier(p)
+        dc = equations.dc_at_power_multiplier(p)
         best = max(best, dc)
     return best
 

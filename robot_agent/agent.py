@@ -3,9 +3,10 @@
 Pure and deterministic: no transport, no wall clock; all randomness comes from
 ``np.random.default_rng([config.seed, robot_id])``. The same frames and peer messages in the
 same order give the same outputs, bit for bit. The agent imports only the published model
-(``twin.params``, ``twin.model``, ``twin.wire``, ``twin.config``, ``twin.geometry``), never the
-world: it knows its own :class:`~twin.wire.SenseFrame` and its neighbours'
-:class:`~twin.wire.Peer` messages, nothing else.
+(``twin.protocol.params``, ``twin.protocol.equations``, ``twin.protocol.wire``,
+``twin.protocol.config``, ``twin.protocol.site``), never the world: it knows its own
+:class:`~twin.protocol.wire.SenseFrame` and its neighbours'
+:class:`~twin.protocol.wire.Peer` messages, nothing else.
 
 Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
 handshake runs at peer ticks, completed maintenance clears flags, the drive watch reads the
@@ -22,13 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_agent.controller import DEAD, IMMOBILE, MOVING, Controller
-from robot_agent.detectors import make_detector
+from robot_agent.detectors.factory import make_detector
 from robot_agent.drive_watch import DriveWatch
 from robot_agent.localisation import ChainLocaliser
-from twin import geometry
-from twin import params as P
-from twin.config import RunConfig
-from twin.wire import Act, AgentState, Peer, SenseFrame
+from twin.protocol import params as P
+from twin.protocol import site
+from twin.protocol.config import RunConfig
+from twin.protocol.wire import Act, AgentState, Peer, SenseFrame
 
 _COORD_LIMIT = 1e4
 
@@ -64,14 +65,14 @@ class RobotAgent:
         self.robot_id = robot_id
         self.config = config
         self.rng = np.random.default_rng([config.seed, robot_id])
-        lay = geometry.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
+        lay = site.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id))
         self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)
         self._wheel_cmd = (0.0, 0.0)
         self.drive = DriveWatch()  # do its own wheels still move it? (its encoders)
         self._tool_check = False  # the previous act ran the dig tool as a self-diagnosis check
-        # optional detector hooks (robot_agent.detectors): the check's draws, the localiser
+        # optional detector hooks (robot_agent.detectors.factory): the check's draws, the localiser
         self._record_check = getattr(self.pfddr, "tool_check", None)
         self._after_loc = getattr(self.pfddr, "after_localisation", None)
         self._state = self.controller.task
@@ -93,19 +94,7 @@ class RobotAgent:
         loc = self.localisation
         pf = self.pfddr
         if sense.alive:
-            if sense.serviced:
-                pf.serviced(sense.serviced, tick)
-            pf.observe(sense, self._wheel_cmd)
-            if self._tool_check and self._record_check is not None:
-                self._record_check(sense)
-            loc.update(sense, peers)
-            if self._after_loc is not None:
-                self._after_loc(loc)
-            if peer_tick:
-                pf.handshake(sense, peers)
-            if any(s.startswith("motor") for s in sense.serviced):
-                self.drive.reset()  # its motors are as new
-            self.drive.observe(self._wheel_cmd, sense.wheel_mps)
+            self._sense(sense, peers, tick, peer_tick, loc, pf)
         self.controller.immobile = self.drive.immobile
         left, right, dig, deposit, charge, state = self.controller.step(sense, loc, pf.flags, peers)
         if self.drive.immobile and state in MOVING:
@@ -119,6 +108,30 @@ class RobotAgent:
         act = Act(tick, self.robot_id, [left, right], dig, deposit, charge, flags, localised, state)
         if not peer_tick:
             return AgentOutput(act, None, None)
+        return self._with_peer_messages(act, sense, tick, state, flags, localised, alive, loc, pf)
+
+    def _sense(self, sense: SenseFrame, peers: Mapping[int, Peer], tick: int, peer_tick: bool,
+               loc, pf) -> None:
+        """A living robot's frame taken in: PFDDR's observations, localisation, the handshake
+        on peer ticks, and the drive watch."""
+        if sense.serviced:
+            pf.serviced(sense.serviced, tick)
+        pf.observe(sense, self._wheel_cmd)
+        if self._tool_check and self._record_check is not None:
+            self._record_check(sense)
+        loc.update(sense, peers)
+        if self._after_loc is not None:
+            self._after_loc(loc)
+        if peer_tick:
+            pf.handshake(sense, peers)
+        if any(s.startswith("motor") for s in sense.serviced):
+            self.drive.reset()  # its motors are as new
+        self.drive.observe(self._wheel_cmd, sense.wheel_mps)
+
+    def _with_peer_messages(self, act: Act, sense: SenseFrame, tick: int, state: str,
+                            flags: list, localised: bool, alive: bool, loc,
+                            pf) -> AgentOutput:
+        """On a peer tick: the act with this robot's peer message and its telemetry."""
         hops = loc.hops if localised else 255
         x, y, heading = _coord(loc.x), _coord(loc.y), loc.heading
         battery = sense.battery

@@ -7,7 +7,7 @@ face, for a few seconds a trip, so its excavation array is seldom refreshed. Her
 at its slot in the charging zone runs the tool for ``CHECK_STEPS`` steps, at most once every
 ``PERIOD_STEPS``: the world draws excavation power whenever the tool is commanded, soil or not
 (``p_E (0.02 + N(0, 0.002))``), so the check's draws are the same quantity the excavation array
-holds and go into it (:meth:`robot_agent.pfddr.Pfddr.tool_check`).
+holds and go into it (:meth:`robot_agent.detectors.pfddr.Pfddr.tool_check`).
 
 Our choices: the check runs while the robot charges (the charger covers the tool's 2 %/s and
 the robot stays parked anyway), and at every other stop at its slot too (after a deposit) when
@@ -18,7 +18,7 @@ the tool has degraded past the threshold since the last dig.
 
 from __future__ import annotations
 
-from twin import params as P
+from twin.protocol import params as P
 
 PERIOD_S = 120.0  # at most one check every two minutes of simulated time (tuned, docs/model.md)
 CHECK_S = 3.0  # 30 draws: 3 states over half the excavation array

@@ -1,0 +1,189 @@
+"""The configuration of one run, validated field by field.
+
+Every field has a default (the paper's experiment) and an allowed range; a bad value raises
+:class:`ConfigError` naming the field and what is allowed. The same record travels on the wire
+(``RunInfo.config``) so that agents started by hand learn the run they joined.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from twin.protocol import params as P
+
+
+class ConfigError(ValueError):
+    """A configuration value outside its allowed range; the text names the field."""
+
+
+# name -> (kind, allowed). kind: "int", "float", "bool", "choice", "str".
+_RULES: dict[str, tuple[str, Any]] = {
+    "scenario": ("choice", P.SCENARIOS),
+    "faulty": ("int", (0, 1000)),
+    "pfddr": ("bool", None),
+    "robots": ("int", (1, 50)),
+    "seed": ("int", (0, 2**63 - 1)),
+    "duration": ("float", (0.01, 864000.0)),
+    "maintenance": ("choice", ("auto", "operator")),
+    "clock": ("choice", ("lockstep", "realtime")),
+    "speed": ("float", (0.01, 1000.0)),
+    "tunnel_width_m": ("float", (0.4, 4.0)),
+    "soil_length_m": ("float", (0.2, 50.0)),
+    "fault_rate": ("float", (0.0, 1.0)),
+    "combined_rate_min": ("float", (0.0, 1.0)),
+    "combined_rate_max": ("float", (0.0, 1.0)),
+    "dc_step": ("float", (0.0, 1.0)),
+    "threshold_dc": ("float", (0.001, 0.5)),
+    "detector": ("choice", ("median", "reactive", "trend")),
+    "run_id": ("str", 64),
+    "diagnostics": ("choice", ("off", "periodic")),
+    "spacing_patience_s": ("float", (0.0, 3600.0)),
+}
+
+
+# The fields of the first release; any later field enters digests only when set (stable_dict).
+_FIRST_RELEASE_FIELDS = frozenset((
+    "scenario", "faulty", "pfddr", "robots", "seed", "duration", "maintenance", "clock", "speed",
+    "tunnel_width_m", "soil_length_m", "fault_rate", "combined_rate_min", "combined_rate_max",
+    "dc_step", "threshold_dc", "detector", "run_id",
+))
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run of the excavation experiment.
+
+    Args:
+        scenario: degradation scenario: ``ideal``, ``sensor``, ``motor``, ``excavation`` (the
+            first ``faulty`` robots degrade that subsystem at ``fault_rate``) or ``combined``
+            (every subsystem of every robot at its own rate drawn from U(combined_rate_min,
+            combined_rate_max)).
+        faulty: number of faulty robots in the isolation scenarios (0..robots).
+        pfddr: predictive fault detection, diagnosis and recovery on the agents.
+        robots: swarm size (paper: 5).
+        seed: the run's seed; the world and every agent derive their generators from it.
+        duration: simulated seconds (paper: 900).
+        maintenance: ``auto`` (on arrival, as in the paper) or ``operator`` (on command).
+        clock: ``lockstep`` (deterministic) or ``realtime`` (paced to the wall clock).
+        speed: real-time factor in ``realtime`` mode.
+        tunnel_width_m: corridor width (paper: 0.8 m).
+        soil_length_m: length of soil beyond the excavation zone start.
+        fault_rate: per-second probability that a faulty dc grows by ``dc_step`` (paper: 0.15).
+        combined_rate_min, combined_rate_max: range of per-subsystem rates in ``combined``.
+        dc_step: dc increment (paper: 0.01).
+        threshold_dc: dc at which PFDDR power thresholds are set from the model (model.md).
+        detector: fault detector of the agents: ``median`` of the detection arrays (the paper's
+            PFDDR), ``reactive`` (faults seen only once they are failures: the paper's promised
+            baseline) or ``trend`` (degradation and its trend estimated from the same signals,
+            maintenance scheduled from the prediction); see docs/faults.md.
+        run_id: key-expression chunk naming this run on the bus.
+        diagnostics: ``periodic`` self-diagnosis: a robot regularly runs a short check of the
+            actuators it uses rarely (the dig tool, while charging) into the same arrays;
+            ``off`` as in the paper.
+        spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
+            still load): since model version 2 robots heading home never hold an outgoing robot
+            by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
+    """
+
+    scenario: str = "ideal"
+    faulty: int = 0
+    pfddr: bool = True
+    robots: int = P.N_ROBOTS
+    seed: int = 0
+    duration: float = P.RUN_DURATION
+    maintenance: str = "auto"
+    clock: str = "lockstep"
+    speed: float = 1.0
+    tunnel_width_m: float = P.CORRIDOR_WIDTH
+    soil_length_m: float = P.SOIL_LENGTH
+    fault_rate: float = P.FAULT_RATE
+    combined_rate_min: float = P.COMBINED_RATE_RANGE[0]
+    combined_rate_max: float = P.COMBINED_RATE_RANGE[1]
+    dc_step: float = P.DC_STEP
+    threshold_dc: float = P.THRESHOLD_DC
+    detector: str = "median"
+    run_id: str = "default"
+    diagnostics: str = "off"
+    spacing_patience_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _check(f.name, getattr(self, f.name))
+            kind = _RULES[f.name][0]
+            if kind == "float":  # ints are accepted for float fields; store floats
+                object.__setattr__(self, f.name, float(getattr(self, f.name)))
+        if self.faulty > self.robots:
+            raise ConfigError(f"faulty: {self.faulty} is more than robots ({self.robots})")
+        if self.combined_rate_min > self.combined_rate_max:
+            raise ConfigError("combined_rate_min: must not exceed combined_rate_max")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        """Build from a map; unknown fields are an error that names them."""
+        if not isinstance(d, dict):
+            raise ConfigError("config must be a map of field names to values")
+        unknown = sorted(set(d) - set(_RULES), key=str)
+        if unknown:
+            raise ConfigError(f"{unknown[0]}: unknown config field (known: {', '.join(_RULES)})")
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> RunConfig:
+        return RunConfig.from_dict({**self.to_dict(), **changes})
+
+    def stable_dict(self) -> dict[str, Any]:
+        """``to_dict()`` without fields added after the first release that are at their default:
+        adding an option never changes the digest (or derived seed) of a run that doesn't use
+        it, so stored campaign runs stay valid."""
+        d = self.to_dict()
+        for f in fields(self):
+            if f.name not in _FIRST_RELEASE_FIELDS and d[f.name] == f.default:
+                del d[f.name]
+        return d
+
+    def digest(self) -> str:
+        """Stable hash of the model-relevant config (run_id, clock and speed excluded) and of
+        the model's version: a campaign never resumes from runs an older model made."""
+        d = self.stable_dict()
+        for k in ("run_id", "clock", "speed"):
+            d.pop(k)
+        d["model_version"] = P.MODEL_VERSION
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _check(name: str, value: Any) -> None:
+    kind, allowed = _RULES[name]
+    if kind == "bool":
+        if type(value) is not bool:
+            raise ConfigError(f"{name}: must be true or false, got {value!r}")
+    elif kind == "choice":
+        if value not in allowed:
+            raise ConfigError(f"{name}: must be one of {', '.join(allowed)}, got {value!r}")
+    elif kind == "str":
+        ok = isinstance(value, str) and 0 < len(value) <= allowed
+        if not ok or not all(c.isalnum() or c in "-_." for c in value):
+            raise ConfigError(
+                f"{name}: must be 1-{allowed} characters of letters, digits, '-', '_' or '.', "
+                f"got {value!r}"
+            )
+    else:
+        lo, hi = allowed
+        numeric = (int,) if kind == "int" else (int, float)
+        if type(value) is bool or not isinstance(value, numeric) or not (lo <= value <= hi):
+            what = "an integer" if kind == "int" else "a number"
+            raise ConfigError(f"{name}: must be {what} in [{lo}, {hi}], got {value!r}")
+
+
+def allowed(name: str) -> str:
+    """Human text of a field's allowed values (for CLI help)."""
+    kind, a = _RULES[name]
+    if kind == "choice":
+        return "{" + ",".join(a) + "}"
+    if kind in ("int", "float"):
+        return f"[{a[0]}, {a[1]}]"
+    return kind
