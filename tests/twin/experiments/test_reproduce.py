@@ -1,0 +1,32 @@
+"""Stored runs rerun bit for bit (twin.experiments.reproduce)."""
+
+from __future__ import annotations
+
+import json
+
+from twin.experiments.lockstep import run_direct
+from twin.experiments.reproduce import differing_fields, main, sample
+from twin.protocol.config import RunConfig
+
+
+def _store(tmp_path, result: dict, name: str = "a.json"):
+    runs = tmp_path / "runs"
+    runs.mkdir(exist_ok=True)
+    (runs / name).write_text(json.dumps(result))
+
+
+def test_a_stored_run_reruns_identically_and_a_changed_field_is_named(tmp_path, capsys):
+    result = json.loads(json.dumps(run_direct(RunConfig(scenario="combined", seed=2, duration=5.0))))
+    assert differing_fields(result) == []
+    _store(tmp_path, result)
+    assert main([str(tmp_path), "--runs", "1"]) == 0
+    assert "1 of 1 stored runs reproduced" in capsys.readouterr().out
+    result["blocks_excavated"] += 1
+    _store(tmp_path, result, "b.json")
+    assert main([str(tmp_path), "--runs", "2"]) == 1
+    assert "b.json: DIFFERS in blocks_excavated" in capsys.readouterr().out
+
+
+def test_the_sample_spreads_over_the_runs():
+    assert sample(list(range(10)), 4) == [0, 2, 5, 7]
+    assert sample(list(range(3)), 4) == [0, 1, 2]
