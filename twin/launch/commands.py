@@ -316,6 +316,9 @@ def entry(argv: list[str] | None = None) -> None:
     would add is the killing of zenoh's native callback threads, which aborts the process now and
     then ("FATAL: exception not rethrown") instead of exiting with its code.
     """
+    # Ctrl-C stops every command, even one started where SIGINT is ignored (a background job
+    # of a shell without job control, nohup-style launchers): Python installs no handler then
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         code = main(argv)
     except SystemExit as e:  # argparse errors and --help
