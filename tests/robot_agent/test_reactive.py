@@ -1,4 +1,6 @@
-"""Reactive FDDR: synthetic frames for each failure signal, and short real lockstep runs."""
+"""Reactive FDDR: synthetic frames for each failure signal.
+
+Whole runs: tests/system/test_agent_runs.py."""
 
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ from robot_agent.detectors.reactive import (
 )
 from tests.helpers import heard_peer as peer
 from tests.helpers import sense_frame as frame
-from twin.experiments.lockstep import run_direct
 from twin.protocol import equations
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
@@ -122,33 +123,3 @@ def test_pfddr_off_records_but_never_flags():
     for _ in range(LOST_STEPS + 10):
         rf.after_localisation(_Loc(False))
     assert rf.flags == [] and rf.fill()[SPEED_ARRAY] > 0
-
-
-# --- real lockstep runs ---------------------------------------------------------------------
-
-
-def _first(result, subsystem):
-    """dc at the first detection of ``subsystem`` by each robot."""
-    out = {}
-    for d in result["detections"]:
-        if d["subsystem"] == subsystem and d["robot"] not in out:
-            out[d["robot"]] = d["dc"]
-    return out
-
-
-def test_motor_run_reactive_flags_late_and_median_early():
-    kw = dict(scenario="motor", faulty=2, fault_rate=0.5, duration=240.0, seed=11)
-    reactive = run_direct(RunConfig(detector="reactive", **kw))
-    median = run_direct(RunConfig(detector="median", **kw))
-    r_dc, m_dc = _first(reactive, "motor"), _first(median, "motor")
-    assert r_dc and m_dc
-    assert set(r_dc) <= {1, 2} and set(m_dc) <= {1, 2}  # only the faulty robots
-    assert min(r_dc.values()) > 0.35  # the wheels must be visibly slow first
-    assert np.mean(list(r_dc.values())) > np.mean(list(m_dc.values())) + 0.15
-    assert not any(d["false_alarm"] for d in reactive["detections"])
-
-
-def test_ideal_run_reactive_raises_nothing():
-    r = run_direct(RunConfig(detector="reactive", scenario="ideal", duration=200.0, seed=5))
-    assert r["detections"] == []
-    assert r["blocks_excavated"] > 0

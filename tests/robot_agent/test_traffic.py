@@ -20,7 +20,6 @@ from tests.helpers import agent_at, forward
 from tests.helpers import frame_at as frame
 from tests.helpers import peer_at as peer
 from tests.helpers import run_at as run
-from twin.experiments.lockstep import run_direct
 from twin.protocol import site
 from twin.protocol.config import RunConfig
 
@@ -300,16 +299,6 @@ def test_a_robot_parked_in_the_aisle_waits_for_the_zone_to_clear_before_it_leave
     c.controller.task = "leave_zone"
     run(c, xy, 30, peers=dead | {5: peer(5, (1.28, -0.13), state="return")})
     assert c.controller._departed
-
-
-@pytest.mark.parametrize("config", [
-    RunConfig(scenario="ideal", seed=3, duration=600.0),
-    RunConfig(scenario="sensor", faulty=5, pfddr=False, seed=1, duration=900.0),
-], ids=["ideal", "sensor5"])
-def test_whole_runs_have_no_deadlock(config):
-    result = run_direct(config)
-    assert result["deadlocks"] == 0, result["deadlocked_s"]
-    assert result["blocks_excavated"] > 0
 
 
 def test_a_blocked_robot_wedged_against_something_ahead_backs_off_before_trying_again():

@@ -1,4 +1,6 @@
-"""The trend predictor (detector = trend): its estimates on synthetic frames, and real runs."""
+"""The trend predictor (detector = trend): its estimates on synthetic frames.
+
+Whole runs: tests/system/test_agent_runs.py."""
 
 from __future__ import annotations
 
@@ -13,7 +15,6 @@ from robot_agent.detectors.trend import (
     dc_of_multiplier,
 )
 from tests.helpers import sense_frame
-from twin.experiments.lockstep import run_direct
 from twin.protocol import equations
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
@@ -141,32 +142,3 @@ def test_tool_check_draws_feed_the_excavation_estimate():
         tp.tool_check(frame(k, power=[0.0, 0.0, P.SENSING_POWER, pe]))
     dc, _ = tp.estimate("excavation")
     assert dc == pytest.approx(0.2, abs=0.03)
-
-
-def _mean_dc(result, subsystem):
-    dcs = [d["dc"] for d in result["detections"] if d["subsystem"] == subsystem]
-    return (sum(dcs) / len(dcs) if dcs else None), len(dcs)
-
-
-def test_real_run_trend_detects_motor_faults_earlier_than_median():
-    base = dict(scenario="motor", faulty=2, seed=3, duration=300.0)
-    trend = run_direct(RunConfig(detector="trend", **base))
-    median = run_direct(RunConfig(detector="median", **base))
-    t_dc, t_n = _mean_dc(trend, "motor")
-    m_dc, m_n = _mean_dc(median, "motor")
-    assert t_n >= 2 and m_n >= 1, (trend["detections"], median["detections"])
-    assert t_dc < m_dc, (t_dc, m_dc)
-    assert not any(d["false_alarm"] for d in trend["detections"])
-    assert trend["robots_depleted"] == 0
-
-
-def test_real_ideal_run_raises_no_flag():
-    result = run_direct(RunConfig(scenario="ideal", detector="trend", seed=4, duration=150.0))
-    assert result["detections"] == []
-    assert result["blocks_excavated"] > 0
-
-
-def test_real_runs_are_deterministic():
-    cfg = RunConfig(scenario="combined", detector="trend", seed=11, duration=50.0)
-    a, b = run_direct(cfg), run_direct(cfg)
-    assert a == b

@@ -21,7 +21,8 @@ def _means(out: str) -> dict[float, float]:
 def test_a_faster_cruise_draws_more_power_per_second(tmp_path, capsys):
     runs = tmp_path / "runs"
     runs.mkdir()
-    (runs / "a.json").write_text(json.dumps({"config": RunConfig(scenario="ideal", pfddr=False, seed=3).to_dict()}))
+    config = RunConfig(scenario="ideal", pfddr=False, seed=3)
+    (runs / "a.json").write_text(json.dumps({"config": config.to_dict()}))
     assert cruise_trial.main(["--runs", str(runs), "--duration", "12", "--seeds", "1",
                               "--workers", "1", "--cruise", "0.3", "1.0",
                               "--experiments", "ideal:0:0"]) == 0
