@@ -2,7 +2,7 @@
 
 The agent's own process entry (the world and the rest of the command line are twin.launch's):
 the log level comes from ``$SWARM_TWIN_LOG``, SIGTERM takes the same clean path as Ctrl-C, and
-the process exits without interpreter finalisation, as ``twin.launch.commands.entry`` does.
+the process exits through the entry every process shares (``twin.protocol.process``).
 """
 
 import argparse
@@ -12,12 +12,7 @@ import signal
 import sys
 
 from robot_agent.node import add_agent_args, run_agent
-
-LOG_LEVELS = ["DEBUG", "INFO", "WARNING", "ERROR"]
-
-
-def _terminate(signum, frame):  # SIGTERM -> the same clean path as Ctrl-C
-    raise KeyboardInterrupt
+from twin.protocol.process import LOG_LEVELS, run_entry, terminate_as_interrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"$SWARM_TWIN_LOG: invalid choice: {level!r} (choose from "
                      f"{', '.join(repr(v) for v in LOG_LEVELS)})")
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)
     try:
         return run_agent(args)
     except KeyboardInterrupt:
@@ -41,19 +36,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry(argv: list[str] | None = None) -> None:
-    """``main``, then exit without interpreter finalisation (see twin.launch.commands.entry)."""
-    try:
-        code = main(argv)
-    except SystemExit as e:  # argparse errors and --help
-        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    except KeyboardInterrupt:  # a second SIGTERM / Ctrl-C while main was already unwinding
-        code = 130
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    logging.shutdown()
-    os._exit(code)
+    """``main``, then exit without interpreter finalisation."""
+    run_entry(main, argv)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import os
 from twin import __version__
 from twin.protocol.args import robot_id, typed
 from twin.protocol.config import _RULES, RunConfig, allowed
+from twin.protocol.process import LOG_LEVELS
 
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
@@ -78,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"swarm-twin {__version__}")
     p.add_argument("--log-level", default=os.environ.get("SWARM_TWIN_LOG", "WARNING"),
-                   choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+                   choices=LOG_LEVELS)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     _add_run_parsers(sub)

@@ -12,6 +12,7 @@ import time
 
 from twin.launch import cli
 from twin.protocol.config import _RULES, ConfigError, RunConfig
+from twin.protocol.process import run_entry, terminate_as_interrupt
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -274,10 +275,6 @@ def cmd_dashboard(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                            prefix=args.prefix, token=args.token)
 
 
-def _terminate(signum, frame):  # SIGTERM -> the same clean path as Ctrl-C
-    raise KeyboardInterrupt
-
-
 COMMANDS = {"run": cmd_run, "replay": cmd_replay, "world": cmd_world, "agent": cmd_agent,
             "maintain": cmd_maintain, "outcomes": cmd_outcomes, "campaign": cmd_campaign,
             "beyond": cmd_beyond, "up": cmd_up, "dashboard": cmd_dashboard}
@@ -297,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)
     sub = parser._subparsers._group_actions[0].choices[args.command]
     try:
         return args.func(sub, args)
@@ -310,25 +307,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry(argv: list[str] | None = None) -> None:
-    """The process entry point: ``main``, then exit without interpreter finalisation.
-
-    Every file has been written (atomically) and every session closed by then; what finalisation
-    would add is the killing of zenoh's native callback threads, which aborts the process now and
-    then ("FATAL: exception not rethrown") instead of exiting with its code.
-    """
-    # Ctrl-C stops every command, even one started where SIGINT is ignored (a background job
-    # of a shell without job control, nohup-style launchers): Python installs no handler then
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        code = main(argv)
-    except SystemExit as e:  # argparse errors and --help
-        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    except KeyboardInterrupt:  # a second SIGTERM / Ctrl-C while main was already unwinding
-        code = 130
-    # nothing is left to interrupt: a signal now must not print a traceback from a flush
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    logging.shutdown()
-    os._exit(code)
+    """The process entry point: ``main``, then exit without interpreter finalisation
+    (:func:`twin.protocol.process.run_entry`)."""
+    run_entry(main, argv)

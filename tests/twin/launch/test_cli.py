@@ -72,8 +72,9 @@ def test_a_sigterm_as_a_process_ends_prints_no_traceback():
     # the signal lands while main is returning (seen from `up`: an agent's traceback from the
     # final flush); the process still exits 130, quietly
     code = ("import os, signal, twin.launch.commands as c\n"
+            "from twin.protocol.process import terminate_as_interrupt\n"
             "def main(argv=None):\n"
-            "    signal.signal(signal.SIGTERM, c._terminate)\n"
+            "    signal.signal(signal.SIGTERM, terminate_as_interrupt)\n"
             "    os.kill(os.getpid(), signal.SIGTERM)\n"
             "    return 0\n"
             "c.main = main\n"

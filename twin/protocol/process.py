@@ -1,0 +1,44 @@
+"""How every process of ours starts and stops: the one entry the world's, the agents' and the
+launcher's command lines share.
+
+``run_entry(main, argv)`` calls ``main(argv)`` and exits with its code without interpreter
+finalisation. Every file has been written (atomically) and every session closed by then; what
+finalisation would add is the killing of zenoh's native callback threads, which aborts the
+process now and then ("FATAL: exception not rethrown") instead of exiting with its code.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+from collections.abc import Callable, Sequence
+
+#: the levels ``--log-level`` and ``$SWARM_TWIN_LOG`` accept
+LOG_LEVELS = ["DEBUG", "INFO", "WARNING", "ERROR"]
+
+
+def terminate_as_interrupt(signum, frame) -> None:
+    """SIGTERM handler: the same clean path as Ctrl-C."""
+    raise KeyboardInterrupt
+
+
+def run_entry(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None) -> None:
+    """``main(argv)``, then ``os._exit`` with its code (see the module docstring)."""
+    # Ctrl-C stops every command, even one started where SIGINT is ignored (a background job
+    # of a shell without job control, nohup-style launchers): Python installs no handler then
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse errors and --help
+        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except KeyboardInterrupt:  # a second SIGTERM / Ctrl-C while main was already unwinding
+        code = 130
+    # nothing is left to interrupt: a signal now must not print a traceback from a flush
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    logging.shutdown()
+    os._exit(code)
