@@ -74,7 +74,8 @@ def _experiment(text: str) -> tuple[str, int, bool]:
 def _fraction(text: str) -> float:
     value = float(text)
     if not 0.05 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"cruise: {value} is outside 0.05..1 (a fraction of v_max)")
+        raise argparse.ArgumentTypeError(
+            f"cruise: {value} is outside 0.05..1 (a fraction of v_max)")
     return value
 
 

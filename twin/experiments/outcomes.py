@@ -117,21 +117,44 @@ def group(results: list[dict]) -> dict[str, list[dict]]:
             for name, fields in GROUPS}
 
 
-def report(groups: dict[str, list[dict]], seeds: int, duration: float, wall_s: float) -> str:
+def report(groups: dict[str, list[dict]], seeds: int, duration: float, wall_s: float,
+           made_by: str = "") -> str:
+    made = f" Made by the code at {made_by}." if made_by else ""
     return (
         f"# The paper's outcomes, reproduced\n\n"
         f"{seeds} seeds per experiment, {duration:.0f} simulated s, 5 robots, lockstep "
         f"(direct transport; identical to the multi-process twin). Wall time {wall_s:.0f} s on "
-        f"{os.cpu_count()} cores. Regenerate with "
+        f"{os.cpu_count()} cores.{made} Regenerate with "
         f"`swarm-twin outcomes --seeds {seeds} --duration {duration:.0f}`.\n\n"
         f"{table(groups)}\n\n{outcome_table(groups)}\n"
     )
 
 
+def _sessions(runs_dir: Path) -> list[dict]:
+    """The sessions that ran some of the stored runs (a rerun that found them all runs none)."""
+    try:
+        sessions = json.loads((runs_dir / "campaign.json").read_text())["sessions"]
+        return [x for x in sessions if x.get("executed", 1) > 0]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return []
+
+
+def made_by(runs_dir: Path) -> str:
+    """The code (commit, model version) of every session that ran the stored runs."""
+    codes = dict.fromkeys(x.get("code", "code not recorded") for x in _sessions(runs_dir))
+    return "; ".join(codes)
+
+
+def wall_time_s(runs_dir: Path, this_session_s: float) -> float:
+    """Wall time over the sessions that ran the stored runs (this one's if none is recorded)."""
+    return sum(x.get("wall_s", 0.0) for x in _sessions(runs_dir)) or this_session_s
+
+
 def main(seeds: int, duration: float, workers: int, out: str | None, runs_dir: str) -> int:
     t0 = time.monotonic()
     groups = run_all(seeds, duration, workers, Path(runs_dir))
-    text = report(groups, seeds, duration, time.monotonic() - t0)
+    text = report(groups, seeds, duration, wall_time_s(Path(runs_dir), time.monotonic() - t0),
+                  made_by(Path(runs_dir)))
     print(text)
     if out:
         from twin.experiments.files import atomic_write_bytes

@@ -5,6 +5,7 @@ results only."""
 from __future__ import annotations
 
 import copy
+import json
 
 import pytest
 
@@ -270,3 +271,18 @@ def test_the_report_of_swarm_twin_outcomes_renders_every_group():
     text = outcomes.report(paper_like(), seeds=N_RUNS, duration=900.0, wall_s=1.0)
     assert f"| {claims.MOTOR_1} | {N_RUNS} |" in text
     assert text.count("| yes |") == len(claims.paper_claims())
+
+
+def test_the_page_names_the_code_that_made_its_runs(tmp_path):
+    code = "1054cbb6ae41, model version 5"
+    sessions = [{"code": code, "executed": 60, "wall_s": 900.0},
+                {"code": code, "executed": 40, "wall_s": 600.0},  # one code: named once
+                {"code": "45d8c9a728ef, model version 5", "executed": 0, "wall_s": 1.0}]
+    (tmp_path / "campaign.json").write_text(json.dumps({"sessions": sessions}))
+    assert outcomes.made_by(tmp_path) == "1054cbb6ae41, model version 5"
+    assert outcomes.made_by(tmp_path / "none") == ""  # (the last session ran nothing)
+    assert outcomes.wall_time_s(tmp_path, 5.0) == 1500.0
+    assert outcomes.wall_time_s(tmp_path / "none", 5.0) == 5.0
+    text = outcomes.report(paper_like(), seeds=N_RUNS, duration=900.0, wall_s=1.0,
+                           made_by=outcomes.made_by(tmp_path))
+    assert "Made by the code at 1054cbb6ae41, model version 5." in text
