@@ -172,7 +172,9 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
             break
         proc = _spawn(CAMPAIGN_RUNNER, str(spec), str(out))
         assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(rng.uniform(0.0, 5 * run_s))  # kills among the runs and their stores
+        # kills among the runs and their stores; at most 2 runs per attempt, so that a child
+        # faster than the measured run_s (a machine whose load fell) still takes >= 10 kills
+        time.sleep(rng.uniform(0.0, 2 * run_s))
         if proc.poll() is None:
             kills += 1
         _kill_group(proc)
