@@ -90,7 +90,7 @@ def test_an_immobile_robot_is_passed_like_a_dead_one_and_not_followed():
 @pytest.mark.parametrize("dead_motors", [False, True])
 def test_the_world_counts_a_robot_that_cannot_move_apart_from_deadlocks(dead_motors):
     world = World(RunConfig(scenario="ideal", duration=40.0))
-    frames = world.reset(0)
+    frames = world.reset(seed=0)
     if dead_motors:  # ground truth: both wheels deliver ~nothing at any load
         world.degradation.dc[0][MOTOR_LEFT] = world.degradation.dc[0][MOTOR_RIGHT] = 3.0
         r = _stand(world, frames, 35.0, (V, V), "immobile")

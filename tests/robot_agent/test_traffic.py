@@ -471,12 +471,12 @@ def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():
     from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=40.0))
-    frames = world.reset(0)
+    frames = world.reset(seed=0)
     r = _stand(world, frames, 35.0, (0.0, 0.0), "wait_operator")
     # robot 1 stands at its slot (in the zone): waiting for a person there is not stranded
     assert (r["stranded"], r["stranded_s"], r["deadlocks"]) == (0, 0.0, 0)
     world = World(RunConfig(scenario="ideal", duration=40.0))
-    frames = world.reset(0)
+    frames = world.reset(seed=0)
     world._x[0] = 1.0  # (ground truth only: robot 1 placed in the corridor)
     world._bodies[0].position = (1.0, world._y[0])
     r = _stand(world, frames, 35.0, (0.0, 0.0), "wait_operator")
@@ -489,7 +489,7 @@ def test_stands_for_a_person_a_moment_apart_are_one_stranded_episode():
     from twin.world.world import World
 
     world = World(RunConfig(scenario="ideal", duration=60.0))
-    frames = world.reset(0)
+    frames = world.reset(seed=0)
     world._bodies[0].position = (1.0, world._y[0])  # robot 1 in the corridor
     for _ in range(5):  # a barrier on jittering estimates: there, gone, there again
         _stand(world, frames, 1.0, (0.0, 0.0), "wait_operator")

@@ -25,7 +25,7 @@ def _tool_use(config: RunConfig) -> dict[str, int]:
     world = World(config)
     ids = list(range(1, config.robots + 1))
     agents = {r: RobotAgent(r, config) for r in ids}
-    frames = world.reset(config.seed)
+    frames = world.reset()
     last: dict = {}
     expected: list[int] = []
     uses: dict[str, int] = {}

@@ -64,7 +64,7 @@ from twin.world.world import World
 def valid_messages(config: RunConfig) -> dict[type, list[dict]]:
     """A few genuine messages of every listened-to class, as dicts (from the real model)."""
     world = World(config)
-    frames = world.reset(config.seed)
+    frames = world.reset()
     agents = {r: RobotAgent(r, config) for r in frames}
     out: dict[type, list[dict]] = {c: [] for c in (SenseFrame, Act, Peer, AgentState,
                                                    WorldState, Event, RunInfo)}

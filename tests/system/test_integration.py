@@ -157,7 +157,7 @@ def test_sense_frames_survive_the_wire(short_config):
     from twin.world.world import World
 
     world = World(short_config)
-    frames = world.reset(short_config.seed)
+    frames = world.reset()
     for _ in range(300):
         frames = world.step({})
     for frame in frames.values():

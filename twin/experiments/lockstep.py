@@ -21,7 +21,7 @@ def run_direct(config: RunConfig, progress: Progress | None = None) -> dict[str,
     world = World(config)
     ids = list(range(1, config.robots + 1))
     agents = {r: RobotAgent(r, config) for r in ids}
-    frames = world.reset(config.seed)
+    frames = world.reset()
     last_peers: dict[int, Any] = {}  # robot -> Peer of the last peer tick
     peers_expected: list[int] = []
     while not world.done:

@@ -292,7 +292,7 @@ class WorldNode(CommandQueries):
     def _reset(self) -> dict:
         """Apply a pending reset: tick 0 again; agents see the tick go back and start afresh."""
         seed, self._pending_reset = self._pending_reset, None
-        frames = self.world.reset(seed)
+        frames = self.world.reset(seed=seed)
         with self._cond:
             self._latest.clear()  # acts of the old world must not steer the new one
             self._acts = {}
@@ -335,7 +335,7 @@ class WorldNode(CommandQueries):
 
     def _run(self) -> dict[str, Any]:
         self._declare()
-        frames = self.world.reset(self.config.seed)
+        frames = self.world.reset()
         self._publish_run()
         self._wait_for_agents()
         self._status = "running"

@@ -1,6 +1,7 @@
 """The world: ground truth of one run, stepped like a gymnasium ``Env``.
 
-``World(config).reset(seed)`` returns the tick-0 sensor frames; ``step(acts)`` applies every
+``World(config).reset()`` returns the tick-0 sensor frames (``reset(seed=s)`` starts another
+episode of the same config with seed ``s``, gymnasium's convention); ``step(acts)`` applies every
 robot's commands for one control step (``DT``), advances physics, soil, power, wear and
 maintenance, and returns the frames of the new tick. Pure: no transport, no clock, no rendering.
 All randomness comes from one numpy generator seeded in :meth:`World.reset`, drawn in fixed-size
@@ -82,8 +83,11 @@ class World(Operations, Soil, Watches):
 
     # --- lifecycle -------------------------------------------------------------------------------
 
-    def reset(self, seed: int | None = None) -> dict[int, SenseFrame]:
-        """Start the run afresh; returns the frames of tick 0, keyed by robot id 1..n."""
+    def reset(self, *, seed: int | None = None) -> dict[int, SenseFrame]:
+        """Start the run afresh; returns the frames of tick 0, keyed by robot id 1..n.
+
+        The seed is the config's unless ``seed`` is given (keyword only, as gymnasium's
+        ``Env.reset``): callers name a seed only to leave the config's."""
         n, lay, cfg = self.n, self.layout, self.config
         self.seed = cfg.seed if seed is None else int(seed)
         self._rng = np.random.default_rng(self.seed)

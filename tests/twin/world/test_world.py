@@ -446,18 +446,30 @@ def scripted(w, steps):
 
 def test_same_seed_same_results_different_seed_different():
     cfg = RunConfig(scenario="combined", seed=11)
-    a = scripted(World(cfg), 0) if False else None
     w1, w2, w3 = World(cfg), World(cfg), World(cfg)
     w1.reset()
-    w2.reset(11)
-    w3.reset(12)
+    w2.reset(seed=11)
+    w3.reset(seed=12)
     a, b, c = scripted(w1, 1200), scripted(w2, 1200), scripted(w3, 1200)
     assert a == b
     assert a != c
     assert w1.world_state().to_dict() == w2.world_state().to_dict()
     # reset replays the run exactly
-    w1.reset(11)
+    w1.reset(seed=11)
     assert scripted(w1, 1200) == a
+
+
+def test_the_seed_is_the_configs_unless_named():
+    """gymnasium's ``reset(*, seed=None)``: one source of the seed, the config; a caller names
+    another only as a keyword."""
+    cfg = RunConfig(scenario="combined", seed=11)
+    w = World(cfg)
+    w.reset()
+    assert w.seed == 11
+    w.reset(seed=12)
+    assert w.seed == 12
+    with pytest.raises(TypeError):
+        w.reset(13)
 
 
 def test_time_unlocalised_and_events_drain():
