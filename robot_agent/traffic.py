@@ -153,8 +153,8 @@ def passing_y(x: float, y_t: float, direction: float, half_m: float,
     ``DEAD_AHEAD_M`` ahead of ``x`` in ``direction`` (+1 towards the face, -1 towards the zone):
     ``y_t`` itself when no dead robot is on it, else the corridor's edge (``+-half_m``, the
     centre line nearest a wall) on ``y_t``'s side (on the axis: the side of the nearest such
-    robot with more room), or else the other, clear of every dead robot abreast of it. None when there is no such line: the corridor is barred
-    there (:func:`barred_x`)."""
+    robot with more room), or else the other, clear of every dead robot abreast of it. None
+    when there is no such line: the corridor is barred there (:func:`barred_x`)."""
     dead = [p for p in peers.values() if p.state in OBSTACLES]
     ahead = sorted(
         (p for p in dead if -P.ROBOT_RADIUS < (p.x - x) * direction <= DEAD_AHEAD_M),

@@ -54,8 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         for path, diff in pool.map(_check, picked):
             bad += bool(diff)
-            print(f"{Path(path).name}: {'identical' if not diff else 'DIFFERS in ' + ', '.join(diff)}",
-                  flush=True)
+            verdict = "identical" if not diff else "DIFFERS in " + ", ".join(diff)
+            print(f"{Path(path).name}: {verdict}", flush=True)
     print(f"{len(picked) - bad} of {len(picked)} stored runs reproduced bit for bit")
     return 1 if bad else 0
 

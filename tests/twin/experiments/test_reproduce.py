@@ -16,7 +16,8 @@ def _store(tmp_path, result: dict, name: str = "a.json"):
 
 
 def test_a_stored_run_reruns_identically_and_a_changed_field_is_named(tmp_path, capsys):
-    result = json.loads(json.dumps(run_direct(RunConfig(scenario="combined", seed=2, duration=5.0))))
+    config = RunConfig(scenario="combined", seed=2, duration=5.0)
+    result = json.loads(json.dumps(run_direct(config)))
     assert differing_fields(result) == []
     _store(tmp_path, result)
     assert main([str(tmp_path), "--runs", "1"]) == 0
