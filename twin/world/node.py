@@ -326,10 +326,18 @@ class WorldNode(CommandQueries):
             self._cond.notify_all()
 
     def run(self) -> dict[str, Any]:
-        """Run the experiment to its end; returns the results body."""
+        """Run the experiment to its end; returns the results body.
+
+        A session closed under the running loop (its owner shutting down without waiting for
+        :meth:`close`) ends the run there, quietly: the results so far are returned."""
         self._idle.clear()
         try:
             return self._run()
+        except zenoh.ZError as e:
+            if not (self._stop.is_set() or self.session.is_closed()):
+                raise
+            log.info("world loop ended at tick %d: its bus was closed (%s)", self.world.tick, e)
+            return self.world.results()
         finally:
             self._idle.set()
 

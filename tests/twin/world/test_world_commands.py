@@ -217,3 +217,29 @@ def test_demo_degrade_and_the_token(node):
     replies = list(op.session.get(w.keys.cmd_control, payload=b"\x81\xa1v\x01", timeout=5.0))
     bad = [decode(CommandReply, r.ok.payload.to_bytes()) for r in replies if r.ok is not None]
     assert len(bad) == 1 and not bad[0].ok and "ControlCommand.action" in bad[0].reason
+
+
+def test_a_session_closed_under_the_running_world_ends_its_loop_quietly():
+    """The owner closes the bus without waiting for ``close()`` (a fixture's teardown, a
+    process shutting down): the stepping thread ends with the results so far, no traceback."""
+    session = zenoh.open(in_memory_config())
+    node = WorldNode(session, RunConfig(robots=1, duration=600.0, clock="realtime",
+                                        speed=1.0), agent_wait_s=0.0)
+    caught: list[BaseException] = []
+    out: dict = {}
+
+    def run():
+        try:
+            out.update(node.run())
+        except BaseException as e:  # noqa: BLE001 - what the thread would have died of
+            caught.append(e)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    deadline = time.monotonic() + 30.0
+    while node.world.tick < 20 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    session.close()
+    t.join(timeout=30.0)
+    assert not t.is_alive() and not caught, caught
+    assert 0.0 < out["sim_time_s"] < 600.0
