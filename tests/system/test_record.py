@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 from collections import defaultdict
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -237,16 +238,32 @@ class HandClock:
         self.now_ns += round(seconds * 1e9)
 
 
-def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
-    mcap, results, run_id = recorded
+@contextmanager
+def _replaying(mcap: Path, listen: bool = True, **replay_kw):
+    """A replay of ``mcap`` stepping in a thread on a router of its own, and (``listen``) a
+    :class:`Listener` on its key space; all of it stopped and closed on the way out."""
     recording = Recording(mcap)
     endpoint = free_tcp_endpoint()
     router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
-    replay = Replay(router, recording, speed=0.02, paused=True)
+    replay = Replay(router, recording, **replay_kw)
     thread = threading.Thread(target=replay.run, daemon=True)
     thread.start()
-    listener = Listener(endpoint, replay.keys.root)
+    listener = Listener(endpoint, replay.keys.root) if listen else None
     try:
+        yield recording, endpoint, replay, thread, listener
+    finally:
+        replay.stop()
+        thread.join(timeout=10)
+        if listener is not None:
+            listener.close()
+        router.close()
+        recording.close()
+
+
+def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
+    mcap, results, run_id = recorded
+    with _replaying(mcap, speed=0.02, paused=True) as replaying:
+        recording, _, replay, thread, listener = replaying
         s = listener.command("status")
         assert s.paused and s.speed == pytest.approx(0.02) and s.position_s == 0.0
         assert s.duration_s == pytest.approx(recording.duration_s)
@@ -291,24 +308,12 @@ def test_pause_resume_and_speed_over_the_control_key(recorded, monkeypatch):
         thread.join(timeout=180)
         assert not thread.is_alive()
         assert replay.sent == recording.total
-    finally:
-        replay.stop()
-        thread.join(timeout=10)
-        listener.close()
-        router.close()
-        recording.close()
 
 
 def test_bad_commands_are_answered_not_obeyed(recorded):
     mcap, _, _ = recorded
-    recording = Recording(mcap)
-    endpoint = free_tcp_endpoint()
-    router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
-    replay = Replay(router, recording, speed=1.0, paused=True)
-    thread = threading.Thread(target=replay.run, daemon=True)
-    thread.start()
-    listener = Listener(endpoint, replay.keys.root)
-    try:
+    with _replaying(mcap, speed=1.0, paused=True) as replaying:
+        recording, _, replay, thread, listener = replaying
         listener.command("status")
         for payload in (b"\xc1", wire.MaintainCommand(robot=1).to_msgpack(),
                         msgpack_packb({"v": 1, "action": "rewind"})):
@@ -319,12 +324,6 @@ def test_bad_commands_are_answered_not_obeyed(recorded):
         s = listener.command("status", payload=msgpack_packb({"v": 1, "action": "speed",
                                                               "speed": 5000.0}))
         assert "speed" in s.reason and s.speed == 1.0
-    finally:
-        replay.stop()
-        thread.join(timeout=10)
-        listener.close()
-        router.close()
-        recording.close()
 
 
 def msgpack_packb(d: dict) -> bytes:
@@ -335,15 +334,9 @@ def msgpack_packb(d: dict) -> bytes:
 
 def test_replay_under_another_run_id_answers_config_and_refuses_maintenance(recorded):
     mcap, results, run_id = recorded
-    recording = Recording(mcap)
-    endpoint = free_tcp_endpoint()
-    router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
     other = f"{run_id}-again"
-    replay = Replay(router, recording, run_id=other, speed=0.0, paused=True)
-    thread = threading.Thread(target=replay.run, daemon=True)
-    thread.start()
-    listener = Listener(endpoint, wire.Keys(other).root)
-    try:
+    with _replaying(mcap, run_id=other, speed=0.0, paused=True) as replaying:
+        recording, _, replay, thread, listener = replaying
         listener.command("status")
         info = wire.decode(wire.RunInfo, listener.get("world/config"))
         assert info.status == "waiting" and info.config["run_id"] == other
@@ -378,12 +371,6 @@ def test_replay_under_another_run_id_answers_config_and_refuses_maintenance(reco
                 if k.endswith("/world/run")]
         assert runs and all(r.config["run_id"] == other for r in runs)
         assert runs[-1].status == "ended"
-    finally:
-        replay.stop()
-        thread.join(timeout=10)
-        listener.close()
-        router.close()
-        recording.close()
 
 
 def _start_long_recording(tmp_path: Path, name: str, run_id: str):
@@ -498,36 +485,29 @@ def test_a_dashboard_bus_attaches_to_a_replay_and_pauses_it(recorded):
     from dashboard.bus import Bus
 
     mcap, results, run_id = recorded
-    recording = Recording(mcap)
-    endpoint = free_tcp_endpoint()
-    router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
-    replay = Replay(router, recording, speed=0.05, paused=True)
-    thread = threading.Thread(target=replay.run, daemon=True)
-    thread.start()
-    client = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
-    bus = Bus(client, run_id)
-    try:
-        info = None
-        deadline = time.monotonic() + 30
-        while info is None and time.monotonic() < deadline:
-            info = bus.fetch_run_info(timeout_s=2.0)
-        assert info is not None and info.config["robots"] == ROBOTS
-        assert bus.control(wire.ControlCommand(action="resume")).ok
-        assert bus.wait_for(lambda s: s.world is not None and len(s.agents) == ROBOTS, 60)
-        assert bus.control(wire.ControlCommand(action="pause")).ok
-        assert replay.status().paused
-        assert bus.control(wire.ControlCommand(action="speed", value=50.0)).ok
-        assert bus.control(wire.ControlCommand(action="resume")).ok
-        assert bus.wait_for(lambda s: s.run is not None and s.run.status == "ended", 120)
-        snap = bus.store.snapshot()
-        assert snap.world.metrics["blocks_excavated"] == results["blocks_excavated"]
-    finally:
-        bus.close()
-        client.close()
-        replay.stop()
-        thread.join(timeout=10)
-        router.close()
-        recording.close()
+    with _replaying(mcap, speed=0.05, paused=True, listen=False) as (
+        recording, endpoint, replay, thread, _
+    ):
+        client = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
+        bus = Bus(client, run_id)
+        try:
+            info = None
+            deadline = time.monotonic() + 30
+            while info is None and time.monotonic() < deadline:
+                info = bus.fetch_run_info(timeout_s=2.0)
+            assert info is not None and info.config["robots"] == ROBOTS
+            assert bus.control(wire.ControlCommand(action="resume")).ok
+            assert bus.wait_for(lambda s: s.world is not None and len(s.agents) == ROBOTS, 60)
+            assert bus.control(wire.ControlCommand(action="pause")).ok
+            assert replay.status().paused
+            assert bus.control(wire.ControlCommand(action="speed", value=50.0)).ok
+            assert bus.control(wire.ControlCommand(action="resume")).ok
+            assert bus.wait_for(lambda s: s.run is not None and s.run.status == "ended", 120)
+            snap = bus.store.snapshot()
+            assert snap.world.metrics["blocks_excavated"] == results["blocks_excavated"]
+        finally:
+            bus.close()
+            client.close()
 
 
 @pytest.mark.parametrize("mode", ["in-memory", "router"])
