@@ -65,6 +65,14 @@ def unwritable(path: str | os.PathLike, directory: bool = False) -> str | None:
         return f"{parent} is not a directory"
     if not os.access(parent, os.W_OK | os.X_OK):
         return f"cannot create files in {parent}"
+    # access() says yes to root everywhere; a file made and removed says what the kernel allows
+    # (/proc, a read-only mount)
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".swarm-twin-probe-")
+    except OSError as e:
+        return f"cannot create files in {parent} ({e.strerror or e})"
+    os.close(fd)
+    os.unlink(probe)
     return None
 
 

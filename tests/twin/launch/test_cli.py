@@ -47,6 +47,7 @@ def test_a_bad_dashboard_port_fails_before_anything_starts(port):
 @pytest.mark.parametrize("out, why", [
     ("afile/x.json", "not a directory"),
     (".", "is a directory"),
+    ("/proc/nope/x.json", "cannot create files in /proc"),  # even as root
 ])
 def test_an_unusable_out_fails_before_the_run(tmp_path, out, why):
     (tmp_path / "afile").write_text("")
