@@ -19,29 +19,28 @@ stored; the campaign's results are untouched.
 from __future__ import annotations
 
 import argparse
-import importlib
-import json
 import multiprocessing
 import statistics
 import sys
 from pathlib import Path
 from typing import Any
 
+from twin.experiments.beyond.read import read_runs
 from twin.protocol import params as P
+from twin.protocol.config import RunConfig
 
 DEFAULT_RUNS = Path("docs/results/paper/runs")
 
 
 def _run(job: tuple[float, dict[str, Any]]) -> tuple[float, dict[str, Any], dict[str, Any]]:
     fraction, config = job
-    params = importlib.import_module("twin.protocol.params")
     if "robot_agent.trips" in sys.modules:  # the constant is bound at import: too late
         raise RuntimeError("cruise_trial: agent modules imported before the cruise was set")
-    params.CRUISE_FRACTION = fraction
-    params.CRUISE_MPS = fraction * params.V_MAX
-    config_mod = importlib.import_module("twin.protocol.config")
-    lockstep = importlib.import_module("twin.experiments.lockstep")
-    return fraction, config, lockstep.run_direct(config_mod.RunConfig(**config))
+    P.CRUISE_FRACTION = fraction
+    P.CRUISE_MPS = fraction * P.V_MAX
+    from twin.experiments.lockstep import run_direct  # (imports the agents: after the speed)
+
+    return fraction, config, run_direct(RunConfig(**config))
 
 
 def summarise(result: dict[str, Any]) -> dict[str, float]:
@@ -82,8 +81,8 @@ def _fraction(text: str) -> float:
 def stored_configs(runs: Path, experiments, seeds: int) -> list[dict[str, Any]]:
     """The first ``seeds`` stored configs (by seed) of each experiment, as the campaign ran them."""
     found: dict[tuple[str, int, bool], list[dict[str, Any]]] = {}
-    for path in sorted(runs.glob("*.json")):
-        config = json.loads(path.read_text())["config"]
+    for run in read_runs(runs)[0]:
+        config = run["config"]
         found.setdefault((config["scenario"], config["faulty"], config["pfddr"]), []).append(config)
     out = []
     for key in experiments:

@@ -132,11 +132,9 @@ def report(groups: dict[str, list[dict]], seeds: int, duration: float, wall_s: f
 
 def _sessions(runs_dir: Path) -> list[dict]:
     """The sessions that ran some of the stored runs (a rerun that found them all runs none)."""
-    try:
-        sessions = json.loads((runs_dir / "campaign.json").read_text())["sessions"]
-        return [x for x in sessions if x.get("executed", 1) > 0]
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return []
+    from twin.experiments.runs import recorded_sessions
+
+    return [x for x in recorded_sessions(runs_dir) if x.get("executed")]
 
 
 def made_by(runs_dir: Path) -> str:

@@ -215,6 +215,15 @@ def code_version() -> str:
     return f"{commit}, model version {params.MODEL_VERSION}"
 
 
+def recorded_sessions(out: str | Path) -> list[dict]:
+    """The sessions ``DIR/campaign.json`` records (none when it is missing or unreadable)."""
+    try:
+        meta = json.loads((Path(out) / "campaign.json").read_text())
+        return [x for x in meta.get("sessions", []) if isinstance(x, dict)]
+    except (OSError, ValueError, AttributeError):
+        return []
+
+
 def _record_session(campaign: Campaign, out: Path, session: dict, start: bool = False) -> None:
     """``DIR/campaign.json``: the campaign's name and size, and one entry per session."""
     path = out / "campaign.json"

@@ -25,7 +25,6 @@ frame and tables ``beyond_markdown``.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -51,14 +50,11 @@ from twin.experiments.files import atomic_write_bytes
 def made_by(campaign_dir: Path) -> tuple[str, bool]:
     """Which code made a campaign's stored runs (its ``campaign.json`` sessions), and whether
     that is the current model version: runs of an older model describe another twin."""
+    from twin.experiments.runs import recorded_sessions
     from twin.protocol import params
 
-    try:
-        sessions = json.loads((campaign_dir / "campaign.json").read_text()).get("sessions", [])
-    except (OSError, ValueError, AttributeError):
-        sessions = []
-    codes = sorted({str(x["code"]) for x in sessions
-                    if isinstance(x, dict) and x.get("executed") and x.get("code")})
+    codes = sorted({str(x["code"]) for x in recorded_sessions(campaign_dir)
+                    if x.get("executed") and x.get("code")})
     if not codes:
         return "code not recorded (before model version 2)", False
     current = f"model version {params.MODEL_VERSION}"
