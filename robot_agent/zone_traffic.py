@@ -87,9 +87,9 @@ class ZoneTraffic:
                 # meet it in the one-way stretch, and one held there by the chain rule waits for
                 # this robot to come and extend the chain)
                 return False
-            if degraded and p.state in HOMEWARD and hi <= x < wait_x + 0.15 and (
-                not in_aisle or x < wait_x - 0.1
-            ):
+            if degraded and not in_aisle and p.state in HOMEWARD and hi <= x < wait_x + 0.15:
+                # (one parked in the aisle is inside the one-way stretch as those coming home
+                # see it: they wait outside for it, ``_waits_at_mouth``, so it goes first)
                 return False
             if x <= PARKED_X and j in since and (since[j], j) < mine:
                 return False

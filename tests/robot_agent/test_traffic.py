@@ -284,7 +284,7 @@ def test_with_a_dead_robot_in_the_aisle_one_coming_home_that_took_the_mouth_has_
 
 def test_a_robot_parked_in_the_aisle_waits_for_the_zone_to_clear_before_it_leaves():
     dead = {3: peer(3, (-0.24, 0.03), state="dead")}
-    home = dead | {5: peer(5, (1.0, -0.13), state="return")}  # coming in by the one-way mouth
+    home = dead | {5: peer(5, (0.45, -0.13), state="return")}  # coming in by the one-way mouth
     xy = (-0.15, -0.27)  # parked in the aisle (its slot was out of reach)
     a = agent_at(xy)
     a.controller.task = "leave_zone"
@@ -299,6 +299,21 @@ def test_a_robot_parked_in_the_aisle_waits_for_the_zone_to_clear_before_it_leave
     c.controller.task = "leave_zone"
     run(c, xy, 30, peers=dead | {5: peer(5, (1.28, -0.13), state="return")})
     assert c.controller._departed
+
+
+def test_a_robot_parked_in_the_aisle_leaves_before_one_waiting_short_of_the_one_way_mouth():
+    # the outcomes page's one deadlock (motor, 1 faulty, no PFDDR, seed 4, model version 5):
+    # robot 1 died in the aisle, which makes the mouth one way; robot 3, parked in the aisle,
+    # waited for robot 2, which stood short of its waiting place outside the mouth waiting for
+    # the mouth robot 3 held. Both now judge "waits outside the mouth" by one rule.
+    # (here robot 1 is the one parked in the aisle, robot 3 the dead one)
+    dead = {3: peer(3, (-0.16, -0.50), state="dead")}
+    parked = {j: peer(j, (-0.36, y), state="leave_zone") for j, y in ((4, 0.40), (5, 0.81))}
+    xy = (-0.11, 0.21)
+    a = agent_at(xy)
+    a.controller.task = "leave_zone"
+    run(a, xy, 30, peers=dead | parked | {2: peer(2, (0.69, 0.25), state="return")})
+    assert a.controller._departed
 
 
 def test_a_blocked_robot_wedged_against_something_ahead_backs_off_before_trying_again():

@@ -18,7 +18,9 @@ import math
 #: 4: issue 11: a robot whose wheels no longer move it says so and is passed as an obstacle.
 #: 5: issue 11: the last wait-for cycles at the mouth and passages; zone routes replanned when
 #:    blocked; a robot trapped among dead robots waits for a person (counted: ``stranded``).
-MODEL_VERSION = 5
+#: 6: issue 11: a robot parked in the aisle goes before those waiting outside a one-way mouth
+#:    (they wait for it, ``_waits_at_mouth``): no wait-for cycle between them.
+MODEL_VERSION = 6
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.

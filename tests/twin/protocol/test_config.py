@@ -411,6 +411,6 @@ def test_digests_and_derived_seeds_are_pinned():
     from twin.experiments.plan import derive_seed
 
     c = RunConfig()
-    assert (c.digest(), derive_seed(0, c, 0)) == ("fb2dae873640c80b", 292458246946133436)
+    assert (c.digest(), derive_seed(0, c, 0)) == ("69f936eebae5c375", 292458246946133436)
     c = RunConfig(scenario="motor", faulty=3, pfddr=False, seed=7)
-    assert (c.digest(), derive_seed(1, c, 2)) == ("dc817de3d717a579", 75999302670107103)
+    assert (c.digest(), derive_seed(1, c, 2)) == ("f6eb9b196c4a9a1a", 75999302670107103)
