@@ -3,20 +3,30 @@ robot and the dashboard, on this process's zenoh router."""
 
 from __future__ import annotations
 
+import logging
 import secrets
 import socket
+import sys
 import threading
+import time
 
 import zenoh
 
 from dashboard.operator import is_loopback
-from dashboard.serve import wait_forever
 from twin.launch.runner import spawn_agents, stop_processes
+from twin.launch.supervisor import describe_exit
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 from twin.world.node import WorldNode
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+WATCH_S = 0.2
+
+log = logging.getLogger("twin.up")
+
+
+class PartFailed(RuntimeError):
+    """A part of the twin failed to start or died for good: the whole of ``up`` stops."""
 
 
 def _endpoint_free(endpoint: str) -> bool:
@@ -27,6 +37,45 @@ def _endpoint_free(endpoint: str) -> bool:
         except OSError:
             return False
     return True
+
+
+def _bindable(host: str, port: int) -> str | None:
+    """Why the dashboard could not listen on ``host:port``, or None if it can."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as e:
+        return f"--host {host}: {e.strerror or e}"
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(addr)
+        except OSError as e:
+            return f"--port {port}: cannot listen on {host}:{port}: {e.strerror or e}"
+    return None
+
+
+def _watch(world: threading.Thread, world_error: list, node, procs) -> None:
+    """Until the run ends: raise :class:`PartFailed` naming the first part that failed (the
+    world's loop raised, an agent process exited before the run ended, or an agent never
+    joined and the world started without it)."""
+    while world.is_alive():
+        for robot, p in enumerate(procs, 1):
+            rc = p.poll()
+            if rc is not None and not (rc == 0 and node.status == "ended"):  # (its run ended)
+                raise PartFailed(f"agent {robot} {describe_exit(rc)} before the run ended")
+        if node.status == "running":
+            absent = node.never_joined()
+            if absent:
+                raise PartFailed(
+                    f"agent{'s' if len(absent) > 1 else ''} {', '.join(map(str, absent))} "
+                    f"did not join within {node.agent_wait_s:.0f} s (its process runs, "
+                    "but it never reached the bus)"
+                )
+        time.sleep(WATCH_S)
+    if world_error:
+        e = world_error[0]
+        raise PartFailed(f"the world stopped: {type(e).__name__}: {e}")
 
 
 def _print_banner(config: RunConfig, endpoint: str, demo: bool, app) -> None:
@@ -63,6 +112,12 @@ def serve_up(
     """
     from dashboard.app import DashboardApp
 
+    why = _bindable(host, port)
+    if listen and why is None and listen.startswith("tcp/") and not _endpoint_free(listen):
+        why = f"--listen {listen}: the address is in use"
+    if why is not None:  # before anything starts
+        print(f"swarm-twin up: {why}", file=sys.stderr)
+        return 2
     if not operator_token and not is_loopback(host):
         operator_token = secrets.token_urlsafe(12)  # the world and the dashboard share it
     endpoint = listen or (
@@ -74,26 +129,46 @@ def serve_up(
             node = WorldNode(
                 session, config, prefix=prefix, operator_token=operator_token, demo=demo
             )
-            world = threading.Thread(target=node.run, name="world", daemon=True)
+            world_error: list[BaseException] = []
+
+            def run_world() -> None:
+                try:
+                    node.run()
+                except Exception as e:  # reported by the watch, in one line
+                    log.debug("world loop failed", exc_info=True)
+                    world_error.append(e)
+
+            world = threading.Thread(target=run_world, name="world", daemon=True)
             app = None
             try:
                 world.start()
-                app = DashboardApp(
-                    session,
-                    config.run_id,
-                    prefix=prefix,
-                    host=host,
-                    port=port,
-                    token=operator_token,
-                )
+                try:
+                    app = DashboardApp(
+                        session,
+                        config.run_id,
+                        prefix=prefix,
+                        host=host,
+                        port=port,
+                        token=operator_token,
+                    )
+                except Exception as e:
+                    raise PartFailed(f"the dashboard failed to start on {host}:{port}: {e}") \
+                        from e
                 _print_banner(config, endpoint, demo, app)
-                wait_forever(world)
+                _watch(world, world_error, node, procs)
             finally:
                 node.stop()
                 world.join(timeout=5.0)
                 if app is not None:
                     app.stop()
                 node.close()
+    except PartFailed as e:
+        print(f"swarm-twin up: {e}; every part stopped", file=sys.stderr, flush=True)
+        return 1
+    except zenoh.ZError as e:
+        print(f"swarm-twin up: the world's zenoh router could not start on {endpoint}: {e}; "
+              "every part stopped", file=sys.stderr, flush=True)
+        return 1
     finally:
         stop_processes(procs)
     return 0

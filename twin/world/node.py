@@ -82,6 +82,7 @@ class WorldNode(CommandQueries):
         self._latest: dict[int, Act] = {}  # realtime: newest act of each robot
         self._waiting_tick = -1
         self._live: set[int] = set()
+        self._joined: set[int] = set()  # every robot whose agent was ever live
         self._sent: frozenset[int] = frozenset()  # robots sent the frame of the waiting tick
         self._responsive = {r: True for r in self.robot_ids}
         self._status = "waiting"
@@ -136,6 +137,7 @@ class WorldNode(CommandQueries):
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._live.add(robot)
+                self._joined.add(robot)
             else:
                 self._live.discard(robot)
             self._cond.notify_all()
@@ -194,6 +196,17 @@ class WorldNode(CommandQueries):
                 self.world.set_responsive(r, up)
                 self._event("agent_rejoined" if up else "agent_lost", r, "liveliness")
                 log.warning("robot %d agent %s", r, "rejoined" if up else "lost")
+
+    @property
+    def status(self) -> str:
+        """``waiting`` (for agents to join), ``running`` or ``ended``."""
+        return self._status
+
+    def never_joined(self) -> list[int]:
+        """The robots whose agent has not joined the run once (one that joined and was lost
+        later is the run's to handle: its robot holds still until the agent is back)."""
+        with self._cond:
+            return sorted(set(self.robot_ids) - self._joined)
 
     def _set_status(self, status: str) -> None:
         if status != self._status:

@@ -243,3 +243,15 @@ def test_a_session_closed_under_the_running_world_ends_its_loop_quietly():
     t.join(timeout=30.0)
     assert not t.is_alive() and not caught, caught
     assert 0.0 < out["sim_time_s"] < 600.0
+
+
+def test_the_world_knows_which_agents_never_joined_its_run(node):
+    """``never_joined`` (what ``up`` stops on): a robot whose agent joined once, even if lost
+    since, is the run's to handle; one that never joined is a part that failed to start."""
+    w, op = node()  # agent_wait_s 0.2: it started without either agent
+    assert w.status == "running" and w.never_joined() == [1, 2]
+    token = op.session.liveliness().declare_token(w.keys.alive_robot(2))
+    assert op.wait(lambda o: w.never_joined() == [1])
+    token.undeclare()
+    time.sleep(0.3)
+    assert w.never_joined() == [1]  # lost again, but it had joined
