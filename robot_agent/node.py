@@ -274,7 +274,8 @@ class AgentNode:
 def add_agent_args(p: argparse.ArgumentParser) -> None:
     """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
     p.add_argument("--id", type=robot_id, required=True, help="robot id, 1..N")
-    p.add_argument("--run-id", default="default", type=typed("run_id"))
+    p.add_argument("--run-id", default="default", type=typed("run_id"),
+                   help="the run to join, as the world names it (default: default)")
     add_zenoh_args(p, "client")
     p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
 

@@ -1,4 +1,4 @@
-"""``swarm-twin``: the command line of the twin.
+"""swarm-twin: the command line of the twin.
 
     swarm-twin run --scenario motor --faulty 5 --no-pfddr --seed 3 --out result.json
     swarm-twin world --scenario combined ...        # the world alone (router on 127.0.0.1:7447)
@@ -16,7 +16,7 @@ import os
 
 from twin import __version__
 from twin.protocol.args import robot_id, typed
-from twin.protocol.config import _RULES, RunConfig, allowed
+from twin.protocol.config import _RULES, FIELD_HELP, RunConfig, allowed
 from twin.protocol.process import LOG_LEVELS
 
 
@@ -29,12 +29,22 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
         default = getattr(d, name)
         if kind == "bool":
             g.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                           help=f"(default: {default})")
+                           help=f"{FIELD_HELP[name]} (default: {'on' if default else 'off'})")
         elif kind == "choice":
-            g.add_argument(flag, choices=choices, default=default, help=f"(default: {default})")
+            g.add_argument(flag, choices=choices, default=default,
+                           help=f"{FIELD_HELP[name]} (default: {default})")
         else:
             g.add_argument(flag, type=typed(name), default=default, metavar=kind.upper(),
-                           help=f"{allowed(name)} (default: {default})")
+                           help=f"{FIELD_HELP[name]}; {allowed(name)} (default: {default})")
+
+
+def _field(name: str, default) -> str:
+    """A RunConfig field's help with its allowed values and this command's default."""
+    kind = _RULES[name][0]
+    what = FIELD_HELP[name]
+    if kind in ("int", "float"):
+        what += f"; {allowed(name)}"
+    return f"{what} (default: {default})"
 
 
 def _zenoh(p: argparse.ArgumentParser, default_mode: str) -> None:
@@ -79,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"swarm-twin {__version__}")
     p.add_argument("--log-level", default=os.environ.get("SWARM_TWIN_LOG", "WARNING"),
-                   choices=LOG_LEVELS)
+                   choices=LOG_LEVELS, help="what the processes log to stderr (default: "
+                   "$SWARM_TWIN_LOG or WARNING)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     _add_run_parsers(sub)
@@ -112,7 +123,7 @@ def _add_run_parsers(sub) -> None:
 
     rep = sub.add_parser("replay", help="publish a recorded run (swarm-twin run --record) back "
                          "onto the bus, as if live")
-    rep.add_argument("file", metavar="FILE.mcap")
+    rep.add_argument("file", metavar="FILE.mcap", help="a recording made by --record")
     rep.add_argument("--run-id", default=None, type=typed("run_id"),
                      help="publish under this run id (default: the recorded one)")
     rep.add_argument("--speed", type=_replay_speed, default=1.0,
@@ -130,10 +141,12 @@ def _add_run_parsers(sub) -> None:
 
     world = sub.add_parser("world", help="run the world process alone")
     add_config_args(world)
-    world.add_argument("--out", metavar="result.json")
+    world.add_argument("--out", metavar="result.json",
+                       help="write the results file (atomically) when the run ends")
     world.add_argument("--operator-token", default=os.environ.get("SWARM_TWIN_TOKEN"),
-                       help="require this token on maintenance commands")
-    world.add_argument("--quiet", "-q", action="store_true")
+                       help="require this token on maintenance commands (default: "
+                            "$SWARM_TWIN_TOKEN, else none)")
+    world.add_argument("--quiet", "-q", action="store_true", help="no progress line")
     _zenoh(world, "router")
 
     agent = sub.add_parser("agent", help="run one robot's agent process")
@@ -145,12 +158,16 @@ def _add_maintain_parser(sub) -> None:
     from twin.protocol import params as P
 
     maintain = sub.add_parser("maintain", help="operator: service a robot's flagged subsystems")
-    maintain.add_argument("--robot", type=robot_id, required=True)
+    maintain.add_argument("--robot", type=robot_id, required=True,
+                          help="the robot to service (its id, from 1)")
     maintain.add_argument("--subsystem", action="append", choices=P.SUBSYSTEMS,
                           help="only this subsystem (repeatable; default: all flagged)")
     maintain.add_argument("--token", help="operator token (or $SWARM_TWIN_TOKEN)")
-    maintain.add_argument("--run-id", default="default", type=typed("run_id"))
-    maintain.add_argument("--timeout", type=float, default=5.0)
+    maintain.add_argument("--run-id", default="default", type=typed("run_id"),
+                          help="the run whose world services it (default: default)")
+    maintain.add_argument("--timeout", type=_timeout, default=5.0, metavar="SECONDS",
+                          help="how long to wait for the world's reply, in (0, 3600] "
+                               "(default: 5)")
     _zenoh(maintain, "client")
 
 
@@ -159,16 +176,22 @@ def _add_experiment_parsers(sub) -> None:
     from twin.protocol import params as P
 
     out = sub.add_parser("outcomes", help="the paper's experiments, checked against its outcomes")
-    out.add_argument("--seeds", type=_positive_int, default=10)
-    out.add_argument("--duration", type=typed("duration"), default=P.RUN_DURATION)
-    out.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1)
+    out.add_argument("--seeds", type=_positive_int, default=10,
+                     help="runs per experiment, seeds 0 to N-1, an integer >= 1 (default: 10)")
+    out.add_argument("--duration", type=typed("duration"), default=P.RUN_DURATION,
+                     metavar="SECONDS", help=_field("duration", P.RUN_DURATION))
+    out.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                     help="local worker processes, an integer >= 1 (default: the core count)")
     out.add_argument("--out", metavar="REPORT.md", help="also write the report here")
-    out.add_argument("--runs-dir", default="results/outcomes",
-                     help="one results file per run (a rerun resumes from them)")
+    out.add_argument("--runs-dir", default="results/outcomes", metavar="DIR",
+                     help="one results file per run (a rerun resumes from them; default: "
+                          "results/outcomes)")
 
     camp = sub.add_parser("campaign", help="run a grid of experiments from a TOML file "
                           "(or 'paper': the paper's 390 runs), resumable")
-    camp.add_argument("file", metavar="FILE.toml|paper", nargs="?")
+    camp.add_argument("file", metavar="FILE.toml|paper", nargs="?",
+                      help="a campaign file (a grid over run options: twin/experiments/plan.py) "
+                           "or paper (the paper's 390 runs)")
     camp.add_argument("--out", metavar="DIR", help="runs/, runs.csv, figures/, report.md")
     camp.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                       help="local worker processes (default: the core count)")
@@ -194,13 +217,22 @@ def _add_dashboard_parsers(sub) -> None:
     from twin.protocol import params as P
 
     up = sub.add_parser("up", help="the live twin: realtime world, agents and the dashboard")
-    up.add_argument("--robots", type=typed("robots"), default=P.N_ROBOTS)
-    up.add_argument("--scenario", choices=P.SCENARIOS, default="combined")
-    up.add_argument("--seed", type=typed("seed"), default=0)
-    up.add_argument("--speed", type=typed("speed"), default=1.0, help="real-time factor")
-    up.add_argument("--duration", type=typed("duration"), default=86400.0,
-                    help="simulated seconds (default: a day)")
-    up.add_argument("--run-id", default="default", type=typed("run_id"))
+    up.add_argument("--robots", type=typed("robots"), default=P.N_ROBOTS,
+                    help=_field("robots", P.N_ROBOTS))
+    up.add_argument("--scenario", choices=P.SCENARIOS, default="combined",
+                    help=_field("scenario", "combined"))
+    up.add_argument("--seed", type=typed("seed"), default=0, help=_field("seed", 0))
+    up.add_argument("--speed", type=typed("speed"), default=1.0,
+                    help="real-time factor (2: twice as fast as real time); "
+                         f"{allowed('speed')} (default: 1)")
+    up.add_argument("--duration", type=typed("duration"), default=86400.0, metavar="SECONDS",
+                    help="simulated seconds; " + allowed("duration") + " (default: 86400, a day)")
+    up.add_argument("--maintenance", choices=("auto", "operator"), default="operator",
+                    help=_field("maintenance", "operator"))
+    up.add_argument("--pfddr", action=argparse.BooleanOptionalAction, default=True,
+                    help=FIELD_HELP["pfddr"] + " (default: on)")
+    up.add_argument("--run-id", default="default", type=typed("run_id"),
+                    help=_field("run_id", "default"))
     up.add_argument("--listen", default=None, metavar="ENDPOINT",
                     help="zenoh router endpoint (default: tcp/127.0.0.1:7447 if free)")
     up.add_argument("--spacing-patience-s", type=typed("spacing_patience_s"), default=0.0,
@@ -212,17 +244,26 @@ def _add_dashboard_parsers(sub) -> None:
     add_deploy_arg(up)
 
     dash = sub.add_parser("dashboard", help="attach a dashboard to a running twin")
-    dash.add_argument("--run-id", default="default", type=typed("run_id"))
+    dash.add_argument("--run-id", default="default", type=typed("run_id"),
+                      help="the run to show (default: default)")
     add_dashboard_args(dash)
     _zenoh(dash, "client")
+
+
+def _timeout(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 < value <= 3600.0:
+        raise argparse.ArgumentTypeError(f"must be seconds in (0, 3600], got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:
     if not text.isdigit() or int(text) < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
     return int(text)
-
-
 
 
 def add_deploy_arg(parser: argparse.ArgumentParser) -> None:

@@ -259,7 +259,7 @@ def cmd_up(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         return supervisor.main(args.deploy, log_level=args.log_level)
     config = RunConfig(scenario=args.scenario, robots=args.robots, seed=args.seed,
                        speed=args.speed, duration=args.duration, run_id=args.run_id,
-                       clock="realtime", maintenance="operator", pfddr=True,
+                       clock="realtime", maintenance=args.maintenance, pfddr=args.pfddr,
                        spacing_patience_s=args.spacing_patience_s)
     return serve_up(config, host=args.host, port=args.port, listen=args.listen,
                     operator_token=args.token, log_level=args.log_level, demo=args.demo)

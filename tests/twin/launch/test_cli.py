@@ -160,3 +160,26 @@ def test_shipped_single_host_configs_load():
     assert client.get_json("mode") == '"client"'
     assert "127.0.0.1" in world.get_json("listen/endpoints")
     assert world.get_json("scouting/multicast/enabled") == "false"
+
+
+def test_every_flag_says_what_it_is():
+    """Help beyond a range and a default (issue 16): each option and argument of every
+    command has a description, and the top-level help is plain text."""
+    import argparse
+    import re
+
+    from twin.launch.commands import build_parser
+
+    p = build_parser()
+    sub = p._subparsers._group_actions[0].choices
+    bare = []
+    for name, parser in [("swarm-twin", p), *sub.items()]:
+        for a in parser._actions:
+            if isinstance(a, argparse._HelpAction | argparse._VersionAction
+                          | argparse._SubParsersAction):
+                continue
+            text = (a.help or "").strip()
+            if not text or re.fullmatch(r"\(default:[^)]*\)|\[[^]]*\]( \(default:[^)]*\))?", text):
+                bare.append(f"{name} {'/'.join(a.option_strings) or a.dest}: {text!r}")
+    assert not bare, bare
+    assert "``" not in p.format_help()

@@ -110,7 +110,7 @@ BAD = [
     ({"robots": "5"}, "robots", ["[1, 50]"]),
     ({"faulty": 6}, "faulty", ["robots (5)"]),
     ({"faulty": 3, "robots": 2}, "faulty", ["robots (2)"]),
-    ({"faulty": -1}, "faulty", ["[0, 1000]"]),
+    ({"faulty": -1}, "faulty", ["[0, 50]"]),
     ({"faulty": False}, "faulty", ["integer"]),
     ({"duration": -1.0}, "duration", ["[0.01, 864000.0]", "number"]),
     ({"duration": 0.0}, "duration", ["[0.01, 864000.0]"]),
