@@ -96,7 +96,10 @@ def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure
             ax.axhline(ideal, color="grey", linestyle="--", linewidth=1, label="ideal")
         ax.set_title(f"{fault} faults")
         ax.set_xlabel("faulty robots")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
+        counts = [int(_num(r["faulty"])) for r in mine]
+        # whole robots: half a robot either side, even with one count (not 4.92-5.08)
+        ax.set_xlim(min(counts) - 0.5, max(counts) + 0.5)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(ylabel)
     axes[-1].legend(loc="best", fontsize="small")

@@ -6,7 +6,7 @@ Runs ``ideal``; ``motor``, ``excavation``, ``sensor`` with 5 faulty robots with 
 ``motor`` with 1 faulty robot without; ``combined`` with and without PFDDR; each over ``--seeds``
 seeds, in local worker processes with the direct transport (the same world and agent code as
 every other mode). Prints a markdown table of means and, for each outcome the paper reports
-(MODEL_NOTES, last section), whether our numbers reproduce it: each claim judged against a
+(docs/MODEL_NOTES.md, last section), whether our numbers reproduce it: each claim judged against a
 numeric tolerance (``twin.experiments.claims``; the reasons in docs/model.md, section 5). Every run
 is kept as a results file under ``--runs-dir`` (a campaign: see ``twin.experiments.campaign``), so
 an interrupted report resumes where it stopped.
@@ -106,8 +106,8 @@ def outcome_table(groups: dict[str, list[dict]]) -> str:
     """The outcomes as a markdown table, each claim's tolerance in the last column."""
     rows = "\n".join(f"| {o.statement} | {'**no**' if o.status == 'no' else o.status} "
                      f"| {o.figure} | {o.tolerance} |" for o in checks(groups))
-    return ("| outcome (MODEL_NOTES) | reproduced | our figures | tolerance (docs/model.md, "
-            "section 5) |\n|---|---|---|---|\n" + rows)
+    return ("| outcome (docs/MODEL_NOTES.md) | reproduced | our figures "
+            "| tolerance (docs/model.md, section 5) |\n|---|---|---|---|\n" + rows)
 
 
 def group(results: list[dict]) -> dict[str, list[dict]]:

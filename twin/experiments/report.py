@@ -3,7 +3,7 @@
 Written at the end of every ``swarm-twin campaign`` (local or on a cluster), and again from the
 stored runs alone, running nothing, with ``swarm-twin campaign --report-only DIR``. The outcome
 checks are ``twin.experiments.outcomes``' (the same as ``swarm-twin outcomes``): each of the paper's
-outcomes (MODEL_NOTES, last section) with our numbers and whether they reproduce it.
+outcomes (docs/MODEL_NOTES.md, last section) with our numbers and whether they reproduce it.
 """
 
 from __future__ import annotations
@@ -120,12 +120,13 @@ def render(out_dir: str | Path, rows: list[dict], name: str) -> str:
                      + "\n".join(f"- `{r['digest']}` {r['scenario']} seed {r['seed']}: "
                                  f"{r.get('error', '')[:200]}" for r in failed[:20]) + "\n")
     parts.append("## The paper's outcomes\n\n"
-                 "Each outcome the paper reports (MODEL_NOTES, last section), checked on this "
-                 "campaign's runs of the headline experiments (isolation: all 5 robots faulty, "
-                 "and motor with 1 faulty robot). Each claim is judged against the tolerance in "
-                 "the last column (reasons: docs/model.md, section 5). `reproduced`: yes if "
-                 "every claim holds, partly if some do, no if none; a claim the campaign has no "
-                 "runs (or no results field) for is not measured.\n\n"
+                 "Each outcome the paper reports (docs/MODEL_NOTES.md, last section), checked "
+                 "on this campaign's runs of the headline experiments (isolation: all 5 robots "
+                 "faulty, and motor with 1 faulty robot). Each claim is judged against the "
+                 "tolerance in the last column (reasons: docs/model.md, section 5). "
+                 "`reproduced`: yes if every claim holds, partly if some do, no if none; a "
+                 "claim the campaign has no runs (or no results field) for is not measured."
+                 "\n\n"
                  + outcomes.outcome_table(outcomes.group(results)) + "\n")
     if groups:
         parts.append("## The headline experiments\n\n" + outcomes.table(groups) + "\n")

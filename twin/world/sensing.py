@@ -9,9 +9,10 @@ Two sensors (paper, "Swarm Robot Model"):
   margin of error", where 2.5 m is the *emitter's* ultrasonic range ``d = d_max - D_s``.
 
 This is the world's hot path (every control step, every robot), so nothing here calls pymunk:
-pymunk's ``segment_query_first`` costs about 7 µs a ray (STYLE.md). Static obstacles are
-axis-aligned boxes (walls are boxes of zero thickness) and robots are circles; both are tested
-against every ray with a handful of numpy operations on preallocated arrays.
+pymunk's ``segment_query_first`` costs about 7 µs a ray (pymunk 7, measured on the project's
+2-core machine). Static obstacles are axis-aligned boxes (walls are boxes of zero thickness)
+and robots are circles; both are tested against every ray with a handful of numpy operations
+on preallocated arrays.
 
 The generic functions :func:`ray_boxes` and :func:`ray_circles` are the reference the fast
 :class:`Sensors` is tested against.

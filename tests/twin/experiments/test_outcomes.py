@@ -259,7 +259,7 @@ def test_a_partly_measured_outcome_says_how_many_claims_were_measured():
 def test_the_table_keeps_its_columns_and_adds_the_tolerance():
     table = outcomes.outcome_table(paper_like())
     head, rule, *rows = table.splitlines()
-    assert head.startswith("| outcome (MODEL_NOTES) | reproduced | our figures | tolerance")
+    assert head.startswith("| outcome (docs/MODEL_NOTES.md) | reproduced | our figures | tolerance")
     assert rule == "|---|---|---|---|"
     assert len(rows) == len(claims.paper_claims())
     assert all(row.count("|") == 5 for row in rows)  # no stray pipe breaks a row
