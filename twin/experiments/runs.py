@@ -29,6 +29,7 @@ from typing import Any
 
 from twin.experiments.files import atomic_write_bytes, write_result
 from twin.experiments.plan import Campaign
+from twin.experiments.progress import Progress
 from twin.protocol.config import RunConfig
 
 
@@ -63,32 +64,6 @@ def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: st
     out["mean_repair_s"] = statistics.fmean(delays) if delays else ""
     out["error"] = error
     return out
-
-
-class Progress:
-    """A progress line: runs done, failures, elapsed, ETA."""
-
-    def __init__(self, total: int, already: int, stream=sys.stderr):
-        self.total, self.done, self.failed = total, already, 0
-        self.start, self.base, self.stream = time.monotonic(), already, stream
-
-    def note(self, text: str) -> None:
-        """A line above the bar (a retry, a failure)."""
-        self.stream.write(f"\r  {text}\n")
-        self.stream.flush()
-
-    def update(self, ok: bool) -> None:
-        self.done += 1
-        self.failed += not ok
-        el = time.monotonic() - self.start
-        rate = (self.done - self.base) / el if el > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else 0.0
-        width = 30
-        fill = int(width * self.done / max(1, self.total))
-        end = "\n" if self.done == self.total else "\r"
-        self.stream.write(f"  [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} runs"
-                          f"  failed {self.failed}  elapsed {el:5.0f} s  ETA {eta:5.0f} s{end}")
-        self.stream.flush()
 
 
 def _ignore_sigint() -> None:
@@ -190,6 +165,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
         session["interrupted"] = True
         raise
     finally:
+        progress.close()
         session["wall_s"] = round(time.monotonic() - t0, 3)
         _record_session(campaign, out, session)
     return collect(campaign, out)

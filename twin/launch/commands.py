@@ -27,23 +27,40 @@ def config_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> Ru
 
 
 def _progress_printer(quiet: bool):
+    """A run's progress: a bar on a terminal (tqdm), a plain line every 10 % in a pipe."""
     if quiet:
         return None
     start = time.monotonic()
-    tty = sys.stderr.isatty()
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = None
+
+        def show_bar(t: float, duration: float) -> None:
+            nonlocal bar
+            if bar is None:
+                bar = tqdm(total=round(duration, 1), unit=" sim s", file=sys.stderr,
+                           dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} "
+                           "sim s [{elapsed}<{remaining}{postfix}]")
+            wall = time.monotonic() - start
+            bar.set_postfix_str(f"{t / wall if wall > 0 else 0.0:.1f}x real time", refresh=False)
+            bar.update(round(t, 1) - bar.n)
+            if t >= duration:
+                bar.close()
+
+        return show_bar
     last = [-1]
 
     def show(t: float, duration: float) -> None:
         pct = int(100 * t / duration)
-        if not tty and pct // 10 == last[0] // 10:
+        if pct // 10 == last[0] // 10:
             return
         last[0] = pct
         wall = time.monotonic() - start
         rate = t / wall if wall > 0 else 0.0
         eta = (duration - t) / rate if rate > 0 else 0.0
-        end = "\r" if tty and t < duration else "\n"
         sys.stderr.write(f"  t = {t:7.1f} / {duration:.0f} s  {pct:3d}%  "
-                         f"{rate:6.1f}x real time  ETA {eta:5.0f} s{end}")
+                         f"{rate:6.1f}x real time  ETA {eta:5.0f} s\n")
         sys.stderr.flush()
 
     return show
