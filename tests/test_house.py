@@ -5,7 +5,7 @@
   matplotlib or mcap: those are the shells' (and a figure's, at the moment it is drawn);
 - no import cycle, between files or between the packages, function-level imports included; the
   contract imports nothing else of ours;
-- no module is over 400 lines.
+- no module is over 400 lines, no function over 60 unless it is a table.
 """
 
 from __future__ import annotations
@@ -161,4 +161,25 @@ def test_the_core_imports_without_transport_ui_plots_or_recordings():
 def test_no_module_is_over_400_lines():
     long = {name: n for name, path in _modules().items()
             if (n := len(path.read_text().splitlines())) > 400}
+    assert long == {}
+
+
+def _is_table(fn: ast.FunctionDef) -> bool:
+    """A function that is a table: it returns one literal (list, tuple, dict) that takes up most
+    of its lines (the paper's claims, a figure's rows)."""
+    last = fn.body[-1]
+    if not isinstance(last, ast.Return) or not isinstance(last.value,
+                                                          ast.List | ast.Tuple | ast.Dict):
+        return False
+    return (last.end_lineno - last.lineno + 1) >= 0.6 * (fn.end_lineno - fn.lineno + 1)
+
+
+def test_no_function_is_over_60_lines_unless_it_is_a_table():
+    long = {}
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > 60 and not _is_table(node):
+                    long[f"{name}.{node.name}"] = n
     assert long == {}

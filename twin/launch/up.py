@@ -55,6 +55,28 @@ def _bindable(host: str, port: int) -> str | None:
     return None
 
 
+def _unusable(host: str, port: int, listen: str | None) -> str | None:
+    """Why the dashboard's address or the router's ``--listen`` cannot be used, or None."""
+    why = _bindable(host, port)
+    if listen and why is None and listen.startswith("tcp/") and not _endpoint_free(listen):
+        why = f"--listen {listen}: the address is in use"
+    return why
+
+
+def _world_thread(node: WorldNode) -> tuple[threading.Thread, list[BaseException]]:
+    """The world's stepping thread (not started) and the list its failure lands in."""
+    errors: list[BaseException] = []
+
+    def run_world() -> None:
+        try:
+            node.run()
+        except Exception as e:  # reported by the watch, in one line
+            log.debug("world loop failed", exc_info=True)
+            errors.append(e)
+
+    return threading.Thread(target=run_world, name="world", daemon=True), errors
+
+
 def _watch(world: threading.Thread, world_error: list, node, procs) -> None:
     """Until the run ends: raise :class:`PartFailed` naming the first part that failed (the
     world's loop raised, an agent process exited before the run ended, or an agent never
@@ -107,50 +129,30 @@ def serve_up(
 
     The world and the dashboard share this process's zenoh session, a router listening on
     ``listen`` (``tcp/127.0.0.1:7447`` if free, else a free loopback port); the agents connect
-    to it as clients. Agents are spawned before zenoh is opened here (a child forked after the
-    parent opened a session hangs). ``demo`` lets the operator raise a robot's degradation.
-    """
+    to it as clients, spawned before zenoh is opened here (a child forked after the parent
+    opened a session hangs). ``demo`` lets the operator raise a robot's degradation. One unit:
+    a part that fails stops every part (exit 1); an unusable address starts none (exit 2)."""
     from dashboard.app import DashboardApp
 
-    why = _bindable(host, port)
-    if listen and why is None and listen.startswith("tcp/") and not _endpoint_free(listen):
-        why = f"--listen {listen}: the address is in use"
-    if why is not None:  # before anything starts
+    if (why := _unusable(host, port, listen)) is not None:  # before anything starts
         print(f"swarm-twin up: {why}", file=sys.stderr)
         return 2
     if not operator_token and not is_loopback(host):
         operator_token = secrets.token_urlsafe(12)  # the world and the dashboard share it
-    endpoint = listen or (
-        DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT) else free_tcp_endpoint()
-    )
+    endpoint = listen or (DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT)
+                          else free_tcp_endpoint())
     procs = spawn_agents(config, endpoint.replace("0.0.0.0", "127.0.0.1"), prefix, log_level)
     try:
         with zenoh.open(zenoh_config(mode="router", listen=[endpoint])) as session:
-            node = WorldNode(
-                session, config, prefix=prefix, operator_token=operator_token, demo=demo
-            )
-            world_error: list[BaseException] = []
-
-            def run_world() -> None:
-                try:
-                    node.run()
-                except Exception as e:  # reported by the watch, in one line
-                    log.debug("world loop failed", exc_info=True)
-                    world_error.append(e)
-
-            world = threading.Thread(target=run_world, name="world", daemon=True)
+            node = WorldNode(session, config, prefix=prefix, operator_token=operator_token,
+                             demo=demo)
+            world, world_error = _world_thread(node)
             app = None
             try:
                 world.start()
                 try:
-                    app = DashboardApp(
-                        session,
-                        config.run_id,
-                        prefix=prefix,
-                        host=host,
-                        port=port,
-                        token=operator_token,
-                    )
+                    app = DashboardApp(session, config.run_id, prefix=prefix, host=host,
+                                       port=port, token=operator_token)
                 except Exception as e:
                     raise PartFailed(f"the dashboard failed to start on {host}:{port}: {e}") \
                         from e
@@ -166,8 +168,8 @@ def serve_up(
         print(f"swarm-twin up: {e}; every part stopped", file=sys.stderr, flush=True)
         return 1
     except zenoh.ZError as e:
-        print(f"swarm-twin up: the world's zenoh router could not start on {endpoint}: {e}; "
-              "every part stopped", file=sys.stderr, flush=True)
+        print(f"swarm-twin up: the world's router failed on {endpoint}: {e}; every part stopped",
+              file=sys.stderr, flush=True)
         return 1
     finally:
         stop_processes(procs)

@@ -142,29 +142,6 @@ class WorldNode(CommandQueries):
                 self._live.discard(robot)
             self._cond.notify_all()
 
-    def _on_config_query(self, query: zenoh.Query) -> None:
-        try:
-            self._config_queries.put_nowait(query)
-        except queue.Full:  # a flood of config queries: the askers time out, the world goes on
-            pass
-
-    def _serve_config(self) -> None:
-        # Our own thread, not a zenoh callback: replying here cannot deadlock zenoh. It polls a
-        # Python queue (not a blocking zenoh recv) so that close() can join it: a thread still
-        # inside zenoh when the interpreter exits aborts the process.
-        while not self._stop.is_set():
-            try:
-                query = self._config_queries.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            try:
-                # leaving the with-block finalises the query: the asker's get() ends now, not
-                # when the next query comes (or its timeout)
-                with query:
-                    query.reply(self.keys.world_config, self._run_info().to_msgpack())
-            except Exception as e:  # a query from a vanished client
-                log.debug("config reply failed: %s", e)
-
     # --- helpers -------------------------------------------------------------------------------
 
     def _run_info(self) -> RunInfo:

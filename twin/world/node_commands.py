@@ -1,6 +1,6 @@
-"""The world node's command queryables: maintenance (``cmd/maintain``) and control
-(``cmd/control``), each decoded, authorised by the operator token and answered with a
-CommandReply.
+"""The world node's queryables: maintenance (``cmd/maintain``) and control (``cmd/control``),
+each decoded, authorised by the operator token and answered with a CommandReply; and the run's
+config (``world/config``), answered from a thread of its own.
 
 A mixin of :class:`twin.world.node.WorldNode`, which holds the world and the session.
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import queue
 from typing import TYPE_CHECKING
 
 from twin.protocol.wire import (
@@ -27,7 +28,31 @@ log = logging.getLogger("twin.world")
 
 
 class CommandQueries:
-    """Maintenance and control commands, answered; mixed into the world node."""
+    """Maintenance and control commands and config queries, answered; mixed into the world
+    node."""
+
+    def _on_config_query(self, query: zenoh.Query) -> None:
+        try:
+            self._config_queries.put_nowait(query)
+        except queue.Full:  # a flood of config queries: the askers time out, the world goes on
+            pass
+
+    def _serve_config(self) -> None:
+        # Our own thread, not a zenoh callback: replying here cannot deadlock zenoh. It polls a
+        # Python queue (not a blocking zenoh recv) so that close() can join it: a thread still
+        # inside zenoh when the interpreter exits aborts the process.
+        while not self._stop.is_set():
+            try:
+                query = self._config_queries.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            try:
+                # leaving the with-block finalises the query: the asker's get() ends now, not
+                # when the next query comes (or its timeout)
+                with query:
+                    query.reply(self.keys.world_config, self._run_info().to_msgpack())
+            except Exception as e:  # a query from a vanished client
+                log.debug("config reply failed: %s", e)
 
     def _serve_commands(self) -> None:
         """Answer queued operator commands (from the stepping thread: they may change the world)."""
