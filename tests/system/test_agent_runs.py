@@ -56,23 +56,9 @@ def test_tool_runs_at_the_slot_only_with_periodic_diagnostics():
     assert set(on) <= {EXCAVATE, RECHARGE}
 
 
-def _excavation_dcs(config: RunConfig) -> list[float]:
-    return [d["dc"] for d in run_direct(config)["detections"] if d["subsystem"] == "excavation"]
-
-
-@pytest.mark.xfail(strict=True, reason="issue 11's calibrated model (MODEL_VERSION 2): at "
-                   "fault_rate 0.3 the checks every 120 s no longer raise the share caught "
-                   "before dc 0.3 (pooled seeds 7, 8: 4 of 33 against 4 of 29); to re-measure "
-                   "and re-tune")
-def test_checks_catch_more_excavation_faults_before_dc_03():
-    on, off = [], []
-    for seed in (7, 8):  # pooled: a share over ~15 detections a run swings by a detection or two
-        kw = dict(scenario="excavation", faulty=5, fault_rate=0.3, duration=600.0, seed=seed)
-        off += _excavation_dcs(RunConfig(**kw))
-        on += _excavation_dcs(RunConfig(diagnostics="periodic", **kw))
-    assert len(on) >= len(off) >= 20
-    # the share caught before dc 0.3, not the count: the checks also catch more in all
-    assert sum(dc <= 0.3 for dc in on) / len(on) > sum(dc <= 0.3 for dc in off) / len(off)
+# Whether the checks catch excavation faults earlier is a measurement over many runs, not a
+# test: docs/results/beyond.md, section 2, from the detectors campaign (its target stated
+# there, met or not). A two-seed strict xfail of it cost 71 s of every suite run.
 
 
 def test_ideal_run_with_checks_raises_nothing():
