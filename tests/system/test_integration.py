@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import math
 import random
+import sys
 import threading
 import time
 
@@ -248,3 +249,24 @@ def test_realtime_world_does_not_wait_for_a_missing_agent(run_id, monkeypatch, c
     assert sum(clock.sleeps) == pytest.approx(3.0 / 3.0)
     moved = result["robots"][0]["energy_pct"] > result["robots"][1]["energy_pct"]
     assert moved  # robot 1's agent drove it; robot 2 held still
+
+
+def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monkeypatch,
+                                                              caplog):
+    """Issue 12: its process ended before it joined, so the world starts without it at once
+    (not after ``agent_wait_s``, here an hour: the test would time out) and the run goes on
+    with the others at their usual pace; its robot holds still."""
+    import twin.launch.runner as runner
+
+    real = runner.agent_command
+
+    def command(robot, *args):
+        return [sys.executable, "-c", "raise SystemExit(3)"] if robot == 1 else \
+            real(robot, *args)
+
+    monkeypatch.setattr(runner, "agent_command", command)
+    with caplog.at_level("WARNING", logger="twin.world"):
+        result = run_multiprocess(short_config, agent_wait_s=3600.0)
+    assert result["sim_time_s"] == pytest.approx(short_config.duration)
+    assert any("robot 1 agent exited with code 3 before it joined" in r.getMessage()
+               for r in caplog.records), [r.getMessage() for r in caplog.records]

@@ -27,10 +27,19 @@ def config_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> Ru
 
 
 def _progress_printer(quiet: bool):
-    """A run's progress: a bar on a terminal (tqdm), a plain line every 10 % in a pipe."""
+    """A run's progress: a bar on a terminal (tqdm), a plain line every 10 % in a pipe. The
+    pace is measured from the first report (the run's first simulated second), so the wait
+    for agents to start does not read as a crawl."""
     if quiet:
         return None
-    start = time.monotonic()
+    first: list[float] = []  # the first report: simulated time, wall time
+
+    def pace(t: float) -> float:
+        now = time.monotonic()
+        if not first:
+            first.extend((t, now))
+        return (t - first[0]) / (now - first[1]) if now > first[1] else 0.0
+
     if sys.stderr.isatty():
         from tqdm import tqdm
 
@@ -42,8 +51,7 @@ def _progress_printer(quiet: bool):
                 bar = tqdm(total=round(duration, 1), unit=" sim s", file=sys.stderr,
                            dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} "
                            "sim s [{elapsed}<{remaining}{postfix}]")
-            wall = time.monotonic() - start
-            bar.set_postfix_str(f"{t / wall if wall > 0 else 0.0:.1f}x real time", refresh=False)
+            bar.set_postfix_str(f"{pace(t):.1f}x real time", refresh=False)
             bar.update(round(t, 1) - bar.n)
             if t >= duration:
                 bar.close()
@@ -56,11 +64,10 @@ def _progress_printer(quiet: bool):
         if pct // 10 == last[0] // 10:
             return
         last[0] = pct
-        wall = time.monotonic() - start
-        rate = t / wall if wall > 0 else 0.0
-        eta = (duration - t) / rate if rate > 0 else 0.0
-        sys.stderr.write(f"  t = {t:7.1f} / {duration:.0f} s  {pct:3d}%  "
-                         f"{rate:6.1f}x real time  ETA {eta:5.0f} s\n")
+        rate = pace(t)
+        speed = (f"{rate:6.1f}x real time  ETA {(duration - t) / rate:5.0f} s" if rate > 0
+                 else "started")
+        sys.stderr.write(f"  t = {t:7.1f} / {duration:.0f} s  {pct:3d}%  {speed}\n")
         sys.stderr.flush()
 
     return show

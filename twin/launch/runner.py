@@ -110,6 +110,19 @@ def stop_processes(procs: Sequence[subprocess.Popen], grace_s: float = 5.0) -> N
             p.wait()
 
 
+def _watch_start_up(node: WorldNode, procs: Sequence[subprocess.Popen],
+                    done: threading.Event) -> None:
+    """While the world waits for its agents: one whose process ended will not come."""
+    from twin.launch.supervisor import describe_exit
+
+    while node.status == "waiting" and not done.is_set():
+        for robot, p in enumerate(procs, 1):
+            rc = p.poll()
+            if rc is not None:
+                node.abandon(robot, describe_exit(rc))
+        time.sleep(0.05)
+
+
 def run_multiprocess(
     config: RunConfig,
     *,
@@ -120,11 +133,14 @@ def run_multiprocess(
     progress: Progress | None = None,
     log_level: str = "WARNING",
     attach: Callable[[zenoh.Session], contextlib.AbstractContextManager] | None = None,
+    agent_wait_s: float = 120.0,
 ) -> dict[str, Any]:
     """World here, one agent OS process per robot, over zenoh on loopback.
 
     ``attach(session)``: a context manager entered on the world's router session before the
     world declares anything (a recorder that must miss nothing) and left after the run.
+    An agent whose process ends before it joined is not waited for (``agent_wait_s`` is for
+    the slow ones): the run starts without it at once.
     """
     endpoints = list(listen) or [free_tcp_endpoint()]
     agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
@@ -133,10 +149,15 @@ def run_multiprocess(
         conf = zenoh_config(mode="router", listen=endpoints, connect=connect,
                             config_file=config_file)
         with zenoh.open(conf) as session, attach(session) if attach else contextlib.nullcontext():
-            node = WorldNode(session, config, prefix=prefix, progress=progress)
+            node = WorldNode(session, config, prefix=prefix, progress=progress,
+                             agent_wait_s=agent_wait_s)
+            started = threading.Event()
+            threading.Thread(target=_watch_start_up, args=(node, procs, started),
+                             daemon=True).start()
             try:
                 result = node.run()
             finally:
+                started.set()
                 node.close()
         # Agents leave by themselves once they hear the run ended; then make sure.
         deadline = time.monotonic() + 3.0

@@ -83,6 +83,7 @@ class WorldNode(CommandQueries):
         self._waiting_tick = -1
         self._live: set[int] = set()
         self._joined: set[int] = set()  # every robot whose agent was ever live
+        self._abandoned: set[int] = set()  # agents whose process ended before they joined
         self._sent: frozenset[int] = frozenset()  # robots sent the frame of the waiting tick
         self._responsive = {r: True for r in self.robot_ids}
         self._status = "waiting"
@@ -179,6 +180,15 @@ class WorldNode(CommandQueries):
         """``waiting`` (for agents to join), ``running`` or ``ended``."""
         return self._status
 
+    def abandon(self, robot: int, why: str) -> None:
+        """Its agent will not come (its process ended during start-up): stop waiting for it."""
+        with self._cond:
+            if robot in self._joined or robot in self._abandoned:
+                return
+            self._abandoned.add(robot)
+            self._cond.notify_all()
+        log.warning("robot %d agent %s before it joined: the run goes on without it", robot, why)
+
     def never_joined(self) -> list[int]:
         """The robots whose agent has not joined the run once (one that joined and was lost
         later is the run's to handle: its robot holds still until the agent is back)."""
@@ -247,7 +257,8 @@ class WorldNode(CommandQueries):
         deadline = time.monotonic() + self.agent_wait_s
         last_note = 0.0
         with self._cond:
-            while len(self._live) < len(self.robot_ids) and not self._stop.is_set():
+            while (len(self._live | self._abandoned) < len(self.robot_ids)
+                   and not self._stop.is_set()):
                 now = time.monotonic()
                 if now >= deadline:
                     break

@@ -183,3 +183,20 @@ def test_every_flag_says_what_it_is():
                 bare.append(f"{name} {'/'.join(a.option_strings) or a.dest}: {text!r}")
     assert not bare, bare
     assert "``" not in p.format_help()
+
+
+def test_a_runs_pace_leaves_out_the_wait_for_its_agents(monkeypatch, capsys):
+    """Issue 12: after a long start-up the progress line read "0.0x real time, ETA 24179 s";
+    the pace is measured from the run's first report."""
+    import twin.launch.commands as commands
+
+    wall = [0.0]
+    monkeypatch.setattr(commands.time, "monotonic", lambda: wall[0])
+    show = commands._progress_printer(quiet=False)
+    wall[0] = 120.0  # two minutes waiting for agents
+    show(1.0, 900.0)
+    wall[0] = 121.0
+    show(100.0, 900.0)  # 99 simulated seconds in one wall second
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].endswith("started")
+    assert "99.0x real time" in lines[1] and "ETA     8 s" in lines[1], lines
