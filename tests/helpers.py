@@ -1,9 +1,13 @@
 """Helpers the tests share: synthetic sensor frames and peers for the agent's unit tests, an agent
-placed by hand, short world runs, and a world node's clock moved by the test."""
+placed by hand, short world runs, a world node's clock moved by the test, and a busy machine
+(``cpu_load``)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import subprocess
+import sys
 import threading
 import time
 
@@ -182,3 +186,33 @@ class WorldClock:
         """Time passes on the node's clock without the node (e.g. a long pause)."""
         with self._lock:
             self.now += seconds
+
+
+# --- a busy machine: bounded CPU hogs for the length of one test --------------------------------
+
+_HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
+
+
+@contextlib.contextmanager
+def cpu_load(hogs: int = 8, seconds: float = 240.0):
+    """``hogs`` busy processes at the tests' own priority (a load average of about ``hogs``
+    beside whatever runs), for the block; each also ends by itself after ``seconds`` and dies
+    with the test process, so a crashed test leaves no hog behind."""
+    procs = [subprocess.Popen([sys.executable, "-c", _HOG.format(s=seconds)],
+                              stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+             for _ in range(hogs)]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            p.kill()
+        for p in procs:
+            p.wait()
+
+
+def _die_with_parent() -> None:  # in the hog, between fork and exec
+    with contextlib.suppress(Exception):
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
