@@ -2,16 +2,39 @@
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 
 import pytest
 import zenoh
 
+from tests import helpers
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_tcp_endpoint, unix_endpoint, zenoh_config
 
 _counter = itertools.count()
+
+
+@pytest.fixture(scope="session")
+def _machine_lock(tmp_path_factory):
+    """One lock file for every test process of this run (xdist workers share the parent of
+    their temporary directories)."""
+    with open(tmp_path_factory.getbasetemp().parent / "machine.lock", "a") as f:
+        yield f.fileno()
+
+
+@pytest.fixture(autouse=True)
+def _share_the_machine(_machine_lock):
+    """Every test shares the machine; one that loads it (``helpers.cpu_load``) takes it alone,
+    so the hogs it starts disturb no test of another worker."""
+    fcntl.flock(_machine_lock, fcntl.LOCK_SH)
+    helpers.MACHINE_LOCK[0] = _machine_lock
+    try:
+        yield
+    finally:
+        helpers.MACHINE_LOCK[0] = None
+        fcntl.flock(_machine_lock, fcntl.LOCK_UN)
 
 
 @pytest.fixture

@@ -5,6 +5,7 @@ placed by hand, short world runs, a world node's clock moved by the test, and a 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import math
 import subprocess
 import sys
@@ -193,11 +194,21 @@ class WorldClock:
 _HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
 
 
+#: the test process's share of the machine (tests/conftest.py): a file locked shared by every
+#: running test, exclusively by one that loads the machine
+MACHINE_LOCK: list[int | None] = [None]
+
+
 @contextlib.contextmanager
 def cpu_load(hogs: int = 8, seconds: float = 240.0):
     """``hogs`` busy processes at the tests' own priority (a load average of about ``hogs``
     beside whatever runs), for the block; each also ends by itself after ``seconds`` and dies
-    with the test process, so a crashed test leaves no hog behind."""
+    with the test process, so a crashed test leaves no hog behind. The block first waits until
+    the tests of other workers are done, and holds theirs off (only the loaded test is
+    measured under load)."""
+    fd = MACHINE_LOCK[0]
+    if fd is not None:
+        fcntl.flock(fd, fcntl.LOCK_EX)
     procs = [subprocess.Popen([sys.executable, "-c", _HOG.format(s=seconds)],
                               stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
              for _ in range(hogs)]
@@ -208,6 +219,8 @@ def cpu_load(hogs: int = 8, seconds: float = 240.0):
             p.kill()
         for p in procs:
             p.wait()
+        if fd is not None:
+            fcntl.flock(fd, fcntl.LOCK_SH)
 
 
 def _die_with_parent() -> None:  # in the hog, between fork and exec
