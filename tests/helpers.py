@@ -1,12 +1,13 @@
 """Helpers the tests share: synthetic sensor frames and peers for the agent's unit tests, an agent
-placed by hand, short world runs, a world node's clock moved by the test, and a busy machine
-(``cpu_load``)."""
+placed by hand, short world runs, a world node's clock moved by the test, a busy machine
+(``cpu_load``) and a faulty network link (``FaultyLink``)."""
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
 import math
+import queue
 import subprocess
 import sys
 import threading
@@ -229,3 +230,81 @@ def _die_with_parent() -> None:  # in the hog, between fork and exec
         import signal
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+# --- a faulty network: a TCP proxy that delays, or cuts, what passes through ---------------------
+
+
+class FaultyLink:
+    """A loopback TCP proxy to ``target`` (``tcp/HOST:PORT``) whose clients connect to
+    :attr:`endpoint`. Every chunk is forwarded ``delay_s`` late (each direction); while
+    :meth:`partition` holds, nothing passes either way (bytes wait, as on a cut cable with TCP
+    retrying, and zenoh's lease runs out on both sides). Without netem (this kernel has none),
+    the faults a userspace proxy can make: delay and partition, not packet loss."""
+
+    def __init__(self, target: str, delay_s: float = 0.0):
+        import socket
+
+        self.target = target.removeprefix("tcp/").rsplit(":", 1)
+        self.delay_s = delay_s
+        self._open = threading.Event()
+        self._open.set()
+        self._closed = False
+        self._server = socket.create_server(("127.0.0.1", 0))
+        self.endpoint = f"tcp/127.0.0.1:{self._server.getsockname()[1]}"
+        self._socks: list = []
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def partition(self, seconds: float) -> None:
+        """Cut the link for ``seconds`` (blocks), then heal it."""
+        self._open.clear()
+        time.sleep(seconds)
+        self._open.set()
+
+    def close(self) -> None:
+        self._closed = True
+        self._open.set()
+        for s in [self._server, *self._socks]:
+            with contextlib.suppress(OSError):
+                s.close()
+
+    def _accept(self) -> None:
+        import socket
+
+        while not self._closed:
+            try:
+                client, _ = self._server.accept()
+                upstream = socket.create_connection((self.target[0], int(self.target[1])))
+            except OSError:
+                return
+            self._socks += [client, upstream]
+            for a, b in ((client, upstream), (upstream, client)):
+                q: queue.Queue = queue.Queue()
+                threading.Thread(target=self._read, args=(a, q), daemon=True).start()
+                threading.Thread(target=self._write, args=(b, q), daemon=True).start()
+
+    def _read(self, sock, q) -> None:
+        while True:
+            try:
+                data = sock.recv(65536)
+            except OSError:
+                data = b""
+            q.put((time.monotonic() + self.delay_s, data))
+            if not data:
+                return
+
+    def _write(self, sock, q) -> None:
+        import socket
+
+        while True:
+            due, data = q.get()
+            if (wait := due - time.monotonic()) > 0:
+                time.sleep(wait)
+            self._open.wait()  # a partition holds everything until it heals
+            try:
+                if not data:
+                    sock.shutdown(socket.SHUT_WR)
+                    return
+                sock.sendall(data)
+            except OSError:
+                return

@@ -1,0 +1,109 @@
+"""Network faults between the world's host and the agents' (issue 12), through
+``tests.helpers.FaultyLink``, a TCP proxy every agent connects through: a 50 ms delay each
+way, and a 3 s partition of all the agents. (Packet loss needs netem, which this kernel lacks:
+``tc qdisc add dev lo root netem`` answers "Specified qdisc kind is unknown".)"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+import zenoh
+
+from tests.helpers import FaultyLink
+from twin.experiments.files import dumps_result
+from twin.experiments.lockstep import run_direct
+from twin.launch.runner import spawn_agents, stop_processes
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+from twin.protocol.wire import Event, Keys, WorldState, decode
+from twin.world.node import WorldNode
+
+pytestmark = pytest.mark.slow
+
+
+class _Watched:
+    """A world on a router here, its agents as processes behind a faulty link; what it says."""
+
+    def __init__(self, config: RunConfig, delay_s: float = 0.0):
+        self.config, self.endpoint = config, free_tcp_endpoint()
+        self.link = FaultyLink(self.endpoint, delay_s)
+        self.events: list[tuple[float, str, int]] = []
+        self.states: list[tuple[float, dict]] = []
+        self.result: dict = {}
+
+    def run(self, during=None) -> dict:
+        procs = spawn_agents(self.config, self.link.endpoint)
+        try:
+            with zenoh.open(zenoh_config(mode="router", listen=[self.endpoint])) as session:
+                node = WorldNode(session, self.config)
+                keys = Keys(self.config.run_id)
+                subs = [session.declare_subscriber(keys.world_events, self._on_event),
+                        session.declare_subscriber(keys.world_state, self._on_state)]
+                t = threading.Thread(target=lambda: self.result.update(node.run()), daemon=True)
+                t.start()
+                try:
+                    if during is not None:
+                        while node.status != "running" and t.is_alive():
+                            time.sleep(0.05)
+                        during(self)
+                    t.join(timeout=600)
+                finally:
+                    node.close()
+                    for s in subs:
+                        s.undeclare()
+        finally:
+            stop_processes(procs)
+            self.link.close()
+        return self.result
+
+    def _on_event(self, sample) -> None:
+        ev = decode(Event, sample.payload.to_bytes())
+        self.events.append((time.monotonic(), ev.kind, ev.robot))
+
+    def _on_state(self, sample) -> None:
+        ws = decode(WorldState, sample.payload.to_bytes())
+        self.states.append((time.monotonic(), {r["id"]: (r["x"], r["y"]) for r in ws.robots}))
+
+
+def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
+    config = RunConfig(scenario="combined", seed=7, duration=2.0, run_id=run_id)
+    started = time.monotonic()
+    result = _Watched(config, delay_s=0.05).run()
+    print(f"\nlockstep over a 50 ms link: {config.duration:.0f} s simulated in "
+          f"{time.monotonic() - started:.1f} s")
+    assert dumps_result(result) == dumps_result(run_direct(config))
+
+
+def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
+    config = RunConfig(scenario="ideal", seed=2, duration=20.0, clock="realtime", speed=1.0,
+                       run_id=run_id)
+    cut: dict[str, float] = {}
+
+    def partition(w: _Watched) -> None:
+        time.sleep(4.0)  # robots on their way out of the zone
+        cut["from"] = time.monotonic()
+        w.link.partition(3.0)
+        cut["to"] = time.monotonic()
+
+    w = _Watched(config)
+    result = w.run(during=partition)
+    assert result["sim_time_s"] == pytest.approx(20.0)
+    robots = range(1, config.robots + 1)
+    lost = {r: t for t, kind, r in w.events if kind == "agent_lost" and t >= cut["from"]}
+    back = {r: t for t, kind, r in w.events if kind == "agent_rejoined" and t >= cut["from"]}
+    assert sorted(lost) == sorted(back) == list(robots), w.events
+    # while cut off (every agent lost, none back yet): no robot moves
+    all_lost, first_back = max(lost.values()), min(back.values())
+    still = [pos for t, pos in w.states if all_lost < t < first_back]
+    assert still, "no world state while the agents were cut off"
+    for r in robots:
+        assert max(math.dist(still[0][r], p[r]) for p in still) < 0.005, r
+    # after: the swarm carries on (someone moves again)
+    after = [pos for t, pos in w.states if t > max(back.values())]
+    assert any(math.dist(after[0][r], after[-1][r]) > 0.05 for r in robots)
+    print(f"\npartition 3.0 s: agents lost {min(lost.values()) - cut['from']:.2f}-"
+          f"{all_lost - cut['from']:.2f} s after the cut, back "
+          f"{first_back - cut['to']:.2f}-{max(back.values()) - cut['to']:.2f} s after it healed")
