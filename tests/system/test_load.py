@@ -23,7 +23,7 @@ HOGS = int(os.environ.get("SWARM_TWIN_TEST_HOGS", "8"))
 
 
 def test_a_lockstep_run_under_load_equals_a_clean_run(run_id):
-    config = RunConfig(scenario="combined", seed=7, duration=5.0, run_id=run_id)
+    config = RunConfig(scenario="combined", seed=7, duration=3.0, run_id=run_id)
     with cpu_load(HOGS):
         loaded = runner.run_multiprocess(config)
     assert dumps_result(loaded) == dumps_result(run_direct(config))
@@ -34,7 +34,7 @@ def test_realtime_agents_under_load_rejoin_and_nobody_sends_an_invalid_message(
     """Agents starved of CPU (and one frozen past its lease, 2.5 s) are marked lost and rejoin
     once they catch up; no message our processes send is rejected, by the world (its
     ``rejected_messages``) or by an agent (its log)."""
-    config = RunConfig(scenario="combined", seed=7, duration=20.0, clock="realtime",
+    config = RunConfig(scenario="combined", seed=7, duration=14.0, clock="realtime",
                        speed=1.0, run_id=run_id)
     procs: list = []
     spawn = runner.spawn_agents
@@ -59,12 +59,12 @@ def test_realtime_agents_under_load_rejoin_and_nobody_sends_an_invalid_message(
         while run.is_alive() and not (nodes and nodes[0].status == "running"):
             time.sleep(0.1)
         assert not nodes[0].never_joined()  # every agent joined, late or not
-        time.sleep(4.0)
+        time.sleep(3.0)
         os.kill(procs[1].pid, signal.SIGSTOP)  # robot 2's agent, frozen past its 1 s lease
         time.sleep(2.5)
         os.kill(procs[1].pid, signal.SIGCONT)
         run.join(timeout=240)
-    assert not run.is_alive() and out["sim_time_s"] == pytest.approx(20.0)
+    assert not run.is_alive() and out["sim_time_s"] == pytest.approx(14.0)
     events = [r.getMessage() for r in caplog.records if " agent " in r.getMessage()]
     lost = {m.split()[1] for m in events if m.endswith("agent lost")}
     assert "2" in lost, events

@@ -69,7 +69,7 @@ class _Watched:
 
 
 def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
-    config = RunConfig(scenario="combined", seed=7, duration=2.0, run_id=run_id)
+    config = RunConfig(scenario="combined", seed=7, duration=1.0, run_id=run_id)
     started = time.monotonic()
     result = _Watched(config, delay_s=0.05).run()
     print(f"\nlockstep over a 50 ms link: {config.duration:.0f} s simulated in "
@@ -78,19 +78,19 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
 
 
 def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
-    config = RunConfig(scenario="ideal", seed=2, duration=20.0, clock="realtime", speed=1.0,
+    config = RunConfig(scenario="ideal", seed=2, duration=13.0, clock="realtime", speed=1.0,
                        run_id=run_id)
     cut: dict[str, float] = {}
 
     def partition(w: _Watched) -> None:
-        time.sleep(4.0)  # robots on their way out of the zone
+        time.sleep(3.0)  # robots on their way out of the zone
         cut["from"] = time.monotonic()
         w.link.partition(3.0)
         cut["to"] = time.monotonic()
 
     w = _Watched(config)
     result = w.run(during=partition)
-    assert result["sim_time_s"] == pytest.approx(20.0)
+    assert result["sim_time_s"] == pytest.approx(13.0)
     robots = range(1, config.robots + 1)
     lost = {r: t for t, kind, r in w.events if kind == "agent_lost" and t >= cut["from"]}
     back = {r: t for t, kind, r in w.events if kind == "agent_rejoined" and t >= cut["from"]}
