@@ -35,6 +35,7 @@ log = logging.getLogger("robot_agent")
 RESTART_TICKS = 10 * P.PEER_EVERY  # a peer's tick this far back: its world started again
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PEER_WAIT_S = 5.0  # lockstep: how long to wait for an expected peer message before going on
+RESEND_S = 0.5  # lockstep: how often a message the others wait for is sent again
 
 
 def fetch_run_info(session: zenoh.Session, keys: Keys, timeout_s: float | None = None) -> RunInfo:
@@ -96,6 +97,8 @@ class AgentNode:
         self._stop = threading.Event()
         self._entities: list = []
         self._last_tick = -1
+        self._last_act: bytes | None = None  # the newest Act sent (answered again if asked)
+        self._last_peer: tuple[int, bytes] | None = None  # the newest peer message, its tick
         self.restarts = 0  # how often the world restarted or was reset under this agent
 
     # --- zenoh callbacks (decode and queue only) ---------------------------------------------
@@ -159,11 +162,25 @@ class AgentNode:
         self._token = s.liveliness().declare_token(k.alive_robot(r))
 
     def _publish(self, out) -> None:
-        if out.peer is not None:
-            self._pub_peer.put(out.peer.to_msgpack())
+        peer = out.peer.to_msgpack() if out.peer is not None else None
+        if peer is not None:
+            self._pub_peer.put(peer)
+            self._last_peer = (out.peer.tick, peer)
         if out.state is not None:
             self._pub_state.put(out.state.to_msgpack())
-        self._pub_act.put(out.act.to_msgpack())
+        self._last_act = act = out.act.to_msgpack()
+        self._pub_act.put(act)
+
+    def _answer_again(self, frame: SenseFrame) -> bool:
+        """Lockstep: a frame this agent already answered (the world sent it again: the Act, or
+        the frame, may have been lost to a broken link) gets the same Act again, and its peer
+        message; the agent does not step twice."""
+        if frame.tick != self._last_tick or self._last_act is None:
+            return False
+        if self._last_peer is not None and self._last_peer[0] == frame.tick:
+            self._pub_peer.put(self._last_peer[1])
+        self._pub_act.put(self._last_act)
+        return True
 
     def _next_frame(self) -> SenseFrame | None:
         with self._cond:
@@ -180,15 +197,21 @@ class AgentNode:
             return frozen
         expected = [r for r in frame.peers_expected if r != self.robot_id]
         deadline = time.monotonic() + PEER_WAIT_S
+        again = time.monotonic() + RESEND_S
         with self._cond:
             while True:
                 got = self._peers.get(pt, {})
                 missing = [r for r in expected if r not in got]
                 if not missing or self._ended or self._stop.is_set():
                     break
-                if time.monotonic() > deadline:
+                now = time.monotonic()
+                if now > deadline:
                     log.warning("tick %d: peers %s never arrived; going on", frame.tick, missing)
                     break
+                if now > again and self._last_peer is not None and self._last_peer[0] == pt:
+                    # they wait for ours as we wait for theirs: after a broken link, send it again
+                    self._pub_peer.put(self._last_peer[1])
+                    again = now + RESEND_S
                 self._cond.wait(0.05)
             snap = {r: got[r] for r in expected if r in got}
             for old in [t for t in self._peers if t < pt]:
@@ -216,6 +239,7 @@ class AgentNode:
         except Exception as e:  # keep the old config rather than stop working
             log.warning("robot %d: could not fetch the new run config (%s)", self.robot_id, e)
         self.agent = RobotAgent(self.robot_id, self.config)
+        self._last_act = self._last_peer = None
         with self._cond:
             # peer messages of the old world's later ticks would shadow the new world's
             for t in [t for t in self._peers if t > frame.tick]:
@@ -233,6 +257,8 @@ class AgentNode:
             if frame is None:
                 if self._ended:
                     return
+                continue
+            if self._answer_again(frame):
                 continue
             if self._new_world(frame):
                 frozen = {}

@@ -159,7 +159,10 @@ def test_sigkilled_agent_is_marked_lost_and_the_run_goes_on(run_id):
 
 @pytest.mark.slow
 def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
-    """SIGSTOP: lost within the 1 s lease, the world goes on; SIGCONT: it rejoins and acts."""
+    """SIGSTOP: lost within the 1 s lease; the lockstep clock holds for it LOST_HOLD_S, then
+    the world goes on without it; SIGCONT: it rejoins and acts."""
+    from twin.world.node_lockstep import LOST_HOLD_S
+
     config = RunConfig(scenario="ideal", duration=30.0, seed=2, run_id=run_id)
     with live_run(config, start_tick=300) as live:
         procs, events, finish, node = live.procs, live.events, live.finish, live.node
@@ -167,8 +170,9 @@ def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
         stopped_at = time.monotonic()
         while ("agent_lost", 2) not in events and time.monotonic() - stopped_at < 10:
             time.sleep(0.01)
-        time.sleep(0.5)
         tick_when_lost = node.world.tick
+        time.sleep(LOST_HOLD_S + 1.0)
+        tick_after_hold = node.world.tick
         os.kill(procs[1].pid, signal.SIGCONT)
         result = finish()
     lost_ms = 1000 * (events[("agent_lost", 2)] - stopped_at)
@@ -176,7 +180,7 @@ def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
     assert lost_ms < 2500  # lease 1 s, plus the keep-alive period and scheduling
     assert ("agent_rejoined", 2) in events
     assert result is not None and result["ticks"] == 3000
-    assert tick_when_lost > 310  # the world went on while the agent was frozen
+    assert tick_after_hold > tick_when_lost + 10  # after the hold, the world went on
 
 
 @pytest.mark.slow

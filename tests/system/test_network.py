@@ -77,6 +77,28 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
     assert dumps_result(result) == dumps_result(run_direct(config))
 
 
+def test_a_lockstep_run_through_a_3_s_partition_equals_a_clean_run(run_id):
+    """The world holds its clock for agents lost less than LOST_HOLD_S (5 s) ago; once they
+    are back, frames, Acts and peer messages a broken link swallowed are sent again."""
+    config = RunConfig(scenario="combined", seed=7, duration=5.0, run_id=run_id)
+    cut: dict[str, float] = {}
+
+    def partition(w: _Watched) -> None:
+        time.sleep(1.5)
+        cut["from"] = time.monotonic()
+        w.link.partition(3.0)
+        cut["to"] = time.monotonic()
+
+    w = _Watched(config)
+    result = w.run(during=partition)
+    lost = {r for t, kind, r in w.events if kind == "agent_lost" and t >= cut["from"]}
+    back = {r for t, kind, r in w.events if kind == "agent_rejoined" and t >= cut["to"]}
+    assert lost and lost == back, w.events  # the partition did cut them off, and they came back
+    assert dumps_result(result) == dumps_result(run_direct(config))
+    print(f"\nlockstep through a 3 s partition: agents {sorted(lost)} lost and back; results "
+          "identical to a clean run")
+
+
 def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
     config = RunConfig(scenario="ideal", seed=2, duration=13.0, clock="realtime", speed=1.0,
                        run_id=run_id)

@@ -33,6 +33,7 @@ from twin.protocol.wire import (
     decode,
 )
 from twin.world.node_commands import CommandQueries
+from twin.world.node_lockstep import LockstepWait
 from twin.world.world import World
 
 log = logging.getLogger("twin.world")
@@ -43,7 +44,7 @@ RUNINFO_EVERY = 100  # run info at 1 Hz
 RESET_QUIET_S = 0.5  # wall seconds between the old world's last frame and a reset's first
 
 
-class WorldNode(CommandQueries):
+class WorldNode(CommandQueries, LockstepWait):
     """Runs one experiment on a zenoh session.
 
     Args:
@@ -84,8 +85,11 @@ class WorldNode(CommandQueries):
         self._live: set[int] = set()
         self._joined: set[int] = set()  # every robot whose agent was ever live
         self._abandoned: set[int] = set()  # agents whose process ended before they joined
+        self._lost_at: dict[int, float] = {}  # when each agent's liveliness last went
+        self._frame_bytes: dict[int, bytes] = {}  # this tick's frames, for a lockstep re-send
         self._sent: frozenset[int] = frozenset()  # robots sent the frame of the waiting tick
-        self._responsive = {r: True for r in self.robot_ids}
+        self._responsive = {r: True for r in self.robot_ids}  # in the world: acts or holds
+        self._announced = dict(self._responsive)  # what the bus was last told of each agent
         self._status = "waiting"
         self._stop = threading.Event()
         self._idle = threading.Event()  # set while run() is not stepping
@@ -141,6 +145,7 @@ class WorldNode(CommandQueries):
                 self._joined.add(robot)
             else:
                 self._live.discard(robot)
+                self._lost_at[robot] = time.monotonic()
             self._cond.notify_all()
 
     # --- helpers -------------------------------------------------------------------------------
@@ -163,17 +168,21 @@ class WorldNode(CommandQueries):
         ev = Event(tick=self.world.tick, t=self.world.t, kind=kind, robot=robot, detail=detail)
         self._pub_events.put(ev.to_msgpack())
 
-    def _sync_liveliness(self) -> None:
-        """Apply liveliness changes to the world (from the stepping thread only)."""
+    def _sync_liveliness(self, held: frozenset[int] = frozenset()) -> None:
+        """Apply liveliness changes (from the stepping thread only): each is announced at once;
+        robots the lockstep clock is ``held`` for keep their state in the world until the hold
+        ends (node_lockstep)."""
         with self._cond:
             live = set(self._live)
         for r in self.robot_ids:
             up = r in live
-            if up != self._responsive[r]:
-                self._responsive[r] = up
-                self.world.set_responsive(r, up)
+            if up != self._announced[r]:
+                self._announced[r] = up
                 self._event("agent_rejoined" if up else "agent_lost", r, "liveliness")
                 log.warning("robot %d agent %s", r, "rejoined" if up else "lost")
+            if r not in held and up != self._responsive[r]:
+                self._responsive[r] = up
+                self.world.set_responsive(r, up)
 
     @property
     def status(self) -> str:
@@ -208,11 +217,13 @@ class WorldNode(CommandQueries):
             if not self._responsive[r]:
                 continue
             frame.peers_expected = peers_expected
-            self._pub_sense[r].put(frame.to_msgpack())
+            self._frame_bytes[r] = payload = frame.to_msgpack()
+            self._pub_sense[r].put(payload)
             sent.append(r)
         with self._cond:
-            # lockstep waits only for those that got this tick's frame: an agent that rejoins
-            # mid-tick is served from the next tick on (waiting for it now would never end)
+            # lockstep waits only for those that were sent this tick's frame: an agent that
+            # joins mid-tick is served from the next tick on (one that was sent it and came back
+            # gets it again, node_lockstep)
             self._sent = frozenset(sent)
 
     def _after_step(self) -> None:
@@ -252,43 +263,6 @@ class WorldNode(CommandQueries):
         self._config_thread = threading.Thread(target=self._serve_config, daemon=True)
         self._config_thread.start()
         self._token = s.liveliness().declare_token(k.alive_world)
-
-    def _wait_for_agents(self) -> None:
-        deadline = time.monotonic() + self.agent_wait_s
-        last_note = 0.0
-        with self._cond:
-            while (len(self._live | self._abandoned) < len(self.robot_ids)
-                   and not self._stop.is_set()):
-                now = time.monotonic()
-                if now >= deadline:
-                    break
-                if now - last_note > 5.0:
-                    log.info("waiting for agents: %d of %d", len(self._live), len(self.robot_ids))
-                    last_note = now
-                self._cond.wait(0.05)
-        missing = sorted(set(self.robot_ids) - self._live)
-        if missing:
-            log.warning("starting without agents %s", missing)
-        self._sync_liveliness()
-
-    def _collect(self, tick: int) -> dict[int, Act]:
-        """Lockstep: wait for tick's Act from every live agent."""
-        stall_note = time.monotonic() + 5.0
-        while True:
-            with self._cond:
-                waiting = [r for r in self._sent if r in self._live and r not in self._acts]
-                if not waiting or self._stop.is_set() or self._pending_reset is not None:
-                    acts, self._acts = self._acts, {}
-                    self._waiting_tick = tick + 1
-                    return acts
-                self._cond.wait(0.05)
-                changed = any(self._responsive[r] != (r in self._live) for r in self.robot_ids)
-            if changed:
-                self._sync_liveliness()
-            self._serve_commands()
-            if time.monotonic() > stall_note:
-                log.warning("tick %d: still waiting for robots %s", tick, waiting)
-                stall_note = time.monotonic() + 5.0
 
     def _reset(self) -> dict:
         """Apply a pending reset: tick 0 again; agents see the tick go back and start afresh."""
