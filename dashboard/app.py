@@ -258,10 +258,16 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
         dcs = "/".join(f"{v:.2f}" for v in true)
         battery = float(w.get("battery", a.battery if a else 0.0))
         alive = bool(w.get("alive", True))
+        # the world's word on its agent: one lost (killed, frozen, cut off) is not "normal"
+        responsive = bool(w.get("responsive", True))
         if a is None:
             rows.append(f"| {r} | (no agent) | {battery:.0%} | | | | {dcs} | |")
             continue
-        state = a.state if alive else "**dead**"
+        state = a.state
+        if not alive:
+            state = "**dead**"
+        elif not responsive:
+            state = f"**agent lost** (last: {a.state})"
         flags = ",".join(a.flags) or "–"
         believed = "/".join(
             f"{believed_dc(a, s, threshold_dc):.2f}" for s in ("sensor", "motor", "excavation")

@@ -68,6 +68,24 @@ def _agent_state(robot: int, hops: int, localised: bool = True) -> AgentState:
     )
 
 
+def test_the_robot_table_shows_an_agent_the_world_lost():
+    """Issue 12: a lost agent (killed, frozen, cut off) showed as normal, its last state."""
+    from dashboard.bus import Snapshot
+    from twin.protocol.wire import WorldState
+
+    rows = [{"id": 1, "alive": True, "responsive": True, "battery": 0.9},
+            {"id": 2, "alive": True, "responsive": False, "battery": 0.8},
+            {"id": 3, "alive": False, "responsive": False, "battery": 0.0}]
+    world = WorldState(tick=0, t=0.0, robots=rows, soil_face_x=[], soil_face_mass=[],
+                       metrics={})
+    snap = Snapshot(world=world, agents={r: _agent_state(r, 1) for r in (1, 2, 3)}, run=None,
+                    events=[], replies={}, version=1)
+    table = robot_table(snap, 3).splitlines()
+    assert "| 1 | to_face |" in table[2]
+    assert "| 2 | **agent lost** (last: to_face) |" in table[3]
+    assert "| 3 | **dead** |" in table[4]
+
+
 def test_comm_chain_links_towards_the_beacon():
     xy = np.array([[1.0, 0.0], [2.0, 0.0], [9.0, 0.0]])
     agents = {1: _agent_state(1, 1), 2: _agent_state(2, 2), 3: _agent_state(3, 0, False)}
