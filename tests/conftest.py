@@ -24,6 +24,18 @@ def _machine_lock(tmp_path_factory):
         yield f.fileno()
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _loaded_machine(worker_id):
+    """``SWARM_TWIN_TEST_LOAD=N``: the whole run under N CPU hogs (issue 18's flake hunt under
+    load), started once, by the first worker."""
+    hogs = int(os.environ.get("SWARM_TWIN_TEST_LOAD", "0") or 0)
+    if hogs <= 0 or worker_id not in ("master", "gw0"):
+        yield
+        return
+    with helpers.cpu_hogs(hogs, seconds=4 * 3600.0):
+        yield
+
+
 @pytest.fixture(autouse=True)
 def _share_the_machine(_machine_lock):
     """Every test shares the machine; one that loads it (``helpers.cpu_load``) takes it alone,

@@ -210,6 +210,17 @@ def cpu_load(hogs: int = 8, seconds: float = 240.0):
     fd = MACHINE_LOCK[0]
     if fd is not None:
         fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        with cpu_hogs(hogs, seconds) as procs:
+            yield procs
+    finally:
+        if fd is not None:
+            fcntl.flock(fd, fcntl.LOCK_SH)
+
+
+@contextlib.contextmanager
+def cpu_hogs(hogs: int, seconds: float):
+    """The hogs alone (``cpu_load`` without taking the machine)."""
     procs = [subprocess.Popen([sys.executable, "-c", _HOG.format(s=seconds)],
                               stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
              for _ in range(hogs)]
@@ -220,8 +231,6 @@ def cpu_load(hogs: int = 8, seconds: float = 240.0):
             p.kill()
         for p in procs:
             p.wait()
-        if fd is not None:
-            fcntl.flock(fd, fcntl.LOCK_SH)
 
 
 def _die_with_parent() -> None:  # in the hog, between fork and exec
