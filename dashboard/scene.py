@@ -40,6 +40,7 @@ STATE_COLOURS: dict[str, tuple[int, int, int]] = {
     "wait_operator": (230, 40, 200),
     "lost": (220, 40, 40),
     "dead": (60, 60, 60),
+    "agent_lost": (150, 150, 150),  # the world has no word from its agent: greyed
     "immobile": (120, 70, 40),
 }
 UNKNOWN_COLOUR = (200, 200, 200)
@@ -262,12 +263,15 @@ class SwarmScene:
         xy = np.array([[float(r.get("x", 0.0)), float(r.get("y", 0.0))] for r in robots])
         heading = np.array([float(r.get("heading_rad", 0.0)) for r in robots])
         alive = np.array([bool(r.get("alive", True)) for r in robots])
+        responsive = [bool(r.get("responsive", True)) for r in robots]
         range_m = np.array([float(r.get("range_m", 0.0)) for r in robots])
         pos = np.column_stack([xy, np.full(self.n, Z_FLOOR)]).astype(np.float32)
         colours = []
         for i in range(self.n):
             a = agents.get(i + 1)
             state = "dead" if not alive[i] else (a.state if a is not None else "")
+            if alive[i] and not responsive[i]:
+                state = "agent_lost"
             colours.append(STATE_COLOURS.get(state, UNKNOWN_COLOUR))
         self.robots.batched_positions = pos
         self.robots.batched_wxyzs = _yaw(heading).astype(np.float32)
@@ -282,6 +286,8 @@ class SwarmScene:
             text = f"R{i + 1}"
             if not alive[i]:
                 text += " ✝ dead"
+            elif not responsive[i]:
+                text += " ? agent lost"
             elif a is not None and a.flags:
                 text += " ⚑ " + ",".join(a.flags)
             if r.get("waiting_operator"):

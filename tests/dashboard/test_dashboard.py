@@ -249,7 +249,7 @@ def _world_state(face_x: list[float], robots: int) -> WorldState:
                 "battery": 0.9,
                 "payload": 0.0,
                 "alive": r != 2,
-                "responsive": True,
+                "responsive": r != 3,
                 "range_m": 2.5,
                 "in_zone": False,
                 "dc": dc,
@@ -264,7 +264,7 @@ def _world_state(face_x: list[float], robots: int) -> WorldState:
     )
 
 
-def test_scene_hides_dug_blocks_and_marks_the_dead():
+def test_scene_hides_dug_blocks_and_marks_the_dead_and_the_lost():
     lay = layout(3)
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
@@ -279,7 +279,9 @@ def test_scene_hides_dug_blocks_and_marks_the_dead():
         colours = scene.robots.batched_colors
         assert tuple(colours[1]) == STATE_COLOURS["dead"]
         assert tuple(colours[0]) == STATE_COLOURS["to_face"]
+        assert tuple(colours[2]) == STATE_COLOURS["agent_lost"]  # greyed, and labelled
         assert "dead" in scene.labels[1].text and "waiting" in scene.labels[0].text
+        assert "agent lost" in scene.labels[2].text
         scales = scene.ranges.batched_scales  # the sensing ring: its radius is the range
         assert scales.shape == (3, 3) and abs(scales[0, 0] - 2.5) < 1e-6
         assert scales[1, 0] < 1e-3  # the dead robot's ring vanishes
