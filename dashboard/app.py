@@ -226,9 +226,12 @@ def run_text(snap: Snapshot, config: RunConfig, scene: SwarmScene | None = None)
     status = snap.run.status if snap.run is not None else "?"
     live = {**config.to_dict(), **_live_config(snap)}
     demo = " · **demo mode**" if snap.run is not None and snap.run.demo else ""
+    speed = f"{float(live['speed']):g}×"
+    if live.get("clock") == "realtime" and snap.achieved_speed is not None:
+        speed += f" asked, {snap.achieved_speed:.1f}× reached"  # a busy machine falls behind
     lines = [
         f"**{status}** · run `{config.run_id}` · {live['scenario']} · seed {live['seed']} · "
-        f"{float(live['speed']):g}× · maintenance {live['maintenance']}{demo}"
+        f"{speed} · maintenance {live['maintenance']}{demo}"
     ]
     if snap.world is not None:
         m = snap.world.metrics

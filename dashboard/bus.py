@@ -38,6 +38,7 @@ log = logging.getLogger("dashboard.bus")
 
 EVENT_LOG_LEN = 200  # events kept for the log panel
 COMMAND_LOG_LEN = 20  # operator commands and the world's answers kept for the panel
+PACE_SAMPLES = 30  # world states (10 Hz) the achieved speed is measured over: 3 s
 
 
 @dataclass
@@ -51,6 +52,7 @@ class Snapshot:
     replies: dict[int, CommandReply]
     version: int  # grows by one on every stored message
     commands: list[tuple[str, CommandReply]] = field(default_factory=list)  # (what, answer)
+    achieved_speed: float | None = None  # simulated seconds per wall second, lately
 
 
 @dataclass
@@ -65,6 +67,16 @@ class Store:
     replies: dict[int, CommandReply] = field(default_factory=dict)
     commands: deque = field(default_factory=lambda: deque(maxlen=COMMAND_LOG_LEN))
     version: int = 0
+    #: (wall clock, simulated time) of the latest world states: the speed the run reaches
+    pace: deque = field(default_factory=lambda: deque(maxlen=PACE_SAMPLES))
+
+    def achieved_speed(self) -> float | None:
+        """Simulated seconds per wall second over the latest world states (at least 1 s of
+        wall clock), or None before there are enough."""
+        if len(self.pace) < 2:
+            return None
+        (w0, t0), (w1, t1) = self.pace[0], self.pace[-1]
+        return (t1 - t0) / (w1 - w0) if w1 - w0 >= 1.0 else None
 
     def snapshot(self) -> Snapshot:
         """Copy the store's latest values (the messages themselves are never mutated)."""
@@ -77,6 +89,7 @@ class Store:
                 dict(self.replies),
                 self.version,
                 list(self.commands),
+                self.achieved_speed(),
             )
 
 
@@ -135,6 +148,9 @@ class Bus:
                 prev = self.store.world
                 if prev is not None and msg.tick < prev.tick:
                     self.store.agents.clear()  # a reset world: the agents start afresh too
+                if prev is not None and (msg.tick < prev.tick or msg.t == prev.t):
+                    self.store.pace.clear()  # a reset, or a pause: measure afresh
+                self.store.pace.append((time.monotonic(), msg.t))
                 self.store.world = msg
                 self.store.version += 1
 

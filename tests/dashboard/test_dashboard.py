@@ -16,6 +16,7 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
+import pytest
 import viser
 import websockets.sync.client as wsc
 import zenoh
@@ -84,6 +85,23 @@ def test_the_robot_table_shows_an_agent_the_world_lost():
     assert "| 1 | to_face |" in table[2]
     assert "| 2 | **agent lost** (last: to_face) |" in table[3]
     assert "| 3 | **dead** |" in table[4]
+
+
+def test_the_run_line_shows_the_speed_asked_and_the_speed_reached():
+    """Issue 17: asked for 50x, the header said 50x while the world reached about 10x."""
+    from dashboard.app import run_text
+    from dashboard.bus import Store
+
+    store = Store()
+    store.pace.extend([(100.0, 10.0), (101.0, 14.0), (102.5, 19.5)])  # (wall, simulated)
+    snap = store.snapshot()
+    assert snap.achieved_speed == pytest.approx(3.8)
+    text = run_text(snap, RunConfig(clock="realtime", speed=50.0))
+    assert "50× asked, 3.8× reached" in text
+    store.pace.clear()
+    store.pace.extend([(100.0, 10.0), (100.5, 12.0)])  # under a second: no figure yet
+    assert store.snapshot().achieved_speed is None
+    assert "50× ·" in run_text(store.snapshot(), RunConfig(clock="realtime", speed=50.0))
 
 
 def test_comm_chain_links_towards_the_beacon():
