@@ -26,6 +26,14 @@ import viser
 import zenoh
 
 from dashboard.bus import Bus, Snapshot
+from dashboard.event_log import (
+    ALL,
+    KIND_OPTIONS,
+    event_log,
+    kind_choice,
+    robot_choice,
+    robot_options,
+)
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
 from dashboard.scene import SwarmScene
@@ -35,7 +43,7 @@ from twin.protocol.site import layout
 log = logging.getLogger("dashboard")
 
 UPDATE_HZ = 12.0  # the world publishes at 10 Hz: a refresh for each, with margin for jitter
-EVENTS_SHOWN = 15
+EVENTS_SHOWN = 25
 #: The robot and PFDDR tables change on every refresh and a browser re-renders a markdown
 #: table from scratch: at 2 Hz they read as well and cost a slow client a fraction.
 TABLES_EVERY_S = 0.5
@@ -107,6 +115,11 @@ class DashboardApp:
         with gui.add_folder("PFDDR: median / threshold", expand_by_default=False, order=3):
             self._pfddr_md = gui.add_markdown("")
         with gui.add_folder("Event log", order=4):
+            self._log_robot = gui.add_dropdown("robot", robot_options(0), initial_value=ALL)
+            self._log_kind = gui.add_dropdown("kind", KIND_OPTIONS, initial_value=ALL)
+            self._log_text = gui.add_text("search", initial_value="")
+            for handle in (self._log_robot, self._log_kind, self._log_text):
+                handle.on_update(lambda _: self._refresh())
             self._events_md = gui.add_markdown("")
 
     def _set_text(self, handle, name: str, text: str) -> None:
@@ -129,6 +142,7 @@ class DashboardApp:
             log.warning("invalid run config from the world: %s", e)
             return False
         self.config = config
+        self._log_robot.options = robot_options(config.robots)
         lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.scene = SwarmScene(self.server, lay, config.robots)
         self.operator = OperatorPanel(
@@ -179,11 +193,16 @@ class DashboardApp:
             thr = self.config.threshold_dc
             self._set_text(self._robots_md, "robots", robot_table(snap, n, thr))
             self._set_text(self._pfddr_md, "pfddr", pfddr_table(snap, n))
-        self._set_text(self._events_md, "events", event_log(snap, EVENTS_SHOWN))
+        self._set_text(self._events_md, "events", event_log(
+            snap.events, EVENTS_SHOWN, robot_choice(self._log_robot.value),
+            kind_choice(self._log_kind.value), self._log_text.value))
         waiting = waiting_robots(snap)
         self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
         self.operator.show(panel_state(snap, waiting))
         self._set_text(self._reply_md, "reply", replies_text(snap))
+
+    def _refresh(self) -> None:
+        self._seen = -1  # a filter changed: the next update redraws, news or not
 
     def stop(self) -> None:
         """Stop the update thread, the bus (before its session closes) and the web server."""
@@ -329,12 +348,3 @@ def replies_text(snap: Snapshot, count: int = 6) -> str:
         for what, c in reversed(snap.commands[-count:])
     ]
     return "operator commands:\n\n" + "\n".join(lines) if lines else ""
-
-
-def event_log(snap: Snapshot, count: int) -> str:
-    """The newest events, newest first."""
-    lines = []
-    for ev in reversed(snap.events[-count:]):
-        who = f"R{ev.robot} " if ev.robot else ""
-        lines.append(f"- `{ev.t:7.1f}` {who}**{ev.kind}** {ev.detail}")
-    return "\n".join(lines) or "no events yet"

@@ -36,7 +36,7 @@ from twin.protocol.wire import (
 
 log = logging.getLogger("dashboard.bus")
 
-EVENT_LOG_LEN = 200  # events kept for the log panel
+EVENT_LOG_LEN = 500  # events kept for the log panel (its filters search them all)
 COMMAND_LOG_LEN = 20  # operator commands and the world's answers kept for the panel
 PACE_SAMPLES = 30  # world states (10 Hz) the achieved speed is measured over: 3 s
 
