@@ -75,7 +75,8 @@ class Twin:
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
         # ideal: no wear of its own, so the one fault is the one the operator injects
         cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "2",
-               "--scenario", "ideal", "--demo", "--host", "0.0.0.0", "--token", TOKEN,
+               "--scenario", "ideal", "--demo", "--maintenance", "operator",
+               "--host", "0.0.0.0", "--token", TOKEN,
                "--port", str(self.port), "--listen", self.endpoint]  # fmt: skip
         self.proc = subprocess.Popen(
             cmd,

@@ -227,8 +227,10 @@ def _add_dashboard_parsers(sub) -> None:
                          f"{allowed('speed')} (default: 1)")
     up.add_argument("--duration", type=typed("duration"), default=86400.0, metavar="SECONDS",
                     help="simulated seconds; " + allowed("duration") + " (default: 86400, a day)")
-    up.add_argument("--maintenance", choices=("auto", "operator"), default="operator",
-                    help=_field("maintenance", "operator"))
+    # auto: a newcomer who touches nothing sees the swarm keep digging; the operator panel's
+    # "automatic maintenance" box hands servicing to a person at any time (README)
+    up.add_argument("--maintenance", choices=("auto", "operator"), default="auto",
+                    help=_field("maintenance", "auto"))
     up.add_argument("--pfddr", action=argparse.BooleanOptionalAction, default=True,
                     help=FIELD_HELP["pfddr"] + " (default: on)")
     up.add_argument("--run-id", default="default", type=typed("run_id"),

@@ -200,3 +200,13 @@ def test_a_runs_pace_leaves_out_the_wait_for_its_agents(monkeypatch, capsys):
     lines = capsys.readouterr().err.splitlines()
     assert lines[0].endswith("started")
     assert "99.0x real time" in lines[1] and "ETA     8 s" in lines[1], lines
+
+
+def test_up_services_robots_by_itself_unless_told_otherwise():
+    """Issue 17: in operator mode, the old default, all five robots sat in the queue within
+    164 s of a fresh start; a first run must keep digging with nobody at the controls."""
+    from twin.launch.commands import build_parser
+
+    assert build_parser().parse_args(["up"]).maintenance == "auto"
+    assert build_parser().parse_args(["up", "--maintenance", "operator"]).maintenance == \
+        "operator"
