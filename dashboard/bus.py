@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from twin.protocol.transport import undeclare_all
+from twin.protocol.transport import encoding, undeclare_all
 from twin.protocol.wire import (
     AgentState,
     CommandReply,
@@ -231,7 +231,8 @@ class Bus:
         return self._ask(self.keys.cmd_control, cmd, timeout_s)
 
     def _ask(self, key: str, cmd, timeout_s: float) -> CommandReply:
-        for reply in self.session.get(key, payload=cmd.to_msgpack(), timeout=timeout_s):
+        for reply in self.session.get(key, payload=cmd.to_msgpack(), encoding=encoding(type(cmd)),
+                                      timeout=timeout_s):
             if reply.ok is None:
                 continue
             try:

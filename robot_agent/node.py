@@ -27,8 +27,18 @@ from robot_agent.agent import RobotAgent
 from twin.protocol import params as P
 from twin.protocol.args import robot_id, typed
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import add_zenoh_args, config_from_args, undeclare_all
-from twin.protocol.wire import Keys, Peer, RejectCounter, RunInfo, SenseFrame, WireError, decode
+from twin.protocol.transport import add_zenoh_args, config_from_args, encoding, undeclare_all
+from twin.protocol.wire import (
+    Act,
+    AgentState,
+    Keys,
+    Peer,
+    RejectCounter,
+    RunInfo,
+    SenseFrame,
+    WireError,
+    decode,
+)
 
 log = logging.getLogger("robot_agent")
 
@@ -149,10 +159,11 @@ class AgentNode:
         # Acts and peer messages are commands (BLOCK + RELIABLE); the state is telemetry (DROP).
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True,
                      reliability=zenoh.Reliability.RELIABLE)
-        self._pub_act = s.declare_publisher(k.act(r), **block)
-        self._pub_peer = s.declare_publisher(k.peer(r), **block)
+        self._pub_act = s.declare_publisher(k.act(r), encoding=encoding(Act), **block)
+        self._pub_peer = s.declare_publisher(k.peer(r), encoding=encoding(Peer), **block)
         self._pub_state = s.declare_publisher(
-            k.state(r), congestion_control=zenoh.CongestionControl.DROP
+            k.state(r), encoding=encoding(AgentState),
+            congestion_control=zenoh.CongestionControl.DROP,
         )
         self._entities += [
             s.declare_subscriber(k.sense(r), self._on_sense),

@@ -270,3 +270,24 @@ def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monk
     assert result["sim_time_s"] == pytest.approx(short_config.duration)
     assert any("robot 1 agent exited with code 3 before it joined" in r.getMessage()
                for r in caplog.records), [r.getMessage() for r in caplog.records]
+
+
+def test_every_sample_says_what_it_holds(short_config):
+    """Issue 16: every publisher sets its zenoh Encoding, msgpack with the message's schema
+    name, so a recorder or a foreign client need not guess the type from the key."""
+    from twin.launch.record import wire_class
+
+    keys = Keys(short_config.run_id)
+    seen: dict[str, set[str]] = {}
+    with zenoh.open(in_memory_config()) as session:
+        sub = session.declare_subscriber(
+            f"{keys.root}/**",
+            lambda s: seen.setdefault(str(s.key_expr), set()).add(str(s.encoding)))
+        run_in_process(short_config.replace(duration=2.0), session)
+        time.sleep(0.2)
+        sub.undeclare()
+    assert len(seen) >= 4 * short_config.robots + 3  # sense, act, peer, state; world keys
+    for key, encodings in seen.items():
+        cls = wire_class(keys.root, key)
+        assert cls is not None, key
+        assert encodings == {f"application/msgpack;{cls.__name__}"}, (key, encodings)

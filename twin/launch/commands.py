@@ -216,6 +216,7 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import zenoh
 
     from twin.protocol.transport import config_from_args as zconf
+    from twin.protocol.transport import encoding
     from twin.protocol.wire import CommandReply, Keys, MaintainCommand, WireError, decode
 
     if not args.connect and not args.listen and not args.config:
@@ -229,7 +230,8 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"cannot reach the world at {', '.join(args.connect)}: {e}", file=sys.stderr)
         return 2
     with session:
-        for reply in session.get(keys.cmd_maintain, payload=cmd.to_msgpack(), timeout=args.timeout):
+        for reply in session.get(keys.cmd_maintain, payload=cmd.to_msgpack(),
+                                 encoding=encoding(MaintainCommand), timeout=args.timeout):
             if reply.ok is None:
                 continue
             try:

@@ -79,6 +79,13 @@ def wire_class(root: str, key: str) -> type[wire.Message] | None:
     return WORLD_KEYS.get(rest)
 
 
+def _encoded_class(enc: str) -> type[wire.Message] | None:
+    """The wire class an encoding names (``application/msgpack;Act``), or None."""
+    mime, _, schema = enc.partition(";")
+    cls = getattr(wire, schema, None) if mime == "application/msgpack" and schema else None
+    return cls if isinstance(cls, type) and issubclass(cls, wire.Message) else None
+
+
 def json_schema(cls: type[wire.Message]) -> bytes:
     """A JSON schema of ``cls``'s fields, for tools that show a channel's structure."""
     props: dict[str, Any] = {"v": {"type": "integer", "const": wire.SCHEMA_VERSION}}
@@ -171,16 +178,17 @@ class Recorder:
             with contextlib.suppress(Exception):
                 publish_time = int(ts.get_time().timestamp() * 1e9)
         self._q.put((log_time, publish_time, str(sample.key_expr), False,
-                     sample.payload.to_bytes()))
+                     sample.payload.to_bytes(), str(sample.encoding)))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         alive = sample.kind == zenoh.SampleKind.PUT
         now = self._now()
-        self._q.put((now, now, str(sample.key_expr), True, json.dumps({"alive": alive}).encode()))
+        self._q.put((now, now, str(sample.key_expr), True, json.dumps({"alive": alive}).encode(),
+                     ""))
 
     # --- the writer thread -------------------------------------------------------------------
 
-    def _channel(self, key: str, liveliness: bool) -> int:
+    def _channel(self, key: str, liveliness: bool, enc: str = "") -> int:
         kind = LIVELINESS if liveliness else "put"
         cid = self._channels.get((key, kind))
         if cid is not None:
@@ -192,7 +200,8 @@ class Recorder:
             }).encode())
             cid = self._writer.register_channel(key, "json", sid, {"kind": kind})
         else:
-            cls = wire_class(self.keys.root, key)
+            # what the sample says it is (its encoding's schema), else what its key implies
+            cls = _encoded_class(enc) or wire_class(self.keys.root, key)
             sid = self._schema(cls.__name__, json_schema(cls)) if cls is not None else 0
             cid = self._writer.register_channel(key, "msgpack", sid, {"kind": kind})
         self._channels[(key, kind)] = cid
@@ -211,9 +220,9 @@ class Recorder:
                 return
             if self._error is not None:
                 continue  # keep draining so that no zenoh thread waits on a dead recorder
-            log_time, publish_time, key, liveliness, data = item
+            log_time, publish_time, key, liveliness, data, enc = item
             try:
-                cid = self._channel(key, liveliness)
+                cid = self._channel(key, liveliness, enc)
                 seq = self._sequence.get(cid, 0)
                 self._sequence[cid] = seq + 1
                 self._writer.add_message(cid, log_time=log_time, data=data,

@@ -26,10 +26,10 @@ from typing import Any
 import msgpack
 import zenoh
 
-from twin.launch.record import LIVELINESS
+from twin.launch.record import LIVELINESS, wire_class
 from twin.launch.recording import Recording
 from twin.protocol import wire
-from twin.protocol.transport import undeclare_all
+from twin.protocol.transport import encoding, undeclare_all
 
 log = logging.getLogger("twin.replay")
 
@@ -159,7 +159,8 @@ class Replay:
 
     def _publish_status(self, status: wire.ReplayStatus) -> None:
         with contextlib.suppress(Exception):  # the session may be closing
-            self.session.put(self.keys.replay_status, status.to_msgpack())
+            self.session.put(self.keys.replay_status, status.to_msgpack(),
+                             encoding=encoding(wire.ReplayStatus))
 
     # --- queryables (each served from its own thread, never from a zenoh callback) ------------
 
@@ -276,8 +277,10 @@ class Replay:
         pub = self._publishers.get(key)
         if pub is None:
             # BLOCK: a replay is worth something only if every message gets there
+            cls = wire_class(self.keys.root, key)
             pub = self._publishers[key] = self.session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK)
+                key, congestion_control=zenoh.CongestionControl.BLOCK,
+                encoding=encoding(cls) if cls is not None else None)
         pub.put(data)
 
     def _drop_tokens(self) -> None:

@@ -141,6 +141,20 @@ def config_from_args(args: argparse.Namespace, connect_timeout_ms: int = -1) -> 
     )
 
 
+_ENCODINGS: dict[str, zenoh.Encoding] = {}
+
+
+def encoding(message: type) -> zenoh.Encoding:
+    """The zenoh Encoding a wire message goes out with: msgpack, its schema the message's class
+    name (``application/msgpack;SenseFrame``), so that a recorder or another client knows what
+    a sample holds without guessing from its key."""
+    name = message.__name__
+    got = _ENCODINGS.get(name)
+    if got is None:
+        got = _ENCODINGS[name] = zenoh.Encoding("application/msgpack").with_schema(name)
+    return got
+
+
 def in_memory_config() -> zenoh.Config:
     """A session that talks to nobody but itself: one session shared by all components of a
     process routes their messages in memory, with no sockets."""

@@ -21,7 +21,7 @@ import zenoh
 from twin import __version__
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import undeclare_all
+from twin.protocol.transport import encoding, undeclare_all
 from twin.protocol.wire import (
     Act,
     Event,
@@ -29,7 +29,9 @@ from twin.protocol.wire import (
     RejectCounter,
     RunInfo,
     RunResults,
+    SenseFrame,
     WireError,
+    WorldState,
     decode,
 )
 from twin.world.node_commands import CommandQueries
@@ -247,11 +249,12 @@ class WorldNode(CommandQueries, LockstepWait):
         reliable = dict(congestion_control=zenoh.CongestionControl.BLOCK,
                         reliability=zenoh.Reliability.RELIABLE)
         drop = dict(congestion_control=zenoh.CongestionControl.DROP)
-        self._pub_sense = {r: s.declare_publisher(k.sense(r), express=True, **reliable)
+        self._pub_sense = {r: s.declare_publisher(k.sense(r), express=True,
+                                                  encoding=encoding(SenseFrame), **reliable)
                            for r in self.robot_ids}
-        self._pub_state = s.declare_publisher(k.world_state, **drop)
-        self._pub_events = s.declare_publisher(k.world_events, **drop)
-        self._pub_run = s.declare_publisher(k.world_run, **reliable)
+        self._pub_state = s.declare_publisher(k.world_state, encoding=encoding(WorldState), **drop)
+        self._pub_events = s.declare_publisher(k.world_events, encoding=encoding(Event), **drop)
+        self._pub_run = s.declare_publisher(k.world_run, encoding=encoding(RunInfo), **reliable)
         self._entities += [
             s.declare_subscriber(k.all_robots("act"), self._on_act),
             s.liveliness().declare_subscriber(k.alive_robots, self._on_alive, history=True),
@@ -361,6 +364,7 @@ class WorldNode(CommandQueries, LockstepWait):
         result["rejected_messages"] = self.rejects.snapshot()["total"]
         # on the bus too, so that a recording of the run holds its final metrics
         self.session.put(self.keys.world_results, RunResults(results=result).to_msgpack(),
+                         encoding=encoding(RunResults),
                          congestion_control=zenoh.CongestionControl.BLOCK)
         return result
 

@@ -12,11 +12,13 @@ import logging
 import queue
 from typing import TYPE_CHECKING
 
+from twin.protocol.transport import encoding
 from twin.protocol.wire import (
     SPEED_RANGE,
     CommandReply,
     ControlCommand,
     MaintainCommand,
+    RunInfo,
     WireError,
     decode,
 )
@@ -50,7 +52,8 @@ class CommandQueries:
                 # leaving the with-block finalises the query: the asker's get() ends now, not
                 # when the next query comes (or its timeout)
                 with query:
-                    query.reply(self.keys.world_config, self._run_info().to_msgpack())
+                    query.reply(self.keys.world_config, self._run_info().to_msgpack(),
+                                encoding=encoding(RunInfo))
             except Exception as e:  # a query from a vanished client
                 log.debug("config reply failed: %s", e)
 
@@ -67,7 +70,8 @@ class CommandQueries:
                 try:
                     # leaving the with-block finalises the query: the asker's get() ends now
                     with query:
-                        query.reply(key, handle(query).to_msgpack())
+                        query.reply(key, handle(query).to_msgpack(),
+                                    encoding=encoding(CommandReply))
                 except Exception as e:
                     log.debug("command reply failed: %s", e)
 
