@@ -87,7 +87,9 @@ class _ClientControls:
             self.resume = gui.add_button("Resume", icon=viser.Icon.PLAYER_PLAY)
             self.resume.on_click(lambda e: self._act(e, self._send, "resume"))
             lo, hi = SPEED_RANGE
-            self.speed = gui.add_number("speed ×", panel.speed, min=lo, max=hi, step=0.1)
+            # no min/max on the field: the browser would clamp 99 to 50 silently; the world
+            # refuses a speed outside its range and says which range (shown as its answer)
+            self.speed = gui.add_number(f"speed × ({lo:g}-{hi:g})", panel.speed, step=0.1)
             b = gui.add_button("Set speed", icon=viser.Icon.CLOCK)
             b.on_click(lambda e: self._act(e, self._set_speed))
             self.seed = gui.add_number("seed", panel.seed, min=0, step=1)
