@@ -44,6 +44,7 @@ log = logging.getLogger("dashboard")
 
 UPDATE_HZ = 12.0  # the world publishes at 10 Hz: a refresh for each, with margin for jitter
 EVENTS_SHOWN = 25
+LATE_S = 0.5  # an agent silent this long (it sends at 10 Hz) is late
 #: The robot and PFDDR tables change on every refresh and a browser re-renders a markdown
 #: table from scratch: at 2 Hz they read as well and cost a slow client a fraction.
 TABLES_EVERY_S = 0.5
@@ -267,6 +268,7 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
     """One row per robot: the agent's view (state, hops to the beacon or lost, flags, the dc
     PFDDR's medians imply) beside the world's (battery, true dc; motor: the worse wheel)."""
     truth = _robot_truth(snap)
+    running = snap.run is None or snap.run.status == "running"  # (paused: nobody is late)
     rows = [
         "| R | state | batt | load | hops | flags | dc s/m/e true | PFDDR |",
         "|---|---|---|---|---|---|---|---|",
@@ -286,10 +288,13 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
             rows.append(f"| {r} | (no agent) | {battery:.0%} | | | | {dcs} | |")
             continue
         state = a.state
+        age = snap.agent_age_s.get(r, 0.0)
         if not alive:
             state = "**dead**"
         elif not responsive:
-            state = f"**agent lost** (last: {a.state})"
+            state = f"**agent lost** (last: {a.state}, {age:.0f} s ago)"
+        elif age > LATE_S and running:
+            state = f"**late** {age:.1f} s (last: {a.state})"  # alive, but not keeping up
         flags = ",".join(a.flags) or "–"
         believed = "/".join(
             f"{believed_dc(a, s, threshold_dc):.2f}" for s in ("sensor", "motor", "excavation")

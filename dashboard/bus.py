@@ -53,6 +53,7 @@ class Snapshot:
     version: int  # grows by one on every stored message
     commands: list[tuple[str, CommandReply]] = field(default_factory=list)  # (what, answer)
     achieved_speed: float | None = None  # simulated seconds per wall second, lately
+    agent_age_s: dict[int, float] = field(default_factory=dict)  # since each agent's last state
 
 
 @dataclass
@@ -69,6 +70,7 @@ class Store:
     version: int = 0
     #: (wall clock, simulated time) of the latest world states: the speed the run reaches
     pace: deque = field(default_factory=lambda: deque(maxlen=PACE_SAMPLES))
+    heard_at: dict[int, float] = field(default_factory=dict)  # each agent's last state, wall
 
     def achieved_speed(self) -> float | None:
         """Simulated seconds per wall second over the latest world states (at least 1 s of
@@ -90,6 +92,7 @@ class Store:
                 self.version,
                 list(self.commands),
                 self.achieved_speed(),
+                {r: time.monotonic() - t for r, t in self.heard_at.items()},
             )
 
 
@@ -164,6 +167,7 @@ class Bus:
                 prev = self.store.agents.get(robot)
                 if prev is None or msg.tick >= prev.tick or msg.tick < prev.tick - 1000:
                     self.store.agents[robot] = msg  # (a restarted run starts again at tick 0)
+                self.store.heard_at[robot] = time.monotonic()
                 self.store.version += 1
 
     def _on_event(self, sample: zenoh.Sample) -> None:

@@ -80,11 +80,14 @@ def test_the_robot_table_shows_an_agent_the_world_lost():
     world = WorldState(tick=0, t=0.0, robots=rows, soil_face_x=[], soil_face_mass=[],
                        metrics={})
     snap = Snapshot(world=world, agents={r: _agent_state(r, 1) for r in (1, 2, 3)}, run=None,
-                    events=[], replies={}, version=1)
+                    events=[], replies={}, version=1, agent_age_s={1: 0.1, 2: 12.0, 3: 0.1})
     table = robot_table(snap, 3).splitlines()
     assert "| 1 | to_face |" in table[2]
-    assert "| 2 | **agent lost** (last: to_face) |" in table[3]
+    assert "| 2 | **agent lost** (last: to_face, 12 s ago) |" in table[3]
     assert "| 3 | **dead** |" in table[4]
+    # alive in the world's eyes, but no state for over 0.5 s: late, with the age
+    snap.agent_age_s[1] = 1.26
+    assert "| 1 | **late** 1.3 s (last: to_face) |" in robot_table(snap, 3).splitlines()[2]
 
 
 def test_the_run_line_shows_the_speed_asked_and_the_speed_reached():
