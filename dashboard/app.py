@@ -116,9 +116,10 @@ class DashboardApp:
         with gui.add_folder("PFDDR: median / threshold", expand_by_default=False, order=3):
             self._pfddr_md = gui.add_markdown("")
         with gui.add_folder("Event log", order=4):
-            self._log_robot = gui.add_dropdown("robot", robot_options(0), initial_value=ALL)
-            self._log_kind = gui.add_dropdown("kind", KIND_OPTIONS, initial_value=ALL)
-            self._log_text = gui.add_text("search", initial_value="")
+            # (labels apart from the operator's "robot" field: one name, one control)
+            self._log_robot = gui.add_dropdown("events of", robot_options(0), initial_value=ALL)
+            self._log_kind = gui.add_dropdown("event kind", KIND_OPTIONS, initial_value=ALL)
+            self._log_text = gui.add_text("search events", initial_value="")
             for handle in (self._log_robot, self._log_kind, self._log_text):
                 handle.on_update(lambda _: self._refresh())
             self._events_md = gui.add_markdown("")
