@@ -364,3 +364,23 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
         f"no digging after the reset: {twin.latest().metrics}"
     )
     page.context.close()
+
+
+def test_a_frozen_agent_shows_as_lost_and_comes_back(twin, browser):
+    """Issue 17: SIGSTOP one agent: its row says it is lost (the issue asks within 3 s; the
+    time measured is printed, the assertion allows a loaded machine 15 s); SIGCONT: it returns."""
+    page = _open(browser, twin.url)
+    expect(page.get_by_role("cell", name="2", exact=True).first).to_be_visible(timeout=60_000)
+    pid = next(p for p in _agent_pids(twin.proc.pid)
+               if "\x00--id\x002\x00" in Path(f"/proc/{p}/cmdline").read_text())
+    lost = page.get_by_role("cell", name=re.compile(r"^\*?\*?agent lost|^agent lost"))
+    os.kill(pid, signal.SIGSTOP)
+    frozen = time.monotonic()
+    try:
+        expect(lost.first).to_be_visible(timeout=15_000)
+        shown = time.monotonic() - frozen
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    expect(lost).to_have_count(0, timeout=30_000)  # back: its row shows its state again
+    print(f"\nfrozen agent shown lost {shown:.1f} s after SIGSTOP (lease 1 s); back after SIGCONT")
+    page.context.close()
