@@ -147,6 +147,9 @@ class DashboardApp:
         self._log_robot.options = robot_options(config.robots)
         lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.scene = SwarmScene(self.server, lay, config.robots)
+        with self.server.gui.add_folder("Scene", order=0.5, expand_by_default=False):
+            ranges = self.server.gui.add_checkbox("sensing ranges", initial_value=False)
+            ranges.on_update(lambda _: setattr(self.scene.ranges, "visible", ranges.value))
         self.operator = OperatorPanel(
             self.server,
             config.robots,

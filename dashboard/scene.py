@@ -237,11 +237,14 @@ class SwarmScene:
             cast_shadow=False,
             receive_shadow=False,
         )
+        # off until asked for (the dashboard's "sensing ranges" box): five 2.5 m rings
+        # dominate a 2 m site and hide the chain
+        self.ranges.visible = False
         self.comm_chain = s.add_line_segments(
             "/comm_chain",
             np.zeros((n, 2, 3), dtype=np.float32),
             np.tile(LINK_OK, (n, 2, 1)).astype(np.uint8),
-            thickness=0.015,
+            thickness=0.035,
         )
         self.labels = [
             s.add_label(
