@@ -23,7 +23,8 @@ LAYERS = ("twin.protocol", "twin.world", "robot_agent", "twin.experiments", "das
           "twin.launch", "bench")  # fmt: skip
 BLOCKED = ("zenoh", "viser", "matplotlib", "mcap")
 #: the shells: the modules that put the core on the bus (or drive the process), left out
-SHELLS = ("twin.protocol.transport", "twin.world.node", "robot_agent.node", "robot_agent.__main__")
+SHELLS = ("twin.protocol.transport", "twin.world.node", "twin.world.node_commands",
+          "twin.world.node_lockstep", "robot_agent.node", "robot_agent.__main__")
 
 
 def _modules() -> dict[str, Path]:
