@@ -167,6 +167,18 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
     rng = random.Random(5)
     kills = 0
     partial = 0
+    # a session's own start (its git lookups, campaign.json) before its first run: measured
+    # on a first attempt that is killed only once a run is stored (on a busy machine it took
+    # longer than every kill's wait, and no kill landed among the stores)
+    proc = _spawn(CAMPAIGN_RUNNER, str(spec), str(out))
+    assert proc.stdout.readline().strip() == b"ready"
+    ready = time.monotonic()
+    while not list((out / "runs").glob("*.json")) and time.monotonic() - ready < 120:
+        time.sleep(0.01)
+    start_s = time.monotonic() - ready - run_s
+    _kill_group(proc)
+    partial += _check_store(out, expected)
+    first = len(list((out / "runs").glob("*.json")))
     for _ in range(30):
         if not R.pending_runs(camp, out):
             break
@@ -174,7 +186,7 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
         assert proc.stdout.readline().strip() == b"ready"
         # kills among the runs and their stores; at most 2 runs per attempt, so that a child
         # faster than the measured run_s (a machine whose load fell) still takes >= 10 kills
-        time.sleep(rng.uniform(0.0, 2 * run_s))
+        time.sleep(rng.uniform(0.0, max(0.0, start_s) + 2 * run_s))
         if proc.poll() is None:
             kills += 1
         _kill_group(proc)
@@ -189,7 +201,7 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
     print(f"campaign killed {kills} times ({stored_under_kills} of {len(expected)} runs stored "
           f"between kills); partial files found: {partial}")
     assert kills >= 10
-    assert stored_under_kills > 0  # the kills did land among stores, not only at start-up
+    assert stored_under_kills > first  # the kills did land among stores, not only at start-up
     assert partial == 0
     assert stored == sorted(expected)  # every run stored exactly as a clean run makes it
     meta = json.loads((out / "campaign.json").read_text())

@@ -201,8 +201,11 @@ def test_robot_cannot_hear_another_robots_sense_or_fake_its_liveliness(deploymen
         robot1.declare_subscriber(keys.sense(1), inbox),
         robot1.declare_subscriber(keys.sense(2), inbox),
         robot1.declare_subscriber(keys.all_robots("sense"), wildcard),
+        # history: the tokens below are seen even if they reach the router before this
+        # subscriber does (on a busy machine they did, and robot 1's own never showed up)
         world.liveliness().declare_subscriber(keys.alive_robots,
-                                              lambda s: alive.append(str(s.key_expr))),
+                                              lambda s: alive.append(str(s.key_expr)),
+                                              history=True),
     ]
     deployment.entities += [robot1.liveliness().declare_token(keys.alive_robot(2)),
                             robot1.liveliness().declare_token(keys.alive_robot(1))]
