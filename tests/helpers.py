@@ -17,6 +17,7 @@ import pytest
 
 import twin.world.node
 from robot_agent import RobotAgent
+from twin.launch.runner import _die_with_parent  # a hog dies with the test process
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
 from twin.protocol.wire import Act, Peer, SenseFrame
@@ -232,13 +233,6 @@ def cpu_hogs(hogs: int, seconds: float):
         for p in procs:
             p.wait()
 
-
-def _die_with_parent() -> None:  # in the hog, between fork and exec
-    with contextlib.suppress(Exception):
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 # --- a faulty network: a TCP proxy that delays, or cuts, what passes through ---------------------

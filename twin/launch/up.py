@@ -31,12 +31,7 @@ class PartFailed(RuntimeError):
 
 def _endpoint_free(endpoint: str) -> bool:
     host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        try:
-            s.bind((host, int(port)))
-        except OSError:
-            return False
-    return True
+    return _bindable(host, int(port)) is None
 
 
 def _bindable(host: str, port: int) -> str | None:
