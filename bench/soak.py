@@ -74,6 +74,38 @@ def growth(samples: list[dict], warmup_s: float) -> dict:
     return out
 
 
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
+def _watch(up: subprocess.Popen, endpoint: str, minutes: float, sample_s: float) -> list[dict]:
+    """Sample ``up`` every ``sample_s`` for ``minutes``, or until it ends or we are stopped
+    (Ctrl-C, or a kill: the samples so far are kept)."""
+    latest: dict = {}
+    samples: list[dict] = []
+    session = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
+    sub = session.declare_subscriber(
+        Keys("default").world_run,
+        lambda s: latest.update(info=decode(RunInfo, s.payload.to_bytes())))
+    start = time.monotonic()
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        while (wall := time.monotonic() - start) < 60.0 * minutes and up.poll() is None:
+            info = latest.get("info")
+            row = {"wall_s": round(wall, 1), "sim_s": info.t if info else None, **sample(up.pid)}
+            samples.append(row)
+            print(f"  {wall / 60:5.1f} min  sim {row['sim_s'] or 0:7.0f} s  "
+                  f"{row['processes']} processes  rss {row['rss_kb'] / 1024:6.1f} MiB  "
+                  f"threads {row['threads']}  fds {row['fds']}", flush=True)
+            time.sleep(sample_s)
+    except KeyboardInterrupt:
+        print(f"stopped after {(time.monotonic() - start) / 60:.1f} min", flush=True)
+    finally:
+        sub.undeclare()
+        session.close()
+    return samples
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -90,24 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     up = subprocess.Popen([sys.executable, "-m", "twin.launch", "up", "--speed", str(a.speed),
                            "--listen", endpoint, "--port", port, "--duration", "864000"],
                           stdout=log, stderr=log, start_new_session=True)
-    keys, latest = Keys("default"), {}
-    samples: list[dict] = []
-    session = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
-    sub = session.declare_subscriber(
-        keys.world_run, lambda s: latest.update(info=decode(RunInfo, s.payload.to_bytes())))
-    start = time.monotonic()
     try:
-        while (wall := time.monotonic() - start) < 60.0 * a.minutes and up.poll() is None:
-            info = latest.get("info")
-            row = {"wall_s": round(wall, 1), "sim_s": info.t if info else None, **sample(up.pid)}
-            samples.append(row)
-            print(f"  {wall / 60:5.1f} min  sim {row['sim_s'] or 0:7.0f} s  "
-                  f"{row['processes']} processes  rss {row['rss_kb'] / 1024:6.1f} MiB  "
-                  f"threads {row['threads']}  fds {row['fds']}", flush=True)
-            time.sleep(a.sample_s)
+        samples = _watch(up, endpoint, a.minutes, a.sample_s)
     finally:
-        sub.undeclare()
-        session.close()
         if up.poll() is None:
             os.killpg(up.pid, signal.SIGINT)
             try:

@@ -27,7 +27,13 @@ from robot_agent.agent import RobotAgent
 from twin.protocol import params as P
 from twin.protocol.args import robot_id, typed
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import add_zenoh_args, config_from_args, encoding, undeclare_all
+from twin.protocol.transport import (
+    add_zenoh_args,
+    config_from_args,
+    encoding,
+    resend_delay,
+    undeclare_all,
+)
 from twin.protocol.wire import (
     Act,
     AgentState,
@@ -44,8 +50,8 @@ log = logging.getLogger("robot_agent")
 
 RESTART_TICKS = 10 * P.PEER_EVERY  # a peer's tick this far back: its world started again
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+PEER_TICKS_KEPT = 16  # peer ticks whose messages are kept (lockstep needs the last one or two)
 PEER_WAIT_S = 5.0  # lockstep: how long to wait for an expected peer message before going on
-RESEND_S = 0.5  # lockstep: how often a message the others wait for is sent again
 
 
 def fetch_run_info(session: zenoh.Session, keys: Keys, timeout_s: float | None = None) -> RunInfo:
@@ -135,6 +141,9 @@ class AgentNode:
             return
         with self._cond:
             self._peers.setdefault(peer.tick, {})[sender] = peer
+            while len(self._peers) > PEER_TICKS_KEPT:
+                # realtime never takes snapshots, which prune them in lockstep; bounded either way
+                del self._peers[min(self._peers)]
             prev = self._latest_peers.get(sender)
             # newer wins; a tick far behind is a restarted or reset world, not a late message
             if prev is None or peer.tick >= prev.tick or prev.tick - peer.tick > RESTART_TICKS:
@@ -194,9 +203,14 @@ class AgentNode:
         return True
 
     def _next_frame(self) -> SenseFrame | None:
+        delay = resend_delay()
         with self._cond:
             while not self._frames and not self._ended and not self._stop.is_set():
-                self._cond.wait(0.5)
+                if not self._cond.wait(delay) and self._last_peer is not None:
+                    # the world waits for someone: perhaps for a peer who waits for our
+                    # message, lost on a lossy link (nobody else would send it again)
+                    self._pub_peer.put(self._last_peer[1])
+                    delay = resend_delay(delay)
             return self._frames.popleft() if self._frames else None
 
     def _peer_snapshot(self, frame: SenseFrame, frozen: dict[int, Peer]) -> dict[int, Peer]:
@@ -208,7 +222,8 @@ class AgentNode:
             return frozen
         expected = [r for r in frame.peers_expected if r != self.robot_id]
         deadline = time.monotonic() + PEER_WAIT_S
-        again = time.monotonic() + RESEND_S
+        delay = resend_delay()
+        again = time.monotonic() + delay
         with self._cond:
             while True:
                 got = self._peers.get(pt, {})
@@ -222,7 +237,8 @@ class AgentNode:
                 if now > again and self._last_peer is not None and self._last_peer[0] == pt:
                     # they wait for ours as we wait for theirs: after a broken link, send it again
                     self._pub_peer.put(self._last_peer[1])
-                    again = now + RESEND_S
+                    delay = resend_delay(delay)
+                    again = now + delay
                 self._cond.wait(0.05)
             snap = {r: got[r] for r in expected if r in got}
             for old in [t for t in self._peers if t < pt]:

@@ -311,3 +311,77 @@ class FaultyLink:
                 sock.sendall(data)
             except OSError:
                 return
+
+
+class LossyUdpLink:
+    """A loopback UDP relay to ``target`` (``udp/HOST:PORT``) whose clients connect to
+    :attr:`endpoint`, dropping each datagram with probability ``loss`` (each direction, drawn
+    from ``seed``). Zenoh's UDP link is best effort, so what is dropped is lost to the
+    application, as over a lossy radio: the userspace stand-in for ``tc netem loss``, which
+    this kernel lacks. :attr:`dropped` and :attr:`passed` count datagrams."""
+
+    def __init__(self, target: str, loss: float, seed: int = 0):
+        import random
+        import socket
+
+        host, port = target.removeprefix("udp/").rsplit(":", 1)
+        self.target = (host, int(port))
+        self.loss = loss
+        self.dropped = self.passed = 0
+        self._random = random.Random(seed)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._front.bind(("127.0.0.1", 0))
+        self._front.settimeout(0.2)
+        self.endpoint = f"udp/127.0.0.1:{self._front.getsockname()[1]}"
+        self._upstream: dict[tuple, socket.socket] = {}  # one relay socket per client address
+        threading.Thread(target=self._from_clients, daemon=True).start()
+
+    def close(self) -> None:
+        self._closed = True
+        for s in [self._front, *self._upstream.values()]:
+            with contextlib.suppress(OSError):
+                s.close()
+
+    def _keep(self) -> bool:
+        with self._lock:
+            keep = self._random.random() >= self.loss
+            if keep:
+                self.passed += 1
+            else:
+                self.dropped += 1
+            return keep
+
+    def _from_clients(self) -> None:
+        import socket
+
+        while not self._closed:
+            try:
+                data, client = self._front.recvfrom(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            up = self._upstream.get(client)
+            if up is None:
+                up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                up.bind(("127.0.0.1", 0))
+                up.settimeout(0.2)
+                self._upstream[client] = up
+                threading.Thread(target=self._to_client, args=(up, client), daemon=True).start()
+            if self._keep():
+                with contextlib.suppress(OSError):
+                    up.sendto(data, self.target)
+
+    def _to_client(self, up, client) -> None:
+        while not self._closed:
+            try:
+                data, _ = up.recvfrom(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if self._keep():
+                with contextlib.suppress(OSError):
+                    self._front.sendto(data, client)

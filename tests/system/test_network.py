@@ -1,18 +1,21 @@
-"""Network faults between the world's host and the agents' (issue 12), through
-``tests.helpers.FaultyLink``, a TCP proxy every agent connects through: a 50 ms delay each
-way, and a 3 s partition of all the agents. (Packet loss needs netem, which this kernel lacks:
-``tc qdisc add dev lo root netem`` answers "Specified qdisc kind is unknown".)"""
+"""Network faults between the world's host and the agents' (issue 12), through links every agent
+connects through: ``tests.helpers.FaultyLink``, a TCP proxy, for a 50 ms delay each way and a
+3 s partition of all the agents; ``tests.helpers.LossyUdpLink``, a UDP relay on zenoh's best
+effort UDP link, for 5 % packet loss. (The issue asks for netem, which this kernel lacks:
+``tc qdisc add dev lo root netem`` answers "Specified qdisc kind is unknown"; over TCP a lost
+segment is only a delay, so loss needs the datagram link.)"""
 
 from __future__ import annotations
 
 import math
+import socket
 import threading
 import time
 
 import pytest
 import zenoh
 
-from tests.helpers import FaultyLink
+from tests.helpers import FaultyLink, LossyUdpLink
 from twin.experiments.files import dumps_result
 from twin.experiments.lockstep import run_direct
 from twin.launch.runner import spawn_agents, stop_processes
@@ -24,12 +27,23 @@ from twin.world.node import WorldNode
 pytestmark = pytest.mark.slow
 
 
+def _free_udp_endpoint() -> str:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"udp/127.0.0.1:{s.getsockname()[1]}"
+
+
 class _Watched:
     """A world on a router here, its agents as processes behind a faulty link; what it says."""
 
-    def __init__(self, config: RunConfig, delay_s: float = 0.0):
-        self.config, self.endpoint = config, free_tcp_endpoint()
-        self.link = FaultyLink(self.endpoint, delay_s)
+    def __init__(self, config: RunConfig, delay_s: float = 0.0, loss: float = 0.0):
+        self.config = config
+        if loss:
+            self.endpoint = _free_udp_endpoint()
+            self.link = LossyUdpLink(self.endpoint, 0.0, seed=config.seed)  # loss set later
+        else:
+            self.endpoint = free_tcp_endpoint()
+            self.link = FaultyLink(self.endpoint, delay_s)
         self.events: list[tuple[float, str, int]] = []
         self.states: list[tuple[float, dict]] = []
         self.result: dict = {}
@@ -75,6 +89,23 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
     print(f"\nlockstep over a 50 ms link: {config.duration:.0f} s simulated in "
           f"{time.monotonic() - started:.1f} s")
     assert dumps_result(result) == dumps_result(run_direct(config))
+
+
+def test_a_lockstep_run_over_a_link_losing_5_percent_of_packets_equals_a_clean_run(run_id):
+    """Frames, Acts and peer messages the link drops are sent again (after 0.1 s, then up
+    to every 0.4 s) until each is answered: the run is slower, its results the same. The loss starts once
+    every agent has joined: zenoh sends its declarations (subscribers, liveliness tokens) once,
+    and over UDP one lost at start-up is never repaired (docs/faults.md)."""
+    config = RunConfig(scenario="combined", seed=7, duration=3.0, run_id=run_id)
+    started = time.monotonic()
+    w = _Watched(config, loss=0.05)
+    result = w.run(during=lambda w: setattr(w.link, "loss", 0.05))
+    dropped, passed = w.link.dropped, w.link.passed
+    assert dropped > 0.02 * (dropped + passed), (dropped, passed)  # the link did lose packets
+    assert dumps_result(result) == dumps_result(run_direct(config))
+    print(f"\nlockstep over a link losing {dropped} of {dropped + passed} datagrams: "
+          f"{config.duration:.0f} s simulated in {time.monotonic() - started:.1f} s; results "
+          "identical to a clean run")
 
 
 def test_a_lockstep_run_through_a_3_s_partition_equals_a_clean_run(run_id):

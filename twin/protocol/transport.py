@@ -22,6 +22,16 @@ MODES = ("peer", "client", "router")
 LEASE_MS = 1000
 #: Reconnection to a lost router: first retry after 250 ms, then at most every second.
 RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+#: Lockstep re-sends of what a lossy or broken link swallowed (a frame, an Act, a peer message):
+#: the first after 0.1 s, many round trips of a healthy loopback tick, then each twice as late up
+#: to 0.4 s, so that an agent merely slow on a busy machine gets a few copies, not a flood.
+RESEND_FIRST_S = 0.1
+RESEND_MAX_S = 0.4
+
+
+def resend_delay(previous: float | None = None) -> float:
+    """The wait before the next re-send, after one that waited ``previous`` (None: the first)."""
+    return RESEND_FIRST_S if previous is None else min(2.0 * previous, RESEND_MAX_S)
 
 
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "peer") -> None:

@@ -1,13 +1,13 @@
 """The world node's lockstep waits: for its agents to join, and for every agent's Act of a tick.
 
-A lost agent (its liveliness gone: killed, frozen, or cut off by the network) holds the
-lockstep clock for up to ``LOST_HOLD_S``: if it comes back in that time (a partition that
-healed), it is sent the tick's frame again and the run goes on exactly as if nothing happened,
-so results stay identical to a clean run. Only a loss longer than that makes the world go on
-without it (its robot holds still), as for a dead agent. While waiting, the tick's frame is
-sent again every ``RESEND_S`` to those that have not answered: a frame or an Act that a broken
-link swallowed is not waited for forever (agents answer a frame they already answered with the
-same Act, robot_agent.node).
+A lost agent (its liveliness gone: killed, frozen, or cut off by the network) holds the lockstep
+clock for up to ``LOST_HOLD_S``: if it comes back in that time (a partition that healed), it is
+sent the tick's frame again and the run goes on exactly as if nothing happened, so results stay
+identical to a clean run. Only a loss longer than that makes the world go on without it (its
+robot holds still), as for a dead agent. While waiting, the tick's frame is sent again
+(``transport.resend_delay``: after 0.1 s, then up to every 0.4 s) to those that have not
+answered: a frame or an Act that a broken link swallowed is not waited for forever (agents
+answer a frame they already answered with the same Act, robot_agent.node).
 
 A mixin of :class:`twin.world.node.WorldNode`, which holds the session and the state.
 """
@@ -17,12 +17,12 @@ from __future__ import annotations
 import logging
 import time
 
+from twin.protocol.transport import resend_delay
 from twin.protocol.wire import Act
 
 log = logging.getLogger("twin.world")
 
 LOST_HOLD_S = 5.0
-RESEND_S = 0.5
 
 
 class LockstepWait:
@@ -50,7 +50,8 @@ class LockstepWait:
         """Lockstep: wait for tick's Act from every live agent, and from every agent lost
         less than ``LOST_HOLD_S`` ago."""
         stall_note = time.monotonic() + 5.0
-        resend = time.monotonic() + RESEND_S
+        delay = resend_delay()
+        resend = time.monotonic() + delay
         while True:
             now = time.monotonic()
             with self._cond:
@@ -75,7 +76,8 @@ class LockstepWait:
             if now >= resend:
                 for r in waiting:  # (a held one is sent it again once it is back)
                     self._pub_sense[r].put(self._frame_bytes[r])
-                resend = now + RESEND_S
+                delay = resend_delay(delay)
+                resend = now + delay
             self._serve_commands()
             if now > stall_note:
                 log.warning("tick %d: still waiting for robots %s", tick, waiting or sorted(held))
