@@ -94,8 +94,8 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
 def test_a_lockstep_run_over_a_link_losing_5_percent_of_packets_equals_a_clean_run(run_id):
     """Frames, Acts and peer messages the link drops are sent again (after 0.1 s, then up
     to every 0.4 s) until each is answered: the run is slower, its results the same. The loss
-    starts once every agent has joined: zenoh sends its declarations (subscribers, liveliness tokens) once,
-    and over UDP one lost at start-up is never repaired (docs/faults.md)."""
+    starts once every agent has joined: zenoh sends its declarations (subscribers, liveliness
+    tokens) once, and over UDP one lost at start-up is never repaired (docs/faults.md)."""
     config = RunConfig(scenario="combined", seed=7, duration=3.0, run_id=run_id)
     started = time.monotonic()
     w = _Watched(config, loss=0.05)
