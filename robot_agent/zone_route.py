@@ -135,49 +135,82 @@ def _string_pull(lay: Layout, start: tuple[float, float], pts: list[tuple[float,
     return out
 
 
+class Grid:
+    """The planning grid of one site and one set of obstacles: which cells are free (each
+    judged once, on demand) and which a start can reach at all. Reuse one for several goals
+    with the same obstacles: a goal it cannot reach costs one search for all of them, not a
+    whole failed A* each (a robot cut off from home tries some twenty places to park)."""
+
+    def __init__(self, lay: Layout, obstacles: Sequence[tuple[float, float, float]]):
+        self.lay, self.obstacles = lay, obstacles
+        self.x0, self.y0 = lay.zone_x_min, -lay.zone_half_width
+        self.nx = int(math.ceil((CORRIDOR_REACH_M - self.x0) / CELL_M)) + 1
+        self.ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
+        self._free: dict[tuple[int, int], bool] = {}
+        self._reach: dict[tuple[int, int], frozenset[tuple[int, int]]] = {}
+
+    def centre(self, i: int, j: int) -> tuple[float, float]:
+        return self.x0 + i * CELL_M, self.y0 + j * CELL_M
+
+    def cell(self, p) -> tuple[int, int]:
+        return (min(self.nx - 1, max(0, round((p[0] - self.x0) / CELL_M))),
+                min(self.ny - 1, max(0, round((p[1] - self.y0) / CELL_M))))
+
+    def is_free(self, c) -> bool:
+        v = self._free.get(c)
+        if v is None:
+            v = self._free[c] = _free(self.lay, *self.centre(*c), self.obstacles)
+        return v
+
+    def starts(self, start: tuple[float, float]) -> list[tuple[int, int]]:
+        """The start's cell, or, when that is too near an obstacle, the free cells round it."""
+        si, sj = self.cell(start)
+        if self.is_free((si, sj)):
+            return [(si, sj)]
+        return [(si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
+                if 0 <= si + di < self.nx and 0 <= sj + dj < self.ny
+                and self.is_free((si + di, sj + dj))]
+
+    def reaches(self, start: tuple[float, float], goal: tuple[float, float]) -> bool:
+        """Whether A* from ``start`` can reach ``goal``'s cell: the goal is in the start's
+        4-connected region of free cells (A*'s diagonal steps need both orthogonal cells free,
+        so they reach nothing the orthogonal ones do not)."""
+        key = self.cell(start)
+        region = self._reach.get(key)
+        if region is None:
+            seen = set(self.starts(start))
+            todo = list(seen)
+            while todo:
+                i, j = todo.pop()
+                for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                    if (n not in seen and 0 <= n[0] < self.nx and 0 <= n[1] < self.ny
+                            and self.is_free(n)):
+                        seen.add(n)
+                        todo.append(n)
+            region = self._reach[key] = frozenset(seen)
+        return self.cell(goal) in region
+
+
 def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
          obstacles: Sequence[tuple[float, float, float]],
-         side: float = 0.0) -> list[tuple[float, float]] | None:
+         side: float = 0.0, grid: Grid | None = None) -> list[tuple[float, float]] | None:
     """Waypoints from ``start`` to ``goal`` (the last one is ``goal``) keeping clear of the
     walls and of ``obstacles`` (robot centres, each with the clearance it needs: a
     ``BODY_CLEAR_M`` or ``PARKED_CLEAR_M``), or None when no such way exists. ``side`` (+1 or
     -1) keeps the route in the corridor on that side of the axis where it can (the lanes: +1
-    coming home, -1 going out), at up to ``WRONG_SIDE_COST`` times the length.
+    coming home, -1 going out), at up to ``WRONG_SIDE_COST`` times the length. ``grid``: a
+    :class:`Grid` of the same site and obstacles, shared between calls.
 
     The start may itself be too near an obstacle (a robot that stopped beside a dead one): the
     search then starts from the free cells around it."""
     if not _free(lay, goal[0], goal[1], obstacles):
         return None
-    x0, y0 = lay.zone_x_min, -lay.zone_half_width
-    nx = int(math.ceil((CORRIDOR_REACH_M - x0) / CELL_M)) + 1
-    ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
-
-    def centre(i: int, j: int) -> tuple[float, float]:
-        return x0 + i * CELL_M, y0 + j * CELL_M
-
-    def cell(p) -> tuple[int, int]:
-        return (min(nx - 1, max(0, round((p[0] - x0) / CELL_M))),
-                min(ny - 1, max(0, round((p[1] - y0) / CELL_M))))
-
-    free: dict[tuple[int, int], bool] = {}
-
-    def is_free(c) -> bool:
-        v = free.get(c)
-        if v is None:
-            v = free[c] = _free(lay, *centre(*c), obstacles)
-        return v
-
-    gi, gj = cell(goal)
-    si, sj = cell(start)
-    starts = [(si, sj)] if is_free((si, sj)) else [
-        (si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
-        if 0 <= si + di < nx and 0 <= sj + dj < ny and is_free((si + di, sj + dj))
-    ]
-    if not starts:
+    g = grid if grid is not None else Grid(lay, obstacles)
+    starts = g.starts(start)
+    if not starts or not g.reaches(start, goal):
         return None
-
-    cells = _a_star(starts, (gi, gj), start, centre, is_free, nx, ny, side)
+    cells = _a_star(starts, g.cell(goal), start, g.centre, g.is_free, g.nx, g.ny, side)
     if cells is None:
         return None
-    pts = [centre(*c) for c in cells[:-1]] + [goal]
+    pts = [g.centre(*c) for c in cells[:-1]] + [goal]
     return _string_pull(lay, start, pts, obstacles, side)

@@ -295,10 +295,14 @@ class ZoneTraffic:
         bodies = [(p.x, p.y, zone_route.BODY_CLEAR_M) for _, p in sorted(peers.items())
                   if p.state in OBSTACLES and p.x < zone_route.CORRIDOR_REACH_M]
         slots = [lay.home_slot(j) for j in range(1, n + 1) if j != self.robot_id]
+        grids: dict[tuple, zone_route.Grid] = {}  # one per set of obstacles (most goals share)
         for goal in goals:
-            obstacles = bodies + [(sx, sy, zone_route.PARKED_CLEAR_M) for sx, sy in slots
-                                  if (sx, sy) != goal]
-            wps = zone_route.plan(lay, (x, y), goal, obstacles, side)
+            kept = tuple(s for s in slots if s != goal)
+            grid = grids.get(kept)
+            if grid is None:
+                obstacles = bodies + [(sx, sy, zone_route.PARKED_CLEAR_M) for sx, sy in kept]
+                grid = grids[kept] = zone_route.Grid(lay, obstacles)
+            wps = zone_route.plan(lay, (x, y), goal, grid.obstacles, side, grid)
             if wps is not None:
                 return wps
         return None

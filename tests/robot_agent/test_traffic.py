@@ -182,6 +182,31 @@ def test_zone_routes_go_round_a_dead_robot_in_the_aisle_or_report_none():
     assert zone_route.plan(lay, (0.7, 0.2), lay.home_slot(3), dead + others) is None
 
 
+def test_the_reachability_check_agrees_with_a_star_on_random_dead_robots():
+    """``Grid.reaches`` lets a goal nobody can get to cost one flood fill instead of a whole
+    failed A* (a robot cut off from home tries some twenty places to park): it must say yes
+    exactly where A* finds a way, or routes, and with them runs, would change."""
+    import random
+
+    lay = site.layout()
+    rng = random.Random(11)
+    found = {True: 0, False: 0}
+    for _ in range(60):
+        dead = [(rng.uniform(-0.8, 1.0), rng.uniform(-0.9, 0.9), zone_route.BODY_CLEAR_M)
+                for _ in range(rng.randint(1, 5))]
+        grid = zone_route.Grid(lay, dead)
+        start = (rng.uniform(-0.7, 2.5), rng.uniform(-0.3, 0.3))
+        for goal in [lay.home_slot(j) for j in range(1, 6)] + [(1.5, 0.2), (-0.12, 0.0)]:
+            starts = grid.starts(start)
+            if not starts:
+                continue
+            a_star = zone_route._a_star(starts, grid.cell(goal), start, grid.centre,
+                                        grid.is_free, grid.nx, grid.ny, 1.0)
+            assert grid.reaches(start, goal) == (a_star is not None), (dead, start, goal)
+            found[a_star is not None] += 1
+    assert found[True] > 20 and found[False] > 20, found  # both answers were put to the test
+
+
 def test_a_robot_leaving_round_a_dead_robot_in_the_mouth_plans_its_way_or_waits_if_barred():
     lay = site.layout()
     home = lay.home_slot(1)

@@ -185,40 +185,40 @@ def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
 
 @pytest.mark.slow
 def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
-    """SIGKILL robot 3's agent, start a new ``swarm-twin agent --id 3``: the world announces it
+    """SIGKILL robot 1's agent, start a new ``swarm-twin agent --id 1``: the world announces it
     rejoined, its AgentState says localised again and its robot moves again."""
-    # long enough for robot 3 to get its turn to leave the zone at the calibrated cruise speed
-    config = RunConfig(scenario="ideal", duration=300.0, seed=2, run_id=run_id)
+    # robot 1 leaves the zone first, so it has work to resume at once; a minute is plenty
+    config = RunConfig(scenario="ideal", duration=60.0, seed=2, run_id=run_id)
     with live_run(config, start_tick=500) as live:
         killed_at = time.monotonic()
-        os.kill(live.procs[2].pid, signal.SIGKILL)
-        lost_at = live.wait_event("agent_lost", 3, after=killed_at)
+        os.kill(live.procs[0].pid, signal.SIGKILL)
+        lost_at = live.wait_event("agent_lost", 1, after=killed_at)
         started_at = time.monotonic()
-        live.procs.append(spawn_cli("agent", "--id", "3", "--run-id", run_id, "--mode", "client",
+        live.procs.append(spawn_cli("agent", "--id", "1", "--run-id", run_id, "--mode", "client",
                                     "--connect", live.endpoint))
-        rejoined_at = live.wait_event("agent_rejoined", 3, after=started_at)
-        deadline = time.monotonic() + 120  # moving again may wait for its turn in the zone
+        rejoined_at = live.wait_event("agent_rejoined", 1, after=started_at)
+        deadline = time.monotonic() + 120
         localised = moved = None
         while time.monotonic() < deadline and not (localised and moved):
             time.sleep(0.05)
-            mine = [(t, m) for t, m in live.agent_states.get(3, []) if t > rejoined_at]
+            mine = [(t, m) for t, m in live.agent_states.get(1, []) if t > rejoined_at]
             localised = localised or next((t for t, m in mine if m.localised), None)
-            rows = [(t, rows[3]) for t, _, rows in live.states if t > rejoined_at]
+            rows = [(t, rows[1]) for t, _, rows in live.states if t > rejoined_at]
             if rows:
                 x0, y0 = rows[0][1]["x"], rows[0][1]["y"]
                 moved = moved or next((t for t, r in rows
                                        if math.dist((r["x"], r["y"]), (x0, y0)) > 0.05), None)
         tick_rejoined = live.node.world.tick
         result = live.finish()
-    states_after = [m.state for t, m in live.agent_states.get(3, []) if t > rejoined_at]
-    print(f"agent 3 lost {1000 * (lost_at - killed_at):.0f} ms after SIGKILL; new process "
+    states_after = [m.state for t, m in live.agent_states.get(1, []) if t > rejoined_at]
+    print(f"agent 1 lost {1000 * (lost_at - killed_at):.0f} ms after SIGKILL; new process "
           f"rejoined {rejoined_at - started_at:.2f} s after its start, localised "
           f"{(localised or 0) - rejoined_at:.2f} s and moving {(moved or 0) - rejoined_at:.2f} s "
           f"later; states after: {sorted(set(states_after))}")
     assert localised is not None, "the restarted agent never reported itself localised"
-    assert moved is not None, "robot 3 never moved after its agent rejoined"
-    assert result is not None and result["ticks"] == 30000
-    assert tick_rejoined < 30000
+    assert moved is not None, "robot 1 never moved after its agent rejoined"
+    assert result is not None and result["ticks"] == 6000
+    assert tick_rejoined < 6000
     assert set(states_after) - {"lost", "dead"}  # it works again, not just stands
 
 
