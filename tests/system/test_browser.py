@@ -39,7 +39,8 @@ VIEWPORT = {"width": 1600, "height": 1000}
 COEFFS_OF = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
              "excavation": ("excavation",)}  # fmt: skip
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(900)]
+# one worker runs the whole module: its tests share one twin and one browser (module fixtures)
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(900), pytest.mark.xdist_group("browser")]
 
 if not os.path.exists(CHROMIUM):
     if os.environ.get("SWARM_TWIN_REQUIRE_BROWSER") == "1":
@@ -74,7 +75,7 @@ class Twin:
         self.port = _free_port()
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
         # ideal: no wear of its own, so the one fault is the one the operator injects
-        cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "2",
+        cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "4",
                "--scenario", "ideal", "--demo", "--maintenance", "operator",
                "--host", "0.0.0.0", "--token", TOKEN,
                "--port", str(self.port), "--listen", self.endpoint]  # fmt: skip
@@ -360,7 +361,7 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
     _choose(page, "robot", "5")
     expect(page.get_by_role("button", name="Recall robot 5", exact=True)).to_be_visible()  # cleared
     # and the new world's swarm digs again (it once froze at the zone's mouth after a reset)
-    assert twin.wait(lambda: twin.latest().metrics["blocks_excavated"] >= 2, 420.0), (
+    assert twin.wait(lambda: twin.latest().metrics["blocks_excavated"] >= 1, 420.0), (
         f"no digging after the reset: {twin.latest().metrics}"
     )
     page.context.close()

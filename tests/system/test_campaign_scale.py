@@ -21,6 +21,9 @@ import twin.experiments.runs as R
 from twin.experiments import outcomes, report
 from twin.launch.commands import main as cli
 
+# one worker runs the whole module: its tests share module fixtures
+pytestmark = pytest.mark.xdist_group("campaign_scale")
+
 distributed = pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[2]

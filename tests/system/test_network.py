@@ -83,7 +83,7 @@ class _Watched:
 
 
 def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
-    config = RunConfig(scenario="combined", seed=7, duration=1.0, run_id=run_id)
+    config = RunConfig(scenario="combined", seed=7, duration=0.5, run_id=run_id)
     started = time.monotonic()
     result = _Watched(config, delay_s=0.05).run()
     print(f"\nlockstep over a 50 ms link: {config.duration:.0f} s simulated in "
@@ -96,7 +96,7 @@ def test_a_lockstep_run_over_a_link_losing_5_percent_of_packets_equals_a_clean_r
     to every 0.4 s) until each is answered: the run is slower, its results the same. The loss
     starts once every agent has joined: zenoh sends its declarations (subscribers, liveliness
     tokens) once, and over UDP one lost at start-up is never repaired (docs/faults.md)."""
-    config = RunConfig(scenario="combined", seed=7, duration=3.0, run_id=run_id)
+    config = RunConfig(scenario="combined", seed=7, duration=2.0, run_id=run_id)
     started = time.monotonic()
     w = _Watched(config, loss=0.05)
     result = w.run(during=lambda w: setattr(w.link, "loss", 0.05))

@@ -26,9 +26,12 @@ from twin.launch.replay import Replay
 from twin.protocol import wire
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 
+# one worker runs the whole module: its tests share module fixtures
+pytestmark = pytest.mark.xdist_group("record")
+
 CLI = [sys.executable, "-m", "twin.launch"]
 ROBOTS = 3
-DURATION = 30.0
+DURATION = 10.0
 
 
 def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:

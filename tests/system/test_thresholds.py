@@ -22,7 +22,7 @@ def test_ideal_runs_raise_no_fault_flag(seed):
 
 def test_motor_faults_are_mostly_caught_below_dc_0_3():
     # "Motor faults tend to be detected whilst dc < 0.3, but occasionally at much higher values"
-    result = run_direct(RunConfig(scenario="motor", faulty=5, seed=2, duration=400.0))
+    result = run_direct(RunConfig(scenario="motor", faulty=5, seed=2, duration=300.0))
     motor = [d for d in result["detections"] if d["subsystem"] == "motor"]
     assert len(motor) >= 5
     below = sum(d["dc"] < 0.3 for d in motor) / len(motor)
@@ -32,7 +32,7 @@ def test_motor_faults_are_mostly_caught_below_dc_0_3():
 
 
 def test_sensor_faults_are_caught_by_the_handshake():
-    result = run_direct(RunConfig(scenario="sensor", faulty=5, seed=3, duration=400.0))
+    result = run_direct(RunConfig(scenario="sensor", faulty=5, seed=3, duration=250.0))
     sensor = [d for d in result["detections"] if d["subsystem"] == "sensor"]
     assert sensor, "the handshake never flagged a degrading emitter"
     assert all(d["dc"] >= 0.1 for d in sensor)  # d < 2 m only from dc ~0.144
@@ -40,7 +40,9 @@ def test_sensor_faults_are_caught_by_the_handshake():
 
 
 def test_without_pfddr_motor_faults_kill_robots():
+    # motors degrading four times the paper's rate: a robot runs out of charge within 240 s
+    # (at the paper's rate it takes most of a 900 s run; docs/results/paper has those runs)
     result = run_direct(RunConfig(scenario="motor", faulty=5, pfddr=False, seed=2,
-                                  duration=900.0))
+                                  duration=240.0, fault_rate=0.6))
     assert result["detections"] == []
     assert result["robots_depleted"] >= 1

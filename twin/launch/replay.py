@@ -35,6 +35,7 @@ log = logging.getLogger("twin.replay")
 
 STATUS_EVERY_S = 1.0
 MAX_WAIT_S = 0.25  # longest sleep between checks for pause, speed and stop
+SERVE_POLL_S = 0.02  # queryables are polled this often (a command waits at most this long)
 
 
 class Replay:
@@ -166,10 +167,15 @@ class Replay:
 
     def _serve(self, queryable: zenoh.Queryable, answer: Callable[[zenoh.Query], bytes]) -> None:
         while not self._stop.is_set():
+            # polled, not ``recv()``: a blocked ``recv()`` outlives ``undeclare()``, and each
+            # of four threads then held up close() for its whole 5 s join
             try:
-                query = queryable.recv()
+                query = queryable.try_recv()
             except Exception:
                 return  # undeclared
+            if query is None:
+                self._stop.wait(SERVE_POLL_S)
+                continue
             with query:  # leaving it sends the query's final reply: the client's get ends
                 try:
                     query.reply(str(queryable.key_expr), answer(query))
