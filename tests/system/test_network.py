@@ -86,7 +86,7 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
     config = RunConfig(scenario="combined", seed=7, duration=0.5, run_id=run_id)
     started = time.monotonic()
     result = _Watched(config, delay_s=0.05).run()
-    print(f"\nlockstep over a 50 ms link: {config.duration:.0f} s simulated in "
+    print(f"\nlockstep over a 50 ms link: {config.duration:g} s simulated in "
           f"{time.monotonic() - started:.1f} s")
     assert dumps_result(result) == dumps_result(run_direct(config))
 
@@ -104,7 +104,7 @@ def test_a_lockstep_run_over_a_link_losing_5_percent_of_packets_equals_a_clean_r
     assert dropped > 0.02 * (dropped + passed), (dropped, passed)  # the link did lose packets
     assert dumps_result(result) == dumps_result(run_direct(config))
     print(f"\nlockstep over a link losing {dropped} of {dropped + passed} datagrams: "
-          f"{config.duration:.0f} s simulated in {time.monotonic() - started:.1f} s; results "
+          f"{config.duration:g} s simulated in {time.monotonic() - started:.1f} s; results "
           "identical to a clean run")
 
 
