@@ -26,6 +26,7 @@ from pathlib import Path
 import zenoh
 
 from twin.experiments.files import atomic_write_bytes
+from twin.protocol.process import terminate_as_interrupt
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 from twin.protocol.wire import Keys, RunInfo, decode
 
@@ -74,10 +75,6 @@ def growth(samples: list[dict], warmup_s: float) -> dict:
     return out
 
 
-def _interrupt(*_) -> None:
-    raise KeyboardInterrupt
-
-
 def _watch(up: subprocess.Popen, endpoint: str, minutes: float, sample_s: float) -> list[dict]:
     """Sample ``up`` every ``sample_s`` for ``minutes``, or until it ends or we are stopped
     (Ctrl-C, or a kill: the samples so far are kept)."""
@@ -88,7 +85,7 @@ def _watch(up: subprocess.Popen, endpoint: str, minutes: float, sample_s: float)
         Keys("default").world_run,
         lambda s: latest.update(info=decode(RunInfo, s.payload.to_bytes())))
     start = time.monotonic()
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)
     try:
         while (wall := time.monotonic() - start) < 60.0 * minutes and up.poll() is None:
             info = latest.get("info")
