@@ -46,7 +46,6 @@ from robot_agent.diagnostics import ToolCheck
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
-    Motion,
     wheels_from,
 )
 from robot_agent.states import (  # noqa: F401  (the state names are part of this API)
@@ -65,7 +64,7 @@ from robot_agent.states import (  # noqa: F401  (the state names are part of thi
 )
 from robot_agent.traffic import IMMOBILE, barred_x  # noqa: F401  (IMMOBILE: a state of this API)
 from robot_agent.trips import Trips
-from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X, ZoneTraffic
+from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X
 from twin.protocol import params as P
 from twin.protocol import site
 from twin.protocol.config import RunConfig
@@ -80,8 +79,13 @@ CHARGED = 0.999
 DEPOSIT_RETRY = 50
 
 
-class Controller(Motion, ZoneTraffic, Trips):
+class Controller(Trips):
     """State machine and motion of one robot.
+
+    Its mixins are a chain, each the base of the next: :class:`~robot_agent.motion.Motion`,
+    :class:`~robot_agent.zone_traffic.ZoneTraffic` (which drives by ``Motion``'s primitives) and
+    :class:`~robot_agent.trips.Trips` (which applies both). This class holds the state; each
+    mixin declares the part of it that it uses.
 
     Args:
         robot_id: the robot (1-based; picks its home slot).

@@ -158,6 +158,7 @@ class ChainLocaliser:
         self.x = x
         self.y = y
         self.upstream_m = _sqrt(nearest2) if nearest2 < math.inf else math.inf
+        assert self.last_fix_tick is not None  # (update() sets it on the first frame)
         self.localised = tick - self.last_fix_tick < FIX_TIMEOUT_STEPS
         self.hops = self._fix_hops if self.localised else HOPS_CAP
 

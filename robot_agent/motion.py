@@ -12,8 +12,13 @@ first backing off a little when something ahead leaves it no room to advance.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from twin.protocol import params as P
+
+if TYPE_CHECKING:
+    from twin.protocol.wire import Peer
 
 SPIN_RAD = 1.0
 SPIN_KEEP_RAD = 2.6  # above this heading error a turn in place keeps its direction
@@ -65,7 +70,29 @@ def wheels_from(v: float, w: float) -> tuple[float, float]:
 
 
 class Motion:
-    """Mixin of :class:`robot_agent.controller.Controller`: its motion primitives."""
+    """Mixin of :class:`robot_agent.controller.Controller`: its motion primitives.
+
+    The controller holds the state (set in its ``__init__``); what of it this mixin uses:
+    """
+
+    _peers: Mapping[int, Peer]  # this step's latest peer message of each other robot
+    _wps: list[tuple[float, float]] | None  # the zone route being followed (zone_traffic)
+    face_y: float  # the lateral target at the face
+    _anchor: tuple[float, float]  # where the current blocked count began
+    _blocked: int  # steps without progress
+    _block_limit: int  # steps without progress that make the robot blocked
+    _bypass_m: float  # distance left on the other lane
+    _backoff_m: float  # distance left to back off
+    _replan: bool  # blocked on a zone route: plan it again
+    _spin_dir: int  # direction of a turn in place (0: none)
+    _trap_tries: int  # blocked attempts in a row that got nowhere
+    _trap_anchor: tuple[float, float]  # where the first of them began
+
+    if TYPE_CHECKING:  # the controller's
+
+        def _draw_block_limit(self) -> int: ...
+
+        def _draw_face_y(self) -> float: ...
 
     def _move(self, f, loc, desired, v_goal, hold, face_mode, gap=STOP_GAP):
         """Collision avoidance and the motion primitives; returns wheel speeds."""

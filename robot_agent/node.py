@@ -28,6 +28,7 @@ from twin.protocol import params as P
 from twin.protocol.args import robot_id, typed
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import (
+    PublisherQoS,
     add_zenoh_args,
     config_from_args,
     encoding,
@@ -166,10 +167,12 @@ class AgentNode:
     def _declare(self) -> None:
         s, k, r = self.session, self.keys, self.robot_id
         # Acts and peer messages are commands (BLOCK + RELIABLE); the state is telemetry (DROP).
-        block = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True,
-                     reliability=zenoh.Reliability.RELIABLE)
-        self._pub_act = s.declare_publisher(k.act(r), encoding=encoding(Act), **block)
-        self._pub_peer = s.declare_publisher(k.peer(r), encoding=encoding(Peer), **block)
+        block: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.BLOCK,
+                                   reliability=zenoh.Reliability.RELIABLE)
+        self._pub_act = s.declare_publisher(k.act(r), encoding=encoding(Act), express=True,
+                                            **block)
+        self._pub_peer = s.declare_publisher(k.peer(r), encoding=encoding(Peer), express=True,
+                                             **block)
         self._pub_state = s.declare_publisher(
             k.state(r), encoding=encoding(AgentState),
             congestion_control=zenoh.CongestionControl.DROP,

@@ -1,7 +1,8 @@
 """The controller's trips: driving out to the face and home again along the corridor's lanes.
 
-A mixin of :class:`robot_agent.controller.Controller` (as :mod:`robot_agent.motion` and
-:mod:`robot_agent.zone_traffic` are): the lane or the axis to follow, the spacing rule and the
+A mixin of :class:`robot_agent.controller.Controller`, on the zone's rules and the motion
+primitives (its bases :class:`~robot_agent.zone_traffic.ZoneTraffic` and
+:class:`~robot_agent.motion.Motion`): the lane or the axis to follow, the spacing rule and the
 comm chain rule on the way out, giving way to robots coming home, the lost robot's way back on
 odometry, and the entry into the zone on the way home.
 """
@@ -9,6 +10,7 @@ odometry, and the entry into the zone on the way home.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from robot_agent.motion import ZONE_STOP_GAP
 from robot_agent.states import LEAVE_ZONE, PASSED, RETURN, TO_FACE
@@ -23,7 +25,13 @@ from robot_agent.traffic import (
     passing_y,
     rear_clear,
 )
-from robot_agent.zone_traffic import ENTRY_WAIT_X, MOUTH_X, WAYPOINT_TOL_M, ZONE_ENTRY_X
+from robot_agent.zone_traffic import (
+    ENTRY_WAIT_X,
+    MOUTH_X,
+    WAYPOINT_TOL_M,
+    ZONE_ENTRY_X,
+    ZoneTraffic,
+)
 from twin.protocol import params as P
 
 LOOKAHEAD_M = 0.35
@@ -44,8 +52,25 @@ _OUT, _HOME = 1, 2
 _atan2 = math.atan2
 
 
-class Trips:
-    """The drive out and the drive home; mixed into the controller, which holds the state."""
+class Trips(ZoneTraffic):
+    """The drive out and the drive home; mixed into the controller, which holds the state.
+
+    What of the controller's state this mixin uses (beyond :class:`ZoneTraffic`'s):
+    """
+
+    hold: str  # why forward motion was held this step ("" if it was not)
+    at_home: bool
+    barred: bool  # dead robots bar the corridor: the robot waits at its slot
+    _stranded: bool  # it cannot even get home: it waits where it is
+    _spacing_hold: bool
+    _yielding: bool  # backing out of a homeward robot's path
+    _departed: bool  # has set off from its slot
+    _retreat: bool  # back to the slot: one coming home met in the aisle goes first
+    _waited: int  # steps waited at the slot to leave
+
+    if TYPE_CHECKING:  # the controller's
+
+        def _begin(self, task: str) -> str: ...
 
     def _drive_out(self, f, loc, task: str, peers) -> tuple[float, float]:
         x, y = loc.x, loc.y
@@ -184,6 +209,7 @@ class Trips:
                 self._wps = None
             return self._move(f, loc, desired, v_goal, bool(self.hold), False, ZONE_STOP_GAP)
         x_soil = self.layout.x_soil
+        y_t: float | None  # None: dead robots leave no way past them
         if x >= x_soil - FACE_LEAD_M and ahead2 > CLEAR_AHEAD_M * CLEAR_AHEAD_M:
             # a dead robot barring the way along the axis: dig an outer row instead
             face_y = passing_y(x, self.face_y, 1.0, self.face_half, peers)

@@ -54,7 +54,8 @@ def _wrong_side(x: float, y: float, side: float) -> bool:
     return x > 0.5 * CELL_M and y * side < -CELL_M
 
 
-def _line_free(lay, a, b, obstacles, side: float = 0.0) -> bool:
+def _line_free(lay, a: tuple[float, float], b: tuple[float, float], obstacles,
+               side: float = 0.0) -> bool:
     """Clear all along, and (a shortcut of the grid's path) on ``side`` of the axis in the
     corridor unless an end is already off it."""
     keep_side = side != 0.0 and not (_wrong_side(*a, side) or _wrong_side(*b, side))
@@ -109,10 +110,10 @@ def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
     if found is None:
         return None
     cells = []
-    c: tuple[int, int] | None = found
-    while c is not None:
-        cells.append(c)
-        c = came[c]
+    cell: tuple[int, int] | None = found
+    while cell is not None:
+        cells.append(cell)
+        cell = came[cell]
     cells.reverse()
     return cells
 

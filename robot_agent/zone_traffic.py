@@ -1,10 +1,11 @@
 """The controller's zone traffic: the mouth, the aisle, the zone routes and the queue to leave.
 
-A mixin of :class:`robot_agent.controller.Controller` (as :mod:`robot_agent.motion` is): who may
-leave the zone and when (the mouth taken, a robot coming home in the aisle, the passage beside a
-dead robot), where a returning robot waits, stepping aside and reversing out of the way, and the
-routes planned around dead robots in the zone (:mod:`robot_agent.zone_route`) and their
-following. docs/model.md, "Traffic", says why these rules avoid deadlock.
+A mixin of :class:`robot_agent.controller.Controller`, on the motion primitives (its base
+:class:`~robot_agent.motion.Motion`): who may leave the zone and when (the mouth taken, a robot
+coming home in the aisle, the passage beside a dead robot), where a returning robot waits,
+stepping aside and reversing out of the way, and the routes planned around dead robots in the
+zone (:mod:`robot_agent.zone_route`) and their following. docs/model.md, "Traffic", says why
+these rules avoid deadlock.
 """
 
 from __future__ import annotations
@@ -12,10 +13,11 @@ from __future__ import annotations
 import math
 
 from robot_agent import zone_route
-from robot_agent.motion import K_HEADING, TRAP_TRIES, ZONE_STOP_GAP, wheels_from
+from robot_agent.motion import K_HEADING, TRAP_TRIES, ZONE_STOP_GAP, Motion, wheels_from
 from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE
 from robot_agent.traffic import OBSTACLES, PASSAGE_PAD_M, PASSAGE_WAIT_M, passage_wait
 from twin.protocol import params as P
+from twin.protocol.site import Layout
 from twin.protocol.wire import Peer
 
 AISLE_X = -0.15  # in front of the home slots, clear of parked robots and of the zone's front wall
@@ -43,8 +45,29 @@ REVERSE_K = 3.0  # rad per m of lateral offset while reversing
 _atan2 = math.atan2
 
 
-class ZoneTraffic:
-    """The zone's traffic rules and routes; mixed into the controller, which holds the state."""
+class ZoneTraffic(Motion):
+    """The zone's traffic rules and routes; mixed into the controller, which holds the state.
+
+    What of the controller's state this mixin uses (beyond :class:`Motion`'s):
+    """
+
+    robot_id: int
+    layout: Layout
+    home: tuple[float, float]  # this robot's slot
+    lane: float  # |y| of the lanes
+    face_half: float  # |y| a robot's centre can reach at the face
+    _zone_y: float  # |y| a route in the zone's aisle keeps within
+    immobile: bool  # robot_agent.drive_watch's verdict on its own wheels
+    _goal: int  # where the current route leads (0: nowhere yet)
+    _wp_i: int  # the waypoint of ``_wps`` being approached
+    _leave_key: int | None  # since which peer tick this robot has waited to leave
+    _leaving_since: dict[int, int]  # since which peer tick each other robot has
+    _mouth_dead: frozenset[int]  # dead robots in the mouth or the aisle (``_mouth_passage``)
+    _mouth_hi: float  # the end of the one-way passage they leave
+    _route_dead: frozenset[int]  # the dead robots the zone route avoids
+    _barred_key: frozenset[int] | None  # ``_mouth_barred``'s cache: for which dead robots
+    _barred_val: bool  # and its answer
+    _trapped_by: frozenset[int] | None  # the dead robots it is trapped among
 
     def _track_leavers(self, peers) -> None:
         """Since which peer tick each peer has been in ``leave_zone`` (first come, first out)."""
@@ -350,6 +373,7 @@ class ZoneTraffic:
     def _follow(self, x: float, y: float, final_tol: float) -> tuple[float, float, bool]:
         """Heading and speed towards the current waypoint; ``done`` once the last is reached."""
         wps = self._wps
+        assert wps is not None  # (followed only while on a route)
         last = len(wps) - 1
         while True:
             wx, wy = wps[self._wp_i]

@@ -249,6 +249,7 @@ class TrendPfddr:
             ch = self.channels[c]
             if len(ch):
                 e = ch.predict_at(self._t)
+                assert e is not None  # (a channel with states this cycle has an estimate)
                 best = e if best is None else max(best, e)
         return best
 

@@ -147,7 +147,7 @@ class SensorLikelihood:
     def reset(self) -> None:
         self.ll = np.zeros(len(SENSOR_GRID))
         self.n = 0.0  # forgotten count of observations
-        self._t = None
+        self._t: float | None = None
 
     def add(self, t: float, observations: Sequence[tuple[float, bool]]) -> None:
         """Fold in ``(measured range, confirmed)`` pairs seen at sim time ``t``."""

@@ -13,7 +13,7 @@ import logging
 import os
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 #: the levels ``--log-level`` and ``$SWARM_TWIN_LOG`` accept
 LOG_LEVELS = ["DEBUG", "INFO", "WARNING", "ERROR"]
@@ -24,7 +24,7 @@ def terminate_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def run_entry(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None) -> None:
+def run_entry(main: Callable[[list[str] | None], int], argv: list[str] | None) -> None:
     """``main(argv)``, then ``os._exit`` with its code (see the module docstring)."""
     # Ctrl-C stops every command, even one started where SIGINT is ignored (a background job
     # of a shell without job control, nohup-style launchers): Python installs no handler then

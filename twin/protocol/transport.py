@@ -14,6 +14,7 @@ import os
 import socket
 import tempfile
 from pathlib import Path
+from typing import TypedDict
 
 import zenoh
 
@@ -27,6 +28,13 @@ RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_fact
 #: to 0.4 s, so that an agent merely slow on a busy machine gets a few copies, not a flood.
 RESEND_FIRST_S = 0.1
 RESEND_MAX_S = 0.4
+
+
+class PublisherQoS(TypedDict, total=False):
+    """Keyword options of ``zenoh.Session.declare_publisher`` that several publishers share."""
+
+    congestion_control: zenoh.CongestionControl
+    reliability: zenoh.Reliability
 
 
 def resend_delay(previous: float | None = None) -> float:

@@ -21,7 +21,7 @@ import zenoh
 from twin import __version__
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import encoding, undeclare_all
+from twin.protocol.transport import PublisherQoS, encoding, undeclare_all
 from twin.protocol.wire import (
     Act,
     Event,
@@ -246,9 +246,9 @@ class WorldNode(CommandQueries, LockstepWait):
         s, k = self.session, self.keys
         # Commands (frames, run info) must arrive: BLOCK + RELIABLE. Telemetry must never slow the
         # world: a stalled dashboard loses samples (DROP) instead of back-pressuring the tick.
-        reliable = dict(congestion_control=zenoh.CongestionControl.BLOCK,
-                        reliability=zenoh.Reliability.RELIABLE)
-        drop = dict(congestion_control=zenoh.CongestionControl.DROP)
+        reliable: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.BLOCK,
+                                      reliability=zenoh.Reliability.RELIABLE)
+        drop: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.DROP)
         self._pub_sense = {r: s.declare_publisher(k.sense(r), express=True,
                                                   encoding=encoding(SenseFrame), **reliable)
                            for r in self.robot_ids}
