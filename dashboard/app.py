@@ -5,6 +5,7 @@ What it shows:
 - a run panel (status, simulated time, blocks excavated, swarm power);
 - a per-robot table: controller state, battery, payload, localised, flags, and each PFDDR
   detection array's median against its threshold, next to the true dc from the world;
+- the Scene folder (:mod:`dashboard.legend`): the state colours' legend, sensing ranges (off);
 - the maintenance-operator panel (:mod:`dashboard.operator`): the queue of robots waiting in
   the zone with what they flagged, service / service-all / recall buttons, automatic
   maintenance, run control (pause, resume, speed, reset with a seed), the demo-mode degradation
@@ -34,6 +35,7 @@ from dashboard.event_log import (
     robot_choice,
     robot_options,
 )
+from dashboard.legend import add_scene_folder
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
 from dashboard.scene import SwarmScene
@@ -147,9 +149,7 @@ class DashboardApp:
         self._log_robot.options = robot_options(config.robots)
         lay = layout(config.robots, config.tunnel_width_m, config.soil_length_m)
         self.scene = SwarmScene(self.server, lay, config.robots)
-        with self.server.gui.add_folder("Scene", order=0.5, expand_by_default=False):
-            ranges = self.server.gui.add_checkbox("sensing ranges", initial_value=False)
-            ranges.on_update(lambda _: setattr(self.scene.ranges, "visible", ranges.value))
+        add_scene_folder(self.server, self.scene, order=0.5)
         self.operator = OperatorPanel(
             self.server,
             config.robots,
