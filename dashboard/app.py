@@ -5,6 +5,9 @@ What it shows:
 - a run panel (status, simulated time, blocks excavated, swarm power);
 - a per-robot table: controller state, battery, payload, localised, flags, and each PFDDR
   detection array's median against its threshold, next to the true dc from the world;
+- an inspect panel per client (:mod:`dashboard.inspect`): click a robot in the scene, or
+  choose it under the table, to see its dc (true and as PFDDR infers it), detection arrays,
+  battery, payload, recent states and events, and its own service / recall buttons;
 - the Scene folder (:mod:`dashboard.legend`): the state colours' legend, sensing ranges (off);
 - the maintenance-operator panel (:mod:`dashboard.operator`): the queue of robots waiting in
   the zone with what they flagged, service / service-all / recall buttons, automatic
@@ -35,6 +38,7 @@ from dashboard.event_log import (
     robot_choice,
     robot_options,
 )
+from dashboard.inspect import InspectPanel
 from dashboard.legend import add_scene_folder
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
@@ -83,6 +87,7 @@ class DashboardApp:
             token = secrets.token_urlsafe(12)
         self.token = token
         self.operator: OperatorPanel | None = None
+        self.inspect: InspectPanel | None = None
         self.bus = Bus(session, run_id, prefix=prefix, token=token)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.host = host
@@ -159,6 +164,9 @@ class DashboardApp:
             speed=config.speed,
             seed=config.seed,
         )
+        self.inspect = InspectPanel(self.server, config.robots, self.operator,
+                                    threshold_dc=config.threshold_dc, on_select=self._refresh)
+        self.scene.robots.on_click(self.inspect.on_scene_click)
         with self.server.gui.add_folder("Charts", expand_by_default=False, order=5):
             self.plots = RunPlots(self.server, config.robots, config.threshold_dc)
         return True
@@ -203,7 +211,9 @@ class DashboardApp:
             kind_choice(self._log_kind.value), self._log_text.value))
         waiting = waiting_robots(snap)
         self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
-        self.operator.show(panel_state(snap, waiting))
+        state = panel_state(snap, waiting)
+        self.operator.show(state)
+        self.inspect.update(snap, state)
         self._set_text(self._reply_md, "reply", replies_text(snap))
 
     def _refresh(self) -> None:

@@ -114,7 +114,10 @@ class _ClientControls:
             self.panel.bus.request_maintain(r, on_reply=self._answer)
 
     def _recall(self) -> None:
-        robot = int(self.robot.value)
+        self._toggle_recall(int(self.robot.value))
+
+    def _toggle_recall(self, robot: int) -> None:
+        """Recall ``robot`` home, or release it when it is recalled already."""
         self._send("recall", robot=robot, on=robot not in self.state.recalled)
 
     def _label_recall(self) -> None:
@@ -247,6 +250,17 @@ class OperatorPanel:
         """Whether client ``client_id`` has the operator controls."""
         with self._lock:
             return client_id in self._controls
+
+    def act_on_robot(self, event: viser.GuiEvent, action: str, robot: int) -> None:
+        """One robot's action, ``"service"`` or ``"recall"`` (release when recalled), for the
+        client behind ``event`` (the inspect panel's buttons): what that client's own buttons
+        do, its answer shown there too; nothing for a client without the operator controls."""
+        with self._lock:
+            controls = self._controls.get(event.client_id) if event.client_id is not None else None
+        if controls is None:
+            return
+        do = {"service": controls._service, "recall": controls._toggle_recall}[action]
+        controls._act(event, do, robot)
 
     def show(self, state: PanelState) -> None:
         """Bring every granted client's controls up to ``state`` (only what changed is sent)."""
