@@ -2,7 +2,8 @@
 each decoded, authorised by the operator token and answered with a CommandReply; and the run's
 config (``world/config``), answered from a thread of its own.
 
-A mixin of :class:`twin.world.node.WorldNode`, which holds the world and the session.
+A mixin of :class:`twin.world.node.WorldNode`, which holds the world and the session (what of
+its state this mixin uses is declared in the class).
 """
 
 from __future__ import annotations
@@ -24,7 +25,15 @@ from twin.protocol.wire import (
 )
 
 if TYPE_CHECKING:
+    import threading
+
     import zenoh
+    from zenoh.handlers import Handler
+
+    from twin.protocol.config import RunConfig
+    from twin.protocol.keys import Keys
+    from twin.protocol.wire_fields import RejectCounter
+    from twin.world.world import World
 
 log = logging.getLogger("twin.world")
 
@@ -32,6 +41,31 @@ log = logging.getLogger("twin.world")
 class CommandQueries:
     """Maintenance and control commands and config queries, answered; mixed into the world
     node."""
+
+    # the world node's state (set in its __init__ and _declare)
+    config: RunConfig
+    keys: Keys
+    world: World
+    rejects: RejectCounter
+    operator_token: str  # "": no token needed
+    demo: bool  # the degrade command is accepted
+    _stop: threading.Event
+    _config_queries: queue.Queue[zenoh.Query]
+    _q_maintain: zenoh.Queryable[Handler[zenoh.Query]]
+    _q_control: zenoh.Queryable[Handler[zenoh.Query]]
+    _paused: bool
+    _pending_reset: int | None  # seed of a reset to apply before the next step
+    _rebase: bool  # realtime: restart the wall clock from now
+
+    if TYPE_CHECKING:  # the world node's
+
+        def _run_info(self) -> RunInfo: ...
+
+        def _publish_run(self) -> None: ...
+
+        def _event(self, kind: str, robot: int, detail: str) -> None: ...
+
+        def _set_status(self, status: str) -> None: ...
 
     def _on_config_query(self, query: zenoh.Query) -> None:
         try:

@@ -9,16 +9,23 @@ robot holds still), as for a dead agent. While waiting, the tick's frame is sent
 answered: a frame or an Act that a broken link swallowed is not waited for forever (agents
 answer a frame they already answered with the same Act, robot_agent.node).
 
-A mixin of :class:`twin.world.node.WorldNode`, which holds the session and the state.
+A mixin of :class:`twin.world.node.WorldNode`, which holds the session and the state (what of
+it this mixin uses is declared in the class).
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from typing import TYPE_CHECKING
 
 from twin.protocol.transport import resend_delay
 from twin.protocol.wire import Act
+
+if TYPE_CHECKING:
+    import threading
+
+    import zenoh
 
 log = logging.getLogger("twin.world")
 
@@ -27,6 +34,29 @@ LOST_HOLD_S = 5.0
 
 class LockstepWait:
     """Waiting for agents, in lockstep; mixed into the world node."""
+
+    # the world node's state (set in its __init__ and _declare)
+    robot_ids: list[int]
+    agent_wait_s: float
+    _cond: threading.Condition  # guards what the zenoh callbacks and the stepping thread share
+    _live: set[int]  # robots whose agent's liveliness token is up
+    _abandoned: set[int]  # agents whose process ended before they joined
+    _lost_at: dict[int, float]  # when each agent's liveliness last went
+    _acts: dict[int, Act]  # acts for the tick being collected
+    _waiting_tick: int
+    _sent: frozenset[int]  # robots sent the frame of the waiting tick
+    _frame_bytes: dict[int, bytes]  # this tick's frames, for a re-send
+    _pub_sense: dict[int, zenoh.Publisher]
+    _responsive: dict[int, bool]  # in the world: acts or holds
+    _announced: dict[int, bool]  # what the bus was last told of each agent
+    _stop: threading.Event
+    _pending_reset: int | None
+
+    if TYPE_CHECKING:
+
+        def _sync_liveliness(self, held: frozenset[int] = frozenset()) -> None: ...  # the node's
+
+        def _serve_commands(self) -> None: ...  # node_commands'
 
     def _wait_for_agents(self) -> None:
         deadline = time.monotonic() + self.agent_wait_s

@@ -1,7 +1,8 @@
 """The world's operations, asked by the operator and by the agents: servicing a robot, the
 maintenance mode, recalls, injected degradation, placing a robot, and the events they raise.
 
-A mixin of :class:`twin.world.world.World`, which holds the state.
+A mixin of :class:`twin.world.world.World`, which holds the state (declared in
+:class:`twin.world.host.WorldHost`).
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from twin.world.degradation import (
     COEFFS,
     SUBSYSTEM_COEFFS,
 )
+from twin.world.host import WorldHost
 
 
-class Operations:
+class Operations(WorldHost):
     """Operator commands and their events; mixed into the world."""
 
     def _new_request(self, i: int, request: Sequence[str]) -> None:

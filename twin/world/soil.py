@@ -1,7 +1,8 @@
 """The world's soil: the blocks of each row's face, their placement as bodies, what a robot's
 tool touches and digs, and the tunnel's depth.
 
-A mixin of :class:`twin.world.world.World`, which holds the state.
+A mixin of :class:`twin.world.world.World`, which holds the state (declared in
+:class:`twin.world.host.WorldHost`).
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ import math
 import pymunk
 
 from twin.protocol import params as P
+from twin.world.host import WorldHost
 from twin.world.sensing import FAR_BOX, tool_contact
 
 
-class Soil:
+class Soil(WorldHost):
     """The soil faces, rows of blocks; mixed into the world."""
 
     def _face_x(self, row: int) -> float:
@@ -23,8 +25,8 @@ class Soil:
     def _place_soil(self, row: int) -> None:
         """(Re)build row ``row``'s static box from its face to the end of the corridor."""
         lay, k = self.layout, len(self._wall_boxes) + row
-        if self._soil_shapes[row] is not None:
-            self._space.remove(self._soil_shapes[row])
+        if (old := self._soil_shapes[row]) is not None:
+            self._space.remove(old)
             self._soil_shapes[row] = None
         if self._face[row] < lay.n_cols:
             (y0, y1), x0 = lay.row_y(row), self._face_x(row)

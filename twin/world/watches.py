@@ -1,7 +1,8 @@
 """The world's watches: breaks of the comm chain, and the deadlock and stall watches fed each step
 (:mod:`twin.world.stalls`), robots stranded among dead ones.
 
-A mixin of :class:`twin.world.world.World`, which holds the state.
+A mixin of :class:`twin.world.world.World`, which holds the state (declared in
+:class:`twin.world.host.WorldHost`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from twin.world.degradation import (
     MOTOR_RIGHT,
     SENSOR,
 )
+from twin.world.host import WorldHost
 from twin.world.metrics import chain_connected
 from twin.world.stalls import IMMOBILE, TRAVELLING, WAIT_OPERATOR
 
@@ -22,7 +24,7 @@ _STRANDED_GAP_TICKS = round(STRANDED_GAP_S / P.DT)
 _speed_factor = equations.wheel_speed_factor
 
 
-class Watches:
+class Watches(WorldHost):
     """Chain breaks and stalls, watched each step; mixed into the world."""
 
     def _chain_state(self) -> list[bool]:

@@ -55,8 +55,9 @@ _REACH = P.ROBOT_RADIUS + P.TOOL_REACH
 _V_MAX, _DT = P.V_MAX, P.DT
 _speed_factor, _wheel_power = equations.wheel_speed_factor, equations.wheel_power
 _sensing_power, _excavation_power = equations.sensing_power, equations.excavation_power
-_set_velocity = pymunk.Body.velocity.fset  # skips pymunk's per-attribute __setattr__ hook
-_set_angular_velocity = pymunk.Body.angular_velocity.fset
+# skip pymunk's per-attribute __setattr__ hook (ignore: mypy takes a class's property for a getter)
+_set_velocity = pymunk.Body.velocity.fset  # type: ignore[attr-defined]
+_set_angular_velocity = pymunk.Body.angular_velocity.fset  # type: ignore[attr-defined]
 
 
 class World(Operations, Soil, Watches):
@@ -65,6 +66,9 @@ class World(Operations, Soil, Watches):
     Args:
         config: the run.
     """
+
+    seed: int | None  # the episode's (None before reset)
+    _out: list[tuple[list[float], list[float], bool, list[str]]]  # per robot, for its frame
 
     def __init__(self, config: RunConfig):
         self.config = config
@@ -383,6 +387,7 @@ class World(Operations, Soil, Watches):
     def results(self) -> dict:
         """The results body of the run so far (JSON-serialisable, host-independent)."""
         final_dc = [self.degradation.as_dict(i) for i in range(self.n)]
+        assert self.seed is not None  # (set by reset, as the degradation is)
         out = self.metrics.results(
             self.config, self.seed, self.tick, final_dc, self.tunnel_depth_m()
         )
