@@ -110,10 +110,10 @@ def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure
 def _combination(rows: list[dict]) -> Figure | None:
     from matplotlib.figure import Figure
 
-    bars = [("ideal", lambda r: r["scenario"] == "ideal"),
-            ("combined", lambda r: r["scenario"] == "combined" and not _bool(r["pfddr"])),
-            ("combined\n+ PFDDR", lambda r: r["scenario"] == "combined" and _bool(r["pfddr"]))]
-    bars = [(name, [r for r in rows if pick(r)]) for name, pick in bars]
+    picks = [("ideal", lambda r: r["scenario"] == "ideal"),
+             ("combined", lambda r: r["scenario"] == "combined" and not _bool(r["pfddr"])),
+             ("combined\n+ PFDDR", lambda r: r["scenario"] == "combined" and _bool(r["pfddr"]))]
+    bars = [(name, [r for r in rows if pick(r)]) for name, pick in picks]
     bars = [(name, sel) for name, sel in bars if sel]
     if not any(name.startswith("combined") for name, _ in bars):
         return None

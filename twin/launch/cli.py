@@ -103,6 +103,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def subcommands(p: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """:func:`build_parser`'s command parsers by name (argparse keeps them in the private
+    subparsers action, the only one of its positionals group)."""
+    group = p._subparsers
+    assert group is not None
+    action = group._group_actions[0]
+    assert isinstance(action, argparse._SubParsersAction)
+    return action.choices
+
+
 def _add_run_parsers(sub) -> None:
     """The processes of one run: run (all of it), replay, world and agent alone."""
     from robot_agent.node import add_agent_args

@@ -309,7 +309,7 @@ COMMANDS = {"run": cmd_run, "replay": cmd_replay, "world": cmd_world, "agent": c
 def build_parser() -> argparse.ArgumentParser:
     """The parser of :mod:`twin.launch.cli`, each command bound to what it does."""
     p = cli.build_parser()
-    sub = p._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    sub = cli.subcommands(p)
     for name, func in COMMANDS.items():
         sub[name].set_defaults(func=func)
     return p
@@ -321,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     signal.signal(signal.SIGTERM, terminate_as_interrupt)
-    sub = parser._subparsers._group_actions[0].choices[args.command]
+    sub = cli.subcommands(parser)[args.command]
     try:
         return args.func(sub, args)
     except KeyboardInterrupt:

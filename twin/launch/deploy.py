@@ -131,10 +131,9 @@ def _check_cli(where: str, argv: list[str]) -> None:
 
 
 def _has_command(name: str) -> bool:
-    from twin.launch.cli import build_parser
+    from twin.launch.cli import build_parser, subcommands
 
-    sub = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    return name in sub
+    return name in subcommands(build_parser())
 
 
 def _parse_host(data: dict[str, Any]) -> tuple[str, list[str], str | None]:

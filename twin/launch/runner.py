@@ -42,7 +42,7 @@ def run_in_process(
 ) -> dict[str, Any]:
     """World and agents on one zenoh session (in memory unless ``session`` says otherwise)."""
     own = session is None
-    if own:
+    if session is None:  # (own)
         session = zenoh.open(in_memory_config())
     world_node = WorldNode(session, config, progress=progress)
     agent_nodes = [AgentNode(session, r, config) for r in range(1, config.robots + 1)]

@@ -127,20 +127,20 @@ class Supervisor:
         """SIGTERM in reverse start order (agents before the world, the router last), then
         SIGKILL whatever outlives the grace period: no process is left behind."""
         self._stopping = True
-        running = [ch for ch in reversed(self.children) if ch.proc is not None]
+        running = [(ch, ch.proc) for ch in reversed(self.children) if ch.proc is not None]
         for ch in self.children:
             ch.restart_at = None
-        for ch in running:
+        for _, proc in running:
             with contextlib.suppress(ProcessLookupError):
-                ch.proc.send_signal(signal.SIGTERM)
+                proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + self.policy.stop_grace_s
-        for ch in running:
+        for ch, proc in running:
             try:
-                rc = ch.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                rc = proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                ch.proc.kill()
-                rc = ch.proc.wait()
-                self.report(f"{ch.spec.name} (pid {ch.proc.pid}) ignored SIGTERM; killed")
+                proc.kill()
+                rc = proc.wait()
+                self.report(f"{ch.spec.name} (pid {proc.pid}) ignored SIGTERM; killed")
             self._exited(ch, rc, time.monotonic())
 
     def summary(self) -> str:

@@ -13,6 +13,7 @@ import json
 import os
 import socket
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TypedDict
 
@@ -75,8 +76,8 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "peer") 
 
 def zenoh_config(
     mode: str | None = None,
-    connect: list[str] | tuple[str, ...] = (),
-    listen: list[str] | tuple[str, ...] = (),
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
     config_file: str | os.PathLike | None = None,
     multicast_scouting: bool = False,
     default_mode: str = "peer",

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from typing import Any
+from typing import Any, Protocol, cast
 
 import msgpack
 
@@ -43,7 +43,15 @@ def Int(lo: int, hi: int):
     return check
 
 
-def Float(lo: float, hi: float):
+class FloatCheck(Protocol):
+    """:func:`Float`'s validator, which carries its range (``float_range``)."""
+
+    float_range: tuple[float, float]
+
+    def __call__(self, v: Any) -> float: ...
+
+
+def Float(lo: float, hi: float) -> FloatCheck:
     def check(v: Any) -> float:
         if type(v) is int:
             v = float(v)
@@ -51,8 +59,9 @@ def Float(lo: float, hi: float):
             _fail(f"must be a finite number in [{lo}, {hi}]")
         return v
 
-    check.float_range = (lo, hi)  # lets ListOf check float lists inline (hot path)
-    return check
+    checker = cast(FloatCheck, check)  # (a function with an attribute)
+    checker.float_range = (lo, hi)  # lets ListOf check float lists inline (hot path)
+    return checker
 
 
 def Bool(v: Any) -> bool:

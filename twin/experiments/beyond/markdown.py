@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -95,17 +96,15 @@ def arm_rows(
         ["robots depleted per run"]
         + [cell(a, lambda rs: fmt(values(rs, METRIC_GETTERS["depleted"]), 2)) for a in arms],
     ]
-    for sub in SUBSYSTEMS:
+    for sub in SUBSYSTEMS:  # (no cell(): mypy cannot type a lambda's s=sub, mypy#15459)
+        dc_of = partial(run_mean_dc, subsystem=sub)
         rows.append(
             [f"dc at detection, {sub}"]
-            + [
-                cell(a, lambda rs, s=sub: fmt(values(rs, lambda r: run_mean_dc(r, s)), 3))
-                for a in arms
-            ]
+            + [fmt(values(combined.get(a, []), dc_of), 3) for a in arms]
         )
         rows.append(
             [f"{sub} detections with dc < {LATE_DC} (n)"]
-            + [cell(a, lambda rs, s=sub: share_cell(*share_below(rs, s))) for a in arms]
+            + [share_cell(*share_below(combined.get(a, []), sub)) for a in arms]
         )
     rows.append(
         ["detection to repair, s"]

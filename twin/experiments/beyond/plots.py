@@ -211,7 +211,7 @@ def fig_scaling(runs: list[dict]) -> Figure:
     for ax, (key, ylabel) in zip(axes, SCALING_PANELS, strict=True):
         for k, (v, pf) in enumerate(lines):
             sel = [r for r in runs if bool(cfg(r, "pfddr", True)) == pf and variant(r) == v]
-            pts = [
+            means = [
                 (
                     n,
                     mean_sd(
@@ -222,7 +222,7 @@ def fig_scaling(runs: list[dict]) -> Figure:
                 )
                 for n in sizes
             ]
-            pts = [(n, m) for n, m in pts if m is not None]
+            pts = [(n, m) for n, m in means if m is not None]
             if not pts:
                 continue
             # a small sideways shift keeps equal means of the lines all visible

@@ -9,7 +9,8 @@ from pathlib import Path
 
 def read_runs(runs_dir: Path) -> tuple[list[dict], list[str]]:
     """Every stored run of ``runs_dir`` (failed-run records aside) and the files not readable."""
-    runs, bad = [], []
+    runs: list[dict] = []
+    bad: list[str] = []
     if not runs_dir.is_dir():
         return runs, bad
     for path in sorted(runs_dir.glob("*.json")):

@@ -59,6 +59,12 @@ def _note_absent_detectors(page: Page, combined: dict, ideal: dict) -> None:
         )
 
 
+def _known(m: tuple[float, float] | None) -> tuple[float, float]:
+    """A mean and sd that cannot be missing: of a metric every run has, over runs there are."""
+    assert m is not None
+    return m
+
+
 def _item_reactive(page: Page, combined: dict, ideal: dict) -> None:
     """Item 1: the reactive FDDR baseline against the paper's PFDDR."""
     L = page.lines
@@ -72,8 +78,10 @@ def _item_reactive(page: Page, combined: dict, ideal: dict) -> None:
     ]
     arms1 = [a for a in (CONTROL, MEDIAN, REACTIVE) if a in combined or a in ideal]
     if REACTIVE in combined and MEDIAN in combined:
-        b = {a: mean_sd(values(combined[a], METRIC_GETTERS["blocks"])) for a in (MEDIAN, REACTIVE)}
-        p = {a: mean_sd(values(combined[a], METRIC_GETTERS["power"])) for a in (MEDIAN, REACTIVE)}
+        b = {a: _known(mean_sd(values(combined[a], METRIC_GETTERS["blocks"])))
+             for a in (MEDIAN, REACTIVE)}
+        p = {a: _known(mean_sd(values(combined[a], METRIC_GETTERS["power"])))
+             for a in (MEDIAN, REACTIVE)}
         d = {a: sum(values(combined[a], METRIC_GETTERS["depleted"])) for a in (MEDIAN, REACTIVE)}
         page.headline.append(
             f"**Reactive vs PFDDR** (combined, {len(combined[REACTIVE])} / "

@@ -18,6 +18,7 @@ import json
 import statistics
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from twin.protocol import params as P
@@ -167,7 +168,7 @@ def targets(combined: list[dict], ideal: list[dict], control: list[dict]) -> lis
         out.append(Target("0 false alarms (ideal runs)", "no ideal runs", None))
     for sub in SUBSYSTEMS:
         name = f"mean dc at detection < {TARGET_DC}, {sub}"
-        m = mean_sd(values(combined, lambda r, s=sub: run_mean_dc(r, s)))
+        m = mean_sd(values(combined, partial(run_mean_dc, subsystem=sub)))
         if not combined:
             out.append(Target(name, "no combined runs", None))
         elif m is None:
