@@ -189,21 +189,25 @@ class DashboardApp:
         snap = self.bus.store.snapshot()
         if self.scene is None and not self._setup(snap):
             return
-        if snap.version == self._seen:
+        scene, plots = self.scene, self.plots
+        if scene is None or plots is None or snap.version == self._seen:
             return
         self._seen = snap.version
         with self.server.atomic():
-            self.scene.update(snap.world, snap.agents)
-            self.plots.update(snap.world, snap.agents)
+            scene.update(snap.world, snap.agents)
+            plots.update(snap.world, snap.agents)
             self._update_panels(snap)
 
     def _update_panels(self, snap: Snapshot) -> None:
-        n = self.config.robots
-        self._set_text(self._run_md, "run", run_text(snap, self.config, self.scene))
+        config, operator, inspect = self.config, self.operator, self.inspect
+        if config is None or operator is None or inspect is None:
+            return  # (all built by _setup, before the first update comes here)
+        n = config.robots
+        self._set_text(self._run_md, "run", run_text(snap, config, self.scene))
         now = time.monotonic()
         if now - self._tables_at >= TABLES_EVERY_S:
             self._tables_at = now
-            thr = self.config.threshold_dc
+            thr = config.threshold_dc
             self._set_text(self._robots_md, "robots", robot_table(snap, n, thr))
             self._set_text(self._pfddr_md, "pfddr", pfddr_table(snap, n))
         self._set_text(self._events_md, "events", event_log(
@@ -212,8 +216,8 @@ class DashboardApp:
         waiting = waiting_robots(snap)
         self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
         state = panel_state(snap, waiting)
-        self.operator.show(state)
-        self.inspect.update(snap, state)
+        operator.show(state)
+        inspect.update(snap, state)
         self._set_text(self._reply_md, "reply", replies_text(snap))
 
     def _refresh(self) -> None:
@@ -289,7 +293,8 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
     ]
     for r in range(1, n + 1):
         a, w = snap.agents.get(r), truth.get(r, {})
-        dc = w.get("dc") if isinstance(w.get("dc"), dict) else {}
+        raw = w.get("dc")
+        dc = raw if isinstance(raw, dict) else {}
         true = [float(dc.get("sensor", 0.0)),
                 max(float(dc.get("motor_left", 0.0)), float(dc.get("motor_right", 0.0))),
                 float(dc.get("excavation", 0.0))]  # fmt: skip

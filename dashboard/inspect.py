@@ -24,7 +24,7 @@ import viser
 
 from dashboard.bus import Snapshot
 from dashboard.event_log import event_log, robot_choice
-from dashboard.operator import OperatorPanel, PanelState
+from dashboard.operator import OperatorPanel, PanelState, set_value
 from dashboard.plots import SUBSYSTEM_DC, believed_dc
 from twin.protocol import params as P
 from twin.protocol.wire import AgentState
@@ -194,7 +194,7 @@ class _ClientInspect:
     def show(self, robot: int | None, text: str, state: PanelState, may_act: bool) -> None:
         option = NONE if robot is None else f"R{robot}"
         if self.choose.value != option:
-            self.choose.value = option
+            set_value(self.choose, option)
         text = HINT if robot is None else text
         if text != self.text:
             self.body.content = self.text = text

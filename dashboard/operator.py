@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import hmac
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import viser
 
@@ -25,6 +27,15 @@ from twin.protocol.wire import DEGRADE_TARGETS, SPEED_RANGE, CommandReply
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 #: Where the per-client folders go among the dashboard's own (see ``dashboard.app``)
 ORDER = 1.5
+
+
+T = TypeVar("T")
+
+
+def set_value(handle: viser.GuiInputHandle[T], value: T) -> None:
+    """``handle.value = value``, viser's API; mypy reads that property as read-only (viser 1.1
+    defines its setter apart from its getter), hence the one ignore, here."""
+    handle.value = value  # type: ignore[misc]
 
 
 def is_loopback(host: str) -> bool:
@@ -61,7 +72,7 @@ class _ClientControls:
             self.service: dict[int, viser.GuiButtonHandle] = {}
             for r in range(1, n + 1):
                 b = gui.add_button(f"Service robot {r}", visible=False, icon=viser.Icon.TOOL)
-                b.on_click(lambda e, r=r: self._act(e, self._service, r))
+                b.on_click(self._on_service(r))
                 self.service[r] = b
             self.all = gui.add_button("Service all waiting", visible=False, icon=viser.Icon.TOOLS)
             self.all.on_click(lambda e: self._act(e, self._service_all))
@@ -102,6 +113,9 @@ class _ClientControls:
         # client_id is None when the server itself set a value (syncing the checkbox)
         if event.client_id is not None and self.panel.may_act(event.client_id):
             action(*args)
+
+    def _on_service(self, robot: int) -> Callable[[viser.GuiEvent], None]:
+        return lambda e: self._act(e, self._service, robot)
 
     def _send(self, action: str, **fields) -> None:
         self.panel.bus.request_control(action, self._answer, **fields)
@@ -150,7 +164,7 @@ class _ClientControls:
             color="green" if reply.ok else "red",
         )
         if not reply.ok:
-            self.auto.value = self.state.auto  # a refused toggle shows the world's mode again
+            set_value(self.auto, self.state.auto)  # a refused toggle shows the world's mode again
 
     # --- state from the bus ---------------------------------------------------------------------
 
@@ -168,7 +182,7 @@ class _ClientControls:
             held = ", ".join(str(r) for r in sorted(state.recalled))
             self.recalled_md.content = f"recalled home: {held}" if held else ""
         if state.auto != old.auto:
-            self.auto.value = state.auto
+            set_value(self.auto, state.auto)
         if self.demo.visible != state.demo:
             for h in (self.demo_sub, self.demo_dc, self.demo):
                 h.visible = state.demo
@@ -226,7 +240,7 @@ class OperatorPanel:
         def _(event: viser.GuiEvent) -> None:
             if token_ok(field_.value, self.token):
                 note.content = "operator controls unlocked"
-                field_.value = ""
+                set_value(field_, "")
                 self._grant(client)
                 folder.visible = False  # (kept, not removed: the test reads its note)
             else:

@@ -21,6 +21,7 @@ from collections import deque
 
 import numpy as np
 import viser
+from viser import uplot
 
 from twin.protocol import equations
 from twin.protocol.wire import AgentState, WorldState
@@ -36,8 +37,18 @@ SUBSYSTEM_DC = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
                 "excavation": ("excavation",)}  # fmt: skip
 
 
-def _series(label: str, colour: str, **extra) -> dict:
-    return {"label": label, "stroke": colour, "width": 2, **extra}
+def _series(label: str, colour: str, *, width: float = 2, dash: tuple[float, ...] = (),
+            scale: str = "") -> uplot.Series:
+    series: uplot.Series = {"label": label, "stroke": colour, "width": width}
+    if dash:
+        series["dash"] = dash
+    if scale:
+        series["scale"] = scale
+    return series
+
+
+def _scales(**scales: uplot.Scale) -> dict[str, uplot.Scale]:
+    return dict(scales)
 
 
 def believed_dc(agent: AgentState | None, subsystem: str, threshold_dc: float) -> float:
@@ -78,21 +89,23 @@ class RunPlots:
         self._t: deque = deque(maxlen=HISTORY)
         self._blocks: deque = deque(maxlen=HISTORY)
         self._power: deque = deque(maxlen=HISTORY)
-        self._battery = [deque(maxlen=HISTORY) for _ in range(n_robots)]
-        self._dc = {s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
-        self._belief = {s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
+        self._battery: list[deque[float]] = [deque(maxlen=HISTORY) for _ in range(n_robots)]
+        self._dc: dict[str, list[deque[float]]] = {
+            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
+        self._belief: dict[str, list[deque[float]]] = {
+            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
         self._last_t = -1e18
         self._last_draw = 0.0
         colours = [PALETTE[(r - 1) % len(PALETTE)] for r in range(1, n_robots + 1)]
         robots = [_series(f"R{i + 1}", c) for i, c in enumerate(colours)]
         empty = (np.zeros(1), np.zeros(1))
         gui = server.gui
-        x = {"label": "t (s)"}
+        x: uplot.Series = {"label": "t (s)"}
         self.swarm = gui.add_uplot(
             empty + (np.zeros(1),),
-            (x, _series("blocks", "#8c564b"), {**_series("power %", "#1f77b4"), "scale": "pct"}),
+            (x, _series("blocks", "#8c564b"), _series("power %", "#1f77b4", scale="pct")),
             title="blocks excavated, swarm power (% of one battery)",
-            scales={"x": {"time": False}, "y": {"auto": True}, "pct": {"auto": True}},
+            scales=_scales(x={"time": False}, y={"auto": True}, pct={"auto": True}),
             axes=({}, {"label": "blocks"}, {"side": 1, "scale": "pct", "label": "%"}),
             aspect=1.6,
         )
@@ -100,20 +113,20 @@ class RunPlots:
             (np.zeros(1),) + tuple(np.zeros(1) for _ in range(n_robots)),
             (x, *robots),
             title="battery per robot",
-            scales={"x": {"time": False}, "y": {"auto": False, "range": (0.0, 1.0)}},
+            scales=_scales(x={"time": False}, y={"auto": False, "range": (0.0, 1.0)}),
             aspect=1.6,
         )
         dc_series = [x]
         for i, c in enumerate(colours):
             dc_series.append(_series(f"R{i + 1} true", c))
-            dc_series.append(_series(f"R{i + 1} PFDDR", c, dash=[5, 4], width=1.5))
-        dc_series.append(_series("threshold", "#999999", dash=[2, 3], width=1))
+            dc_series.append(_series(f"R{i + 1} PFDDR", c, dash=(5, 4), width=1.5))
+        dc_series.append(_series("threshold", "#999999", dash=(2, 3), width=1))
         self.dc = {
             s: gui.add_uplot(
                 tuple(np.zeros(1) for _ in range(len(dc_series))),
                 tuple(dc_series),
                 title=f"{s} dc: true (solid) vs PFDDR (dashed)",
-                scales={"x": {"time": False}, "y": {"auto": True}},
+                scales=_scales(x={"time": False}, y={"auto": True}),
                 aspect=1.6,
             )
             for s in SUBSYSTEM_DC
@@ -150,7 +163,8 @@ class RunPlots:
         self._power.append(float(world.metrics.get("power_consumed_pct", 0.0)))
         for i in range(self.n):
             r = robots.get(i + 1, {})
-            dc = r.get("dc") if isinstance(r.get("dc"), dict) else {}
+            raw = r.get("dc")
+            dc = raw if isinstance(raw, dict) else {}
             self._battery[i].append(float(r.get("battery", 0.0)))
             a = agents.get(i + 1)
             for s, keys in SUBSYSTEM_DC.items():
