@@ -65,10 +65,10 @@ class Agents:
 
 @pytest.fixture(scope="module")
 def paused(twin):
-    """The twin paused a few seconds in (the robots spread out, standing still); resumed after."""
+    """The twin paused 40 s in (the robots spread out, their arrays filling), standing still."""
     agents = Agents(twin)
     try:
-        assert twin.wait(lambda: (s := twin.latest()) is not None and s.t > 8.0, 120.0)
+        assert twin.wait(lambda: (s := twin.latest()) is not None and s.t > 40.0, 120.0)
         assert _control(twin, "pause").ok
         assert twin.wait(lambda: _stands_still(twin), 10.0), "the world did not pause"
         yield agents
@@ -98,15 +98,17 @@ def _screen(page: Page, x: float, y: float) -> tuple[float, float]:
 
 
 def _clickable_robot(twin: tb.Twin, page: Page) -> int:
-    """A robot on the canvas left of the control panel, apart from the others (their labels)."""
+    """The robot furthest from the others (and their labels) on the canvas left of the control
+    panel."""
     robots = twin.latest().robots
-    for r in robots:
-        px, _ = _screen(page, r["x"], r["y"])
-        apart = all(math.hypot(r["x"] - o["x"], r["y"] - o["y"]) > 0.3
-                    for o in robots if o is not r)  # fmt: skip
-        if 100 < px < 1000 and apart:
-            return int(r["id"])
-    raise AssertionError(f"no robot to click: {robots}")
+
+    def room(r: dict) -> float:
+        return min(math.hypot(r["x"] - o["x"], r["y"] - o["y"]) for o in robots if o is not r)
+
+    shown = [r for r in robots if 100 < _screen(page, r["x"], r["y"])[0] < 1000]
+    best = max(shown, key=room, default=None)
+    assert best is not None and room(best) > 0.25, f"no robot to click: {robots}"
+    return int(best["id"])
 
 
 def _dc_on_page(page: Page) -> dict[str, tuple[str, str]]:
