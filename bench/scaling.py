@@ -63,9 +63,15 @@ class _Clock:
 def measure(mode: str, robots: int, duration: float, speed: float, seed: int) -> dict[str, Any]:
     """One run; returns its real-time factor, wall time and a few outcomes."""
     clock = "realtime" if mode.startswith("realtime") else "lockstep"
-    config = RunConfig(**SITE, robots=robots, seed=seed, duration=duration, clock=clock,
-                       speed=speed if clock == "realtime" else 1.0,
-                       run_id=f"bench-scaling-{os.getpid()}-{robots}-{mode}")
+    config = RunConfig(
+        **SITE,
+        robots=robots,
+        seed=seed,
+        duration=duration,
+        clock=clock,
+        speed=speed if clock == "realtime" else 1.0,
+        run_id=f"bench-scaling-{os.getpid()}-{robots}-{mode}",
+    )
     progress = _Clock()
     runner: Callable[..., dict[str, Any]] = run_direct if mode == "direct" else run_multiprocess
     t0, c0 = time.perf_counter(), time.process_time()
@@ -98,13 +104,23 @@ def table(rows: list[dict[str, Any]]) -> str:
             cells.append(f"{r['rtf']:>12.2f}x{tag:<3}")
         lines.append(f"{n:>7}" + "".join(cells))
     if "direct" in modes and "lockstep" in modes:
-        lines.append("# lockstep / direct: " + ", ".join(
-            f"{n}: {by[('lockstep', n)]['rtf'] / by[('direct', n)]['rtf']:.2f}"
-            for n in sizes if ("lockstep", n) in by and ("direct", n) in by))
+        lines.append(
+            "# lockstep / direct: "
+            + ", ".join(
+                f"{n}: {by[('lockstep', n)]['rtf'] / by[('direct', n)]['rtf']:.2f}"
+                for n in sizes
+                if ("lockstep", n) in by and ("direct", n) in by
+            )
+        )
     if "lockstep" in modes and "realtime" in modes:
-        lines.append("# realtime (asked fast) / lockstep: " + ", ".join(
-            f"{n}: {by[('realtime', n)]['rtf'] / by[('lockstep', n)]['rtf']:.2f}"
-            for n in sizes if ("realtime", n) in by and ("lockstep", n) in by))
+        lines.append(
+            "# realtime (asked fast) / lockstep: "
+            + ", ".join(
+                f"{n}: {by[('realtime', n)]['rtf'] / by[('lockstep', n)]['rtf']:.2f}"
+                for n in sizes
+                if ("realtime", n) in by and ("lockstep", n) in by
+            )
+        )
     return "\n".join(lines)
 
 
@@ -116,17 +132,22 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
-    labels = {"direct": "direct (one thread, no transport)",
-              "lockstep": "lockstep (agent processes, zenoh)",
-              "realtime": "realtime, asked {speed:g}x (agent processes, zenoh)",
-              "realtime-1x": "realtime, asked 1x"}
-    for mode, marker in (("direct", "o"), ("lockstep", "s"), ("realtime", "^"),
-                         ("realtime-1x", "v")):
+    labels = {
+        "direct": "direct (one thread, no transport)",
+        "lockstep": "lockstep (agent processes, zenoh)",
+        "realtime": "realtime, asked {speed:g}x (agent processes, zenoh)",
+        "realtime-1x": "realtime, asked 1x",
+    }
+    for mode, marker in (
+        ("direct", "o"),
+        ("lockstep", "s"),
+        ("realtime", "^"),
+        ("realtime-1x", "v"),
+    ):
         rs = sorted((r for r in rows if r["mode"] == mode), key=lambda r: r["robots"])
         if rs:
             label = labels[mode].format(speed=rs[0]["speed"] or 0)
-            ax.plot([r["robots"] for r in rs], [r["rtf"] for r in rs], marker=marker,
-                    label=label)
+            ax.plot([r["robots"] for r in rs], [r["rtf"] for r in rs], marker=marker, label=label)
     ax.axhline(1.0, color="grey", lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -164,22 +185,50 @@ def _positive(text: str) -> float:
     return v
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.scaling", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--robots", type=_sizes, default=[5, 10, 20, 50],
-                   help="swarm sizes, comma-separated, each in 1..50 (default 5,10,20,50)")
-    p.add_argument("--duration", type=_positive, default=30.0,
-                   help="simulated seconds of each lockstep, fast realtime and direct run")
-    p.add_argument("--speed", type=float, default=100.0,
-                   help="speed the fast realtime run asks for, in [0.01, 1000] (default 100)")
-    p.add_argument("--realtime-1x", type=float, default=10.0, dest="realtime_1x",
-                   help="simulated (= wall) seconds of the 1x realtime run; 0 skips it")
-    p.add_argument("--modes", default="direct,lockstep,realtime,realtime-1x",
-                   help="comma-separated, of direct, lockstep, realtime, realtime-1x")
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m bench.scaling",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--robots",
+        type=_sizes,
+        default=[5, 10, 20, 50],
+        help="swarm sizes, comma-separated, each in 1..50 (default 5,10,20,50)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive,
+        default=30.0,
+        help="simulated seconds of each lockstep, fast realtime and direct run",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=100.0,
+        help="speed the fast realtime run asks for, in [0.01, 1000] (default 100)",
+    )
+    p.add_argument(
+        "--realtime-1x",
+        type=float,
+        default=10.0,
+        dest="realtime_1x",
+        help="simulated (= wall) seconds of the 1x realtime run; 0 skips it",
+    )
+    p.add_argument(
+        "--modes",
+        default="direct,lockstep,realtime,realtime-1x",
+        help="comma-separated, of direct, lockstep, realtime, realtime-1x",
+    )
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", type=Path, help="write the measurements as JSON here")
     p.add_argument("--plot", type=Path, help="draw the curve into this PNG")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
     args = p.parse_args(argv)
     if not 0.01 <= args.speed <= 1000.0:
         p.error(f"argument --speed: {args.speed:g} must be in [0.01, 1000]")
@@ -192,8 +241,10 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"argument --modes: {m!r} is not one of {', '.join(allowed)}")
     if args.realtime_1x == 0 and "realtime-1x" in modes:
         modes.remove("realtime-1x")
-    host = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-            f"python {platform.python_version()}, load {os.getloadavg()[0]:.1f}")
+    host = (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"python {platform.python_version()}, load {os.getloadavg()[0]:.1f}"
+    )
     print(f"# {host}")
     print(f"# site: {SITE}; {args.duration:g} simulated s per run, realtime asks {args.speed:g}x")
     rows = []
@@ -203,12 +254,19 @@ def main(argv: list[str] | None = None) -> int:
             speed = 1.0 if m == "realtime-1x" else args.speed
             r = measure(m, n, duration, speed, args.seed)
             rows.append(r)
-            print(f"  {n:>3} robots  {m:<12} {r['rtf']:9.2f}x  ({r['wall_s']:.1f} s wall)",
-                  flush=True)
+            print(
+                f"  {n:>3} robots  {m:<12} {r['rtf']:9.2f}x  ({r['wall_s']:.1f} s wall)", flush=True
+            )
     print(table(rows))
     if args.out:
-        doc = {"host": host, "site": SITE, "duration_s": args.duration, "speed": args.speed,
-               "keeps_up_share": KEEPS_UP, "runs": rows}
+        doc = {
+            "host": host,
+            "site": SITE,
+            "duration_s": args.duration,
+            "speed": args.speed,
+            "keeps_up_share": KEEPS_UP,
+            "runs": rows,
+        }
         atomic_write_bytes(args.out, (json.dumps(doc, indent=2) + "\n").encode())
     if args.plot:
         plot(rows, args.plot)

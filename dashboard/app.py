@@ -164,8 +164,13 @@ class DashboardApp:
             speed=config.speed,
             seed=config.seed,
         )
-        self.inspect = InspectPanel(self.server, config.robots, self.operator,
-                                    threshold_dc=config.threshold_dc, on_select=self._refresh)
+        self.inspect = InspectPanel(
+            self.server,
+            config.robots,
+            self.operator,
+            threshold_dc=config.threshold_dc,
+            on_select=self._refresh,
+        )
         self.scene.robots.on_click(self.inspect.on_scene_click)
         with self.server.gui.add_folder("Charts", expand_by_default=False, order=5):
             self.plots = RunPlots(self.server, config.robots, config.threshold_dc)
@@ -210,9 +215,17 @@ class DashboardApp:
             thr = config.threshold_dc
             self._set_text(self._robots_md, "robots", robot_table(snap, n, thr))
             self._set_text(self._pfddr_md, "pfddr", pfddr_table(snap, n))
-        self._set_text(self._events_md, "events", event_log(
-            snap.events, EVENTS_SHOWN, robot_choice(self._log_robot.value),
-            kind_choice(self._log_kind.value), self._log_text.value))
+        self._set_text(
+            self._events_md,
+            "events",
+            event_log(
+                snap.events,
+                EVENTS_SHOWN,
+                robot_choice(self._log_robot.value),
+                kind_choice(self._log_kind.value),
+                self._log_text.value,
+            ),
+        )
         waiting = waiting_robots(snap)
         self._set_text(self._queue_md, "queue", queue_text(snap, waiting))
         state = panel_state(snap, waiting)

@@ -235,8 +235,9 @@ class Bus:
         return self._ask(self.keys.cmd_control, cmd, timeout_s)
 
     def _ask(self, key: str, cmd, timeout_s: float) -> CommandReply:
-        for reply in self.session.get(key, payload=cmd.to_msgpack(), encoding=encoding(type(cmd)),
-                                      timeout=timeout_s):
+        for reply in self.session.get(
+            key, payload=cmd.to_msgpack(), encoding=encoding(type(cmd)), timeout=timeout_s
+        ):
             if reply.ok is None:
                 continue
             try:

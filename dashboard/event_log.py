@@ -12,8 +12,13 @@ FLAPS = ("agent_lost", "agent_rejoined")
 ALL = "all"
 
 
-def event_log(events: Iterable[Event], count: int, robot: int | None = None,
-              kind: str | None = None, text: str = "") -> str:
+def event_log(
+    events: Iterable[Event],
+    count: int,
+    robot: int | None = None,
+    kind: str | None = None,
+    text: str = "",
+) -> str:
     """The ``count`` newest matching events, newest first, as markdown list items."""
     needle = text.strip().lower()
     lines: list[str] = []

@@ -116,8 +116,10 @@ def _dc_table(snap: Snapshot, robot: int, threshold_dc: float) -> list[str]:
                      f"{'⚑' if row.flagged else '–'} |")  # fmt: skip
     dc = _dc(_truth(snap, robot))
     lines.append("")
-    lines.append(f"motor wheels (true): left {float(dc.get('motor_left', 0.0)):.2f} · right "
-                 f"{float(dc.get('motor_right', 0.0)):.2f} · thresholds at dc {threshold_dc:g}")
+    lines.append(
+        f"motor wheels (true): left {float(dc.get('motor_left', 0.0)):.2f} · right "
+        f"{float(dc.get('motor_right', 0.0)):.2f} · thresholds at dc {threshold_dc:g}"
+    )
     return lines
 
 
@@ -134,9 +136,13 @@ def _array_table(agent: AgentState | None) -> list[str]:
     return lines
 
 
-def inspect_text(snap: Snapshot, robot: int, threshold_dc: float = 0.15,
-                 states: Sequence[tuple[float, str]] = (),
-                 events_shown: int = EVENTS_SHOWN) -> str:
+def inspect_text(
+    snap: Snapshot,
+    robot: int,
+    threshold_dc: float = 0.15,
+    states: Sequence[tuple[float, str]] = (),
+    events_shown: int = EVENTS_SHOWN,
+) -> str:
     """The inspect panel of ``robot`` as markdown; ``states``: its recent controller states,
     newest first (:meth:`StateHistory.recent`)."""
     if snap.world is None and robot not in snap.agents:
@@ -227,8 +233,15 @@ class InspectPanel:
             next update draws it even if nothing new came from the bus.
     """
 
-    def __init__(self, server: viser.ViserServer, n_robots: int, operator: OperatorPanel, *,
-                 threshold_dc: float = 0.15, on_select: Callable[[], None] | None = None):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        n_robots: int,
+        operator: OperatorPanel,
+        *,
+        threshold_dc: float = 0.15,
+        on_select: Callable[[], None] | None = None,
+    ):
         self.n = n_robots
         self.operator = operator
         self.threshold_dc = threshold_dc
@@ -242,8 +255,9 @@ class InspectPanel:
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         panel = _ClientInspect(client, self.n)
-        panel.choose.on_update(lambda _: self.select(client.client_id,
-                                                     robot_choice(panel.choose.value)))
+        panel.choose.on_update(
+            lambda _: self.select(client.client_id, robot_choice(panel.choose.value))
+        )
         panel.service.on_click(lambda e: self._act(e, "service"))
         panel.recall.on_click(lambda e: self._act(e, "recall"))
         with self._lock:

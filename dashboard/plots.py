@@ -37,8 +37,9 @@ SUBSYSTEM_DC = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
                 "excavation": ("excavation",)}  # fmt: skip
 
 
-def _series(label: str, colour: str, *, width: float = 2, dash: tuple[float, ...] = (),
-            scale: str = "") -> uplot.Series:
+def _series(
+    label: str, colour: str, *, width: float = 2, dash: tuple[float, ...] = (), scale: str = ""
+) -> uplot.Series:
     series: uplot.Series = {"label": label, "stroke": colour, "width": width}
     if dash:
         series["dash"] = dash
@@ -91,9 +92,11 @@ class RunPlots:
         self._power: deque = deque(maxlen=HISTORY)
         self._battery: list[deque[float]] = [deque(maxlen=HISTORY) for _ in range(n_robots)]
         self._dc: dict[str, list[deque[float]]] = {
-            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
+            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC
+        }
         self._belief: dict[str, list[deque[float]]] = {
-            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC}
+            s: [deque(maxlen=HISTORY) for _ in range(n_robots)] for s in SUBSYSTEM_DC
+        }
         self._last_t = -1e18
         self._last_draw = 0.0
         colours = [PALETTE[(r - 1) % len(PALETTE)] for r in range(1, n_robots + 1)]

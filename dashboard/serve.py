@@ -62,8 +62,9 @@ def add_dashboard_args(p: argparse.ArgumentParser) -> None:
         default="127.0.0.1",
         help="address the dashboard binds (default: 127.0.0.1, loopback only)",
     )
-    p.add_argument("--port", type=_port, default=8080,
-                   help="dashboard port, [1, 65535] (default: 8080)")
+    p.add_argument(
+        "--port", type=_port, default=8080, help="dashboard port, [1, 65535] (default: 8080)"
+    )
     p.add_argument(
         "--token",
         default="",

@@ -51,65 +51,116 @@ def k(*leaves: str) -> list[str]:
 
 
 def rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> dict:
-    return {"id": rid, "permission": "allow", "flows": flows, "messages": messages,
-            "key_exprs": keys}
+    return {
+        "id": rid,
+        "permission": "allow",
+        "flows": flows,
+        "messages": messages,
+        "key_exprs": keys,
+    }
 
 
 def hear(rid: str, keys: list[str]) -> list[dict]:
     """Subscribe to ``keys`` and be sent what is put there."""
-    return [rule(f"{rid}-subscribe", ["ingress"], ["declare_subscriber"], keys),
-            rule(f"{rid}-receive", ["egress"], ["put"], keys)]
+    return [
+        rule(f"{rid}-subscribe", ["ingress"], ["declare_subscriber"], keys),
+        rule(f"{rid}-receive", ["egress"], ["put"], keys),
+    ]
 
 
 def ask(rid: str, keys: list[str]) -> list[dict]:
     """Query ``keys`` and be sent the replies."""
-    return [rule(f"{rid}-query", ["ingress"], ["query"], keys),
-            rule(f"{rid}-replies", ["egress"], ["reply"], keys)]
+    return [
+        rule(f"{rid}-query", ["ingress"], ["query"], keys),
+        rule(f"{rid}-replies", ["egress"], ["reply"], keys),
+    ]
 
 
 def rules_and_policies(n: int) -> tuple[list[dict], list[dict], list[dict]]:
     """Rules, subjects (one per user name) and policies (which rules each subject gets)."""
     common = [
         # Declarations carry no data; zenoh's write-side filtering needs them to send at all.
-        rule("learn-declarations", ["egress"], ["declare_subscriber", "declare_queryable"],
-             ["swarm/@v1/**"]),
+        rule(
+            "learn-declarations",
+            ["egress"],
+            ["declare_subscriber", "declare_queryable"],
+            ["swarm/@v1/**"],
+        ),
     ]
+
     def watch(rid: str, keys: list[str]) -> list[dict]:
         """Follow liveliness tokens under ``keys`` (who is alive), with their history."""
-        return [rule(f"{rid}-liveliness", ["ingress"],
-                     ["declare_liveliness_subscriber", "liveliness_query"], keys),
-                rule(f"{rid}-tokens", ["egress"], ["liveliness_token"], keys)]
+        return [
+            rule(
+                f"{rid}-liveliness",
+                ["ingress"],
+                ["declare_liveliness_subscriber", "liveliness_query"],
+                keys,
+            ),
+            rule(f"{rid}-tokens", ["egress"], ["liveliness_token"], keys),
+        ]
 
     world = [
-        rule("world-publish", ["ingress"], ["put"],
-             k("robot/*/sense", "world/state", "world/events", "world/run", "world/results")),
+        rule(
+            "world-publish",
+            ["ingress"],
+            ["put"],
+            k("robot/*/sense", "world/state", "world/events", "world/run", "world/results"),
+        ),
         *hear("world-acts", k("robot/*/act")),
-        rule("world-serve", ["ingress"], ["declare_queryable", "reply"],
-             k("world/config", "world/cmd/**")),
+        rule(
+            "world-serve",
+            ["ingress"],
+            ["declare_queryable", "reply"],
+            k("world/config", "world/cmd/**"),
+        ),
         rule("world-serve-queries", ["egress"], ["query"], k("world/config", "world/cmd/**")),
         rule("world-alive", ["ingress"], ["liveliness_token"], k("alive/world")),
     ]
     agent = hear("agent-hear", k("robot/*/peer", "world/run"))
     ask_config = ask("ask-config", k("world/config"))
-    view = [*hear("view", k("world/state", "world/events", "world/run", "world/results",
-                            "robot/*/state", "replay/status")),
-            rule("dashboard-alive", ["ingress"], ["liveliness_token"], k("alive/dashboard/*")),
-            *ask("replay-control", k("replay/cmd"))]
+    view = [
+        *hear(
+            "view",
+            k(
+                "world/state",
+                "world/events",
+                "world/run",
+                "world/results",
+                "robot/*/state",
+                "replay/status",
+            ),
+        ),
+        rule("dashboard-alive", ["ingress"], ["liveliness_token"], k("alive/dashboard/*")),
+        *ask("replay-control", k("replay/cmd")),
+    ]
     command = ask("command", k("world/cmd/**"))
     record = [*hear("record", k("**")), *watch("record", k("**"))]  # everything of a run
     replay = [  # swarm-twin replay: a recorded run back on the bus, as its world and agents did
         rule("replay-publish", ["ingress"], ["put", "liveliness_token"], k("**")),
-        rule("replay-serve", ["ingress"], ["declare_queryable", "reply"],
-             k("world/config", "world/cmd/**", "replay/cmd")),
-        rule("replay-serve-queries", ["egress"], ["query"],
-             k("world/config", "world/cmd/**", "replay/cmd")),
+        rule(
+            "replay-serve",
+            ["ingress"],
+            ["declare_queryable", "reply"],
+            k("world/config", "world/cmd/**", "replay/cmd"),
+        ),
+        rule(
+            "replay-serve-queries",
+            ["egress"],
+            ["query"],
+            k("world/config", "world/cmd/**", "replay/cmd"),
+        ),
     ]
     grants = {"world": common + watch("world-watch", k("alive/**")) + world}
     robots = {}
     for r in range(1, n + 1):
         robots[r] = [
-            rule(f"robot{r}-put", ["ingress"], ["put"],
-                 k(f"robot/{r}/act", f"robot/{r}/peer", f"robot/{r}/state")),
+            rule(
+                f"robot{r}-put",
+                ["ingress"],
+                ["put"],
+                k(f"robot/{r}/act", f"robot/{r}/peer", f"robot/{r}/state"),
+            ),
             *hear(f"robot{r}-sense", k(f"robot/{r}/sense")),
             rule(f"robot{r}-alive", ["ingress"], ["liveliness_token"], k(f"alive/robot/{r}")),
         ]
@@ -161,11 +212,14 @@ def config(n: int, tls: bool) -> dict:
 
 
 def low_pass_filter() -> dict:
-    return {"id": "max-payload", "flows": ["ingress", "egress"],
-            "messages": ["put", "delete", "query", "reply"],
-            # "**" does not match the verbatim chunk "@v1": the swarm's keys are named too
-            "key_exprs": ["**", "swarm/@v1/**"],
-            "size_limit": MAX_PAYLOAD_BYTES}
+    return {
+        "id": "max-payload",
+        "flows": ["ingress", "egress"],
+        "messages": ["put", "delete", "query", "reply"],
+        # "**" does not match the verbatim chunk "@v1": the swarm's keys are named too
+        "key_exprs": ["**", "swarm/@v1/**"],
+        "size_limit": MAX_PAYLOAD_BYTES,
+    }
 
 
 def dumps(value, indent: str = "") -> str:

@@ -21,8 +21,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     level = os.environ.get("SWARM_TWIN_LOG", "WARNING")
     if level not in LOG_LEVELS:
-        parser.error(f"$SWARM_TWIN_LOG: invalid choice: {level!r} (choose from "
-                     f"{', '.join(repr(v) for v in LOG_LEVELS)})")
+        parser.error(
+            f"$SWARM_TWIN_LOG: invalid choice: {level!r} (choose from "
+            f"{', '.join(repr(v) for v in LOG_LEVELS)})"
+        )
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     signal.signal(signal.SIGTERM, terminate_as_interrupt)
     try:

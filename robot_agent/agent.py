@@ -110,8 +110,9 @@ class RobotAgent:
             return AgentOutput(act, None, None)
         return self._with_peer_messages(act, sense, tick, state, flags, localised, alive, loc, pf)
 
-    def _sense(self, sense: SenseFrame, peers: Mapping[int, Peer], tick: int, peer_tick: bool,
-               loc, pf) -> None:
+    def _sense(
+        self, sense: SenseFrame, peers: Mapping[int, Peer], tick: int, peer_tick: bool, loc, pf
+    ) -> None:
         """A living robot's frame taken in: PFDDR's observations, localisation, the handshake
         on peer ticks, and the drive watch."""
         if sense.serviced:
@@ -128,9 +129,18 @@ class RobotAgent:
             self.drive.reset()  # its motors are as new
         self.drive.observe(self._wheel_cmd, sense.wheel_mps)
 
-    def _with_peer_messages(self, act: Act, sense: SenseFrame, tick: int, state: str,
-                            flags: list, localised: bool, alive: bool, loc,
-                            pf) -> AgentOutput:
+    def _with_peer_messages(
+        self,
+        act: Act,
+        sense: SenseFrame,
+        tick: int,
+        state: str,
+        flags: list,
+        localised: bool,
+        alive: bool,
+        loc,
+        pf,
+    ) -> AgentOutput:
         """On a peer tick: the act with this robot's peer message and its telemetry."""
         hops = loc.hops if localised else 255
         x, y, heading = _coord(loc.x), _coord(loc.y), loc.heading

@@ -146,8 +146,17 @@ class ChainLocaliser:
         self.heard = heard
         self._correct(tick, x, y, sw, sx, sy, min_hops, nearest2)
 
-    def _correct(self, tick: int, x: float, y: float, sw: float, sx: float, sy: float,
-                 min_hops: int, nearest2: float) -> None:
+    def _correct(
+        self,
+        tick: int,
+        x: float,
+        y: float,
+        sw: float,
+        sx: float,
+        sy: float,
+        min_hops: int,
+        nearest2: float,
+    ) -> None:
         """The predicted position pulled towards the weighted mean of the fixes (weights ``sw``,
         sums ``sx``, ``sy``), and whether the robot is still localised, and at how many hops."""
         if sw > 0.0:

@@ -44,6 +44,9 @@ BACKOFF_M = 0.15  # a blocked robot obstructed ahead backs off this far before i
 OBSTRUCTED_M = 0.03  # obstructed: something ahead within this of its stop distance
 BACKOFF_MPS = 0.3 * P.V_MAX
 REAR_FREE_M = 0.3  # and stops backing off with a robot this near behind it
+V_REVERSE = 0.3 * P.V_MAX
+REVERSE_TURN_RAD = 0.6
+REVERSE_K = 3.0  # rad per m of lateral offset while reversing
 #: Trapped: this many blocked attempts in a row (each ``BLOCKED_S`` and more, with a lane switch,
 #: a new face row or a back-off between them) without getting ``TRAP_MOVE_M`` from where the
 #: first began (more than the estimate's jitter and a back-off together).
@@ -66,7 +69,6 @@ def wheels_from(v: float, w: float) -> tuple[float, float]:
         left *= k
         right *= k
     return left, right
-
 
 
 class Motion:
@@ -170,8 +172,9 @@ class Motion:
             return 0.0, 0.0
         return wheels_from(v, K_HEADING * e)
 
-    def _update_blocked(self, f, loc, v_goal: float, hold: bool, face_mode: bool,
-                        obstructed: bool = False) -> None:
+    def _update_blocked(
+        self, f, loc, v_goal: float, hold: bool, face_mode: bool, obstructed: bool = False
+    ) -> None:
         """Blocked: wanting to move, not held by a rule, yet no ``BLOCKED_MOVE_M`` of progress in
         ``BLOCKED_S`` (+ a random share, to break symmetric stand-offs). Then: at the face, try
         another lateral target; in the corridor, switch lanes for ``BYPASS_M`` (or back); and,
@@ -209,3 +212,15 @@ class Motion:
                 self.face_y = self._draw_face_y()
             else:
                 self._bypass_m = 0.0 if self._bypass_m > 0.0 else BYPASS_M
+
+    def _reverse(self, loc, y_t: float) -> tuple[float, float]:
+        """Back away along the corridor, drifting towards the lane at ``y_t`` (a robot facing
+        the face that backs up with its nose turned to +y moves towards -y)."""
+        want = max(-REVERSE_TURN_RAD, min(REVERSE_TURN_RAD, REVERSE_K * (loc.y - y_t)))
+        e = (want - loc.heading + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(e) > 0.5 * math.pi:  # facing the zone: driving forward backs away from the face
+            return wheels_from(
+                V_REVERSE,
+                K_HEADING * ((math.pi - loc.heading + math.pi) % (2.0 * math.pi) - math.pi),
+            )
+        return wheels_from(-V_REVERSE, K_HEADING * e)

@@ -167,14 +167,16 @@ class AgentNode:
     def _declare(self) -> None:
         s, k, r = self.session, self.keys, self.robot_id
         # Acts and peer messages are commands (BLOCK + RELIABLE); the state is telemetry (DROP).
-        block: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.BLOCK,
-                                   reliability=zenoh.Reliability.RELIABLE)
-        self._pub_act = s.declare_publisher(k.act(r), encoding=encoding(Act), express=True,
-                                            **block)
-        self._pub_peer = s.declare_publisher(k.peer(r), encoding=encoding(Peer), express=True,
-                                             **block)
+        block: PublisherQoS = dict(
+            congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+        )
+        self._pub_act = s.declare_publisher(k.act(r), encoding=encoding(Act), express=True, **block)
+        self._pub_peer = s.declare_publisher(
+            k.peer(r), encoding=encoding(Peer), express=True, **block
+        )
         self._pub_state = s.declare_publisher(
-            k.state(r), encoding=encoding(AgentState),
+            k.state(r),
+            encoding=encoding(AgentState),
             congestion_control=zenoh.CongestionControl.DROP,
         )
         self._entities += [
@@ -261,8 +263,12 @@ class AgentNode:
         if frame.tick > self._last_tick:
             self._last_tick = frame.tick
             return False
-        log.warning("robot %d: the world restarted (tick %d after %d); starting afresh",
-                    self.robot_id, frame.tick, self._last_tick)
+        log.warning(
+            "robot %d: the world restarted (tick %d after %d); starting afresh",
+            self.robot_id,
+            frame.tick,
+            self._last_tick,
+        )
         try:
             info = fetch_run_info(self.session, self.keys, timeout_s=5.0)
             self.config = RunConfig.from_dict(info.config)
@@ -274,8 +280,9 @@ class AgentNode:
             # peer messages of the old world's later ticks would shadow the new world's
             for t in [t for t in self._peers if t > frame.tick]:
                 del self._peers[t]
-            self._latest_peers = {r: p for r, p in self._latest_peers.items()
-                                  if p.tick <= frame.tick}
+            self._latest_peers = {
+                r: p for r, p in self._latest_peers.items() if p.tick <= frame.tick
+            }
         self._last_tick = frame.tick
         self.restarts += 1
         return True
@@ -330,8 +337,12 @@ class AgentNode:
 def add_agent_args(p: argparse.ArgumentParser) -> None:
     """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
     p.add_argument("--id", type=robot_id, required=True, help="robot id, 1..N")
-    p.add_argument("--run-id", default="default", type=typed("run_id"),
-                   help="the run to join, as the world names it (default: default)")
+    p.add_argument(
+        "--run-id",
+        default="default",
+        type=typed("run_id"),
+        help="the run to join, as the world names it (default: default)",
+    )
     add_zenoh_args(p, "client")
     p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
 

@@ -104,8 +104,9 @@ def _homeward_ahead(x, y, peers, within_m, seen: set) -> Peer | None:
     return None
 
 
-def outgoing_close_ahead(loc, peers: Mapping[int, Peer],
-                         within_m: float = CLOSE_AHEAD_M) -> Peer | None:
+def outgoing_close_ahead(
+    loc, peers: Mapping[int, Peer], within_m: float = CLOSE_AHEAD_M
+) -> Peer | None:
     """A living robot that is not heading home within ``within_m`` ahead, in this robot's line
     (closer than the spacing rule allows by far); None if there is none."""
     x, y = loc.x, loc.y
@@ -143,12 +144,15 @@ def _gap_lines(cluster: list[Peer], half_m: float) -> list[float]:
     ys = sorted(q.y for q in cluster)
     cands = [0.5 * (a + b) for a, b in zip(ys, ys[1:], strict=False)]
     cands += [q.y + PASS_CLEAR_M for q in cluster] + [q.y - PASS_CLEAR_M for q in cluster]
-    return sorted((y for y in cands if -half_m <= y <= half_m and _clears(y, cluster)),
-                  key=lambda y: (abs(y), y))
+    return sorted(
+        (y for y in cands if -half_m <= y <= half_m and _clears(y, cluster)),
+        key=lambda y: (abs(y), y),
+    )
 
 
-def passing_y(x: float, y_t: float, direction: float, half_m: float,
-              peers: Mapping[int, Peer]) -> float | None:
+def passing_y(
+    x: float, y_t: float, direction: float, half_m: float, peers: Mapping[int, Peer]
+) -> float | None:
     """The lateral line to drive along instead of ``y_t`` to pass the dead robots within
     ``DEAD_AHEAD_M`` ahead of ``x`` in ``direction`` (+1 towards the face, -1 towards the zone):
     ``y_t`` itself when no dead robot is on it, else the corridor's edge (``+-half_m``, the
@@ -191,8 +195,9 @@ def barred_x(peers: Mapping[int, Peer], half_m: float, x_from: float, x_to: floa
         if not lo <= p.x <= hi:
             continue
         cluster = _cluster(dead, p)
-        if not (_clears(-half_m, cluster) or _clears(half_m, cluster)
-                or _gap_lines(cluster, half_m)):
+        if not (
+            _clears(-half_m, cluster) or _clears(half_m, cluster) or _gap_lines(cluster, half_m)
+        ):
             found.append(p.x)
     if not found:
         return None
@@ -209,8 +214,9 @@ PASSAGE_LOOK_M = 1.5
 OUTWARD = ("to_face", "leave_zone")
 
 
-def narrow_passages(peers: Mapping[int, Peer], half_m: float,
-                    x_min: float) -> list[tuple[float, float]]:
+def narrow_passages(
+    peers: Mapping[int, Peer], half_m: float, x_min: float
+) -> list[tuple[float, float]]:
     """``(x_lo, x_hi)`` of each stretch of corridor beyond ``x_min`` where dead robots leave
     room for one line of traffic only (passable, :func:`passing_y`, but not two abreast),
     padded by ``PASSAGE_PAD_M``; stretches merged where a robot waiting for one would stand
@@ -236,8 +242,9 @@ def narrow_passages(peers: Mapping[int, Peer], half_m: float,
     return merged
 
 
-def passage_wait(x: float, direction: float, half_m: float, x_min: float,
-                 peers: Mapping[int, Peer]) -> bool:
+def passage_wait(
+    x: float, direction: float, half_m: float, x_min: float, peers: Mapping[int, Peer]
+) -> bool:
     """Must this robot, heading ``direction`` (+1 out, -1 home) at ``x``, wait before the next
     one-line passage (:func:`narrow_passages`)? One direction at a time through it, robots
     heading home first: a robot heading out waits while one heading home is inside or waiting
@@ -266,4 +273,3 @@ def passage_wait(x: float, direction: float, half_m: float, x_min: float,
                 return True
         return False
     return False
-

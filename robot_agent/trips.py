@@ -151,12 +151,17 @@ class Trips(ZoneTraffic):
             return self._step_aside(f, loc, ahead)
         return None
 
-    def _retreat_or_leave(self, f, loc, x: float, y: float, task: str,
-                          peers) -> tuple[float, float] | None:
+    def _retreat_or_leave(
+        self, f, loc, x: float, y: float, task: str, peers
+    ) -> tuple[float, float] | None:
         """Back to the slot when one coming home has the aisle, and the wait to leave the zone:
         a command while retreating, or None to go on out."""
-        met = (not self._retreat and (task == TO_FACE or self._departed) and x < ZONE_ENTRY_X
-               and self._homeward_in_aisle(x, y, peers))
+        met = (
+            not self._retreat
+            and (task == TO_FACE or self._departed)
+            and x < ZONE_ENTRY_X
+            and self._homeward_in_aisle(x, y, peers)
+        )
         if met:
             # set off as one coming home entered the aisle (each before seeing the other's
             # message), or stepped aside into it: the one coming home has the right of way;
@@ -187,8 +192,9 @@ class Trips(ZoneTraffic):
                 self._departed = True
         return None
 
-    def _route_lane_face(self, f, loc, x: float, y: float, task: str, peers, ahead2: float,
-                         passage: bool) -> tuple[float, float]:
+    def _route_lane_face(
+        self, f, loc, x: float, y: float, task: str, peers, ahead2: float, passage: bool
+    ) -> tuple[float, float]:
         """The route out of the zone, then the outgoing lane (round dead robots) and the face."""
         if self._wps and x > MOUTH_X:  # already in the corridor (e.g. pushed there)
             self._wps = None
@@ -241,8 +247,12 @@ class Trips(ZoneTraffic):
         dead, wait_x = self._mouth_dead, self._mouth_hi + PASSAGE_WAIT_M
         # A dead robot in the mouth or the aisle leaves one way through: wait on the lane,
         # out of the way of those coming out, until the mouth is free, then take it.
-        waiting = bool(dead) and self._wps is None and self._mouth_hi < x <= wait_x + 0.1 \
-            and self._mouth_taken(loc, peers)  # (inside it already, it goes on)
+        waiting = (
+            bool(dead)
+            and self._wps is None
+            and self._mouth_hi < x <= wait_x + 0.1
+            and self._mouth_taken(loc, peers)
+        )  # (inside it already, it goes on)
         entry_x = ZONE_ENTRY_X if not dead or x > wait_x + 0.1 else wait_x
         if self._wps is None and (x > entry_x or waiting):
             # right of way: a robot heading home keeps its lane (others yield), except to pass
@@ -260,8 +270,7 @@ class Trips(ZoneTraffic):
                 dy = max(-NOTCH_DY_M, min(NOTCH_DY_M, dy))
             desired = _atan2(dy, -LOOKAHEAD_M)
             # one robot at a time in the zone's aisle: wait at the mouth while it is taken
-            hold = (x < wait_x if waiting
-                    else x < ENTRY_WAIT_X and self._aisle_taken(loc, peers))
+            hold = x < wait_x if waiting else x < ENTRY_WAIT_X and self._aisle_taken(loc, peers)
             self.hold = "zone" if hold else "passage" if passage else ""
             hold = hold or passage
             return self._move(f, loc, desired, V_LOST if lost else V_CRUISE, hold, False)

@@ -33,8 +33,7 @@ WRONG_SIDE_COST = 3.0
 _SQRT2 = math.sqrt(2.0)
 
 
-def _free(lay: Layout, x: float, y: float,
-          obstacles: Sequence[tuple[float, float, float]]) -> bool:
+def _free(lay: Layout, x: float, y: float, obstacles: Sequence[tuple[float, float, float]]) -> bool:
     c = WALL_CLEAR_M
     if x < 0.0 + c and x > 0.0 - c:  # at the zone's front wall: only through the mouth
         if abs(y) > lay.half_width - c:
@@ -54,8 +53,9 @@ def _wrong_side(x: float, y: float, side: float) -> bool:
     return x > 0.5 * CELL_M and y * side < -CELL_M
 
 
-def _line_free(lay, a: tuple[float, float], b: tuple[float, float], obstacles,
-               side: float = 0.0) -> bool:
+def _line_free(
+    lay, a: tuple[float, float], b: tuple[float, float], obstacles, side: float = 0.0
+) -> bool:
     """Clear all along, and (a shortcut of the grid's path) on ``side`` of the axis in the
     corridor unless an end is already off it."""
     keep_side = side != 0.0 and not (_wrong_side(*a, side) or _wrong_side(*b, side))
@@ -68,9 +68,30 @@ def _line_free(lay, a: tuple[float, float], b: tuple[float, float], obstacles,
     return True
 
 
-def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
-            start: tuple[float, float], centre, is_free, nx: int, ny: int,
-            side: float) -> list[tuple[int, int]] | None:
+#: A*'s moves (di, dj, cost in cells): the four neighbours, then the diagonals (the order breaks
+#: ties between equal paths, so it is part of the route a robot takes)
+_STEPS = (
+    (1, 0, 1.0),
+    (-1, 0, 1.0),
+    (0, 1, 1.0),
+    (0, -1, 1.0),
+    (1, 1, _SQRT2),
+    (1, -1, _SQRT2),
+    (-1, 1, _SQRT2),
+    (-1, -1, _SQRT2),
+)
+
+
+def _a_star(
+    starts: list[tuple[int, int]],
+    goal_cell: tuple[int, int],
+    start: tuple[float, float],
+    centre,
+    is_free,
+    nx: int,
+    ny: int,
+    side: float,
+) -> list[tuple[int, int]] | None:
     """8-connected A* on the grid from ``starts`` (each at its distance from ``start``) to
     ``goal_cell``, no corner cutting, the wrong side of the corridor dearer; its cells."""
     gi, gj = goal_cell
@@ -86,8 +107,6 @@ def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
         g0 = math.hypot(*(a - b for a, b in zip(centre(*c), start, strict=True))) / CELL_M
         cost[c], came[c] = g0, None
         heapq.heappush(heap, (g0 + h(c), g0, c))
-    steps = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
-             (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2)]
     found = None
     while heap:
         _, g, c = heapq.heappop(heap)
@@ -96,7 +115,7 @@ def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
         if c == (gi, gj):
             found = c
             break
-        for di, dj, w in steps:
+        for di, dj, w in _STEPS:
             n = (c[0] + di, c[1] + dj)
             if not (0 <= n[0] < nx and 0 <= n[1] < ny) or not is_free(n):
                 continue
@@ -107,8 +126,11 @@ def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
             if g2 < cost.get(n, math.inf):
                 cost[n], came[n] = g2, c
                 heapq.heappush(heap, (g2 + h(n), g2, n))
-    if found is None:
-        return None
+    return None if found is None else _walk_back(came, found)
+
+
+def _walk_back(came: dict[tuple[int, int], tuple[int, int] | None], found: tuple[int, int]):
+    """The cells from a start to ``found``, following ``came`` back."""
     cells = []
     cell: tuple[int, int] | None = found
     while cell is not None:
@@ -118,9 +140,13 @@ def _a_star(starts: list[tuple[int, int]], goal_cell: tuple[int, int],
     return cells
 
 
-def _string_pull(lay: Layout, start: tuple[float, float], pts: list[tuple[float, float]],
-                 obstacles: Sequence[tuple[float, float, float]],
-                 side: float) -> list[tuple[float, float]]:
+def _string_pull(
+    lay: Layout,
+    start: tuple[float, float],
+    pts: list[tuple[float, float]],
+    obstacles: Sequence[tuple[float, float, float]],
+    side: float,
+) -> list[tuple[float, float]]:
     """The grid path cut to a few waypoints: from each kept point, on to the furthest one in
     plain sight."""
     out: list[tuple[float, float]] = []
@@ -154,8 +180,10 @@ class Grid:
         return self.x0 + i * CELL_M, self.y0 + j * CELL_M
 
     def cell(self, p) -> tuple[int, int]:
-        return (min(self.nx - 1, max(0, round((p[0] - self.x0) / CELL_M))),
-                min(self.ny - 1, max(0, round((p[1] - self.y0) / CELL_M))))
+        return (
+            min(self.nx - 1, max(0, round((p[0] - self.x0) / CELL_M))),
+            min(self.ny - 1, max(0, round((p[1] - self.y0) / CELL_M))),
+        )
 
     def is_free(self, c) -> bool:
         v = self._free.get(c)
@@ -168,9 +196,14 @@ class Grid:
         si, sj = self.cell(start)
         if self.is_free((si, sj)):
             return [(si, sj)]
-        return [(si + di, sj + dj) for di in range(-4, 5) for dj in range(-4, 5)
-                if 0 <= si + di < self.nx and 0 <= sj + dj < self.ny
-                and self.is_free((si + di, sj + dj))]
+        return [
+            (si + di, sj + dj)
+            for di in range(-4, 5)
+            for dj in range(-4, 5)
+            if 0 <= si + di < self.nx
+            and 0 <= sj + dj < self.ny
+            and self.is_free((si + di, sj + dj))
+        ]
 
     def reaches(self, start: tuple[float, float], goal: tuple[float, float]) -> bool:
         """Whether A* from ``start`` can reach ``goal``'s cell: the goal is in the start's
@@ -184,17 +217,26 @@ class Grid:
             while todo:
                 i, j = todo.pop()
                 for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-                    if (n not in seen and 0 <= n[0] < self.nx and 0 <= n[1] < self.ny
-                            and self.is_free(n)):
+                    if (
+                        n not in seen
+                        and 0 <= n[0] < self.nx
+                        and 0 <= n[1] < self.ny
+                        and self.is_free(n)
+                    ):
                         seen.add(n)
                         todo.append(n)
             region = self._reach[key] = frozenset(seen)
         return self.cell(goal) in region
 
 
-def plan(lay: Layout, start: tuple[float, float], goal: tuple[float, float],
-         obstacles: Sequence[tuple[float, float, float]],
-         side: float = 0.0, grid: Grid | None = None) -> list[tuple[float, float]] | None:
+def plan(
+    lay: Layout,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    obstacles: Sequence[tuple[float, float, float]],
+    side: float = 0.0,
+    grid: Grid | None = None,
+) -> list[tuple[float, float]] | None:
     """Waypoints from ``start`` to ``goal`` (the last one is ``goal``) keeping clear of the
     walls and of ``obstacles`` (robot centres, each with the clearance it needs: a
     ``BODY_CLEAR_M`` or ``PARKED_CLEAR_M``), or None when no such way exists. ``side`` (+1 or

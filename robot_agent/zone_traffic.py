@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from robot_agent import zone_route
-from robot_agent.motion import K_HEADING, TRAP_TRIES, ZONE_STOP_GAP, Motion, wheels_from
+from robot_agent.motion import TRAP_TRIES, ZONE_STOP_GAP, Motion
 from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE
 from robot_agent.traffic import OBSTACLES, PASSAGE_PAD_M, PASSAGE_WAIT_M, passage_wait
 from twin.protocol import params as P
@@ -38,9 +38,6 @@ WAYPOINT_TOL_M = 0.08
 #: a yielding robot (backing no deeper than the controller's YIELD_MIN_X) then steps aside
 #: along the aisle to here, clear of the mouth
 ASIDE_Y = 0.6
-V_REVERSE = 0.3 * P.V_MAX
-REVERSE_TURN_RAD = 0.6
-REVERSE_K = 3.0  # rad per m of lateral offset while reversing
 
 _atan2 = math.atan2
 
@@ -99,12 +96,17 @@ class ZoneTraffic(Motion):
             if p.state in OBSTACLES or (in_aisle and j in since):
                 continue
             x = p.x
-            if in_aisle and x < 0.0 and p.state not in HOMEWARD and (
-                math.hypot(x - ZONE_ENTRY_X, p.y) > mouth_d
+            if (
+                in_aisle
+                and x < 0.0
+                and p.state not in HOMEWARD
+                and (math.hypot(x - ZONE_ENTRY_X, p.y) > mouth_d)
             ):
                 continue  # behind it in the aisle, on its way out: it waits for this one
-            if PARKED_X < x < clear_x and abs(p.y) <= self._zone_y + 0.2 and not (
-                degraded and x >= MOUTH_CLEAR_X and p.state == TO_FACE
+            if (
+                PARKED_X < x < clear_x
+                and abs(p.y) <= self._zone_y + 0.2
+                and not (degraded and x >= MOUTH_CLEAR_X and p.state == TO_FACE)
             ):
                 # (one heading out beyond the mouth goes this robot's way: following it does not
                 # meet it in the one-way stretch, and one held there by the chain rule waits for
@@ -131,7 +133,8 @@ class ZoneTraffic(Motion):
         # which bodies, not in which of those states: one that flips between immobile and
         # standing for a person has not moved
         near = frozenset(
-            j for j, p in peers.items()
+            j
+            for j, p in peers.items()
             if p.state in OBSTACLES and (p.x - x) ** 2 + (p.y - y) ** 2 < TRAP_NEAR_M**2
         )
         if self._trapped_by is not None:
@@ -160,16 +163,6 @@ class ZoneTraffic(Motion):
         desired = _atan2(ty - y, AISLE_X - x)
         return self._move(f, loc, desired, V_ZONE, False, False, ZONE_STOP_GAP)
 
-    def _reverse(self, loc, y_t: float) -> tuple[float, float]:
-        """Back away along the corridor, drifting towards the lane at ``y_t`` (a robot facing
-        the face that backs up with its nose turned to +y moves towards -y)."""
-        want = max(-REVERSE_TURN_RAD, min(REVERSE_TURN_RAD, REVERSE_K * (loc.y - y_t)))
-        e = (want - loc.heading + math.pi) % (2.0 * math.pi) - math.pi
-        if abs(e) > 0.5 * math.pi:  # facing the zone: driving forward backs away from the face
-            return wheels_from(V_REVERSE, K_HEADING * ((math.pi - loc.heading + math.pi)
-                                                      % (2.0 * math.pi) - math.pi))
-        return wheels_from(-V_REVERSE, K_HEADING * e)
-
     def _mouth_taken(self, loc, peers) -> bool:
         """With a dead robot in the mouth or the aisle: another living robot is between the
         slots and ``MOUTH_CLEAR_X`` (off its slot), or another robot coming home waits nearer
@@ -180,8 +173,10 @@ class ZoneTraffic(Motion):
                 continue
             if PARKED_X < p.x < hi:
                 return True
-            if p.state in HOMEWARD and hi <= p.x < hi + PASSAGE_WAIT_M + 0.15 and (
-                p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
+            if (
+                p.state in HOMEWARD
+                and hi <= p.x < hi + PASSAGE_WAIT_M + 0.15
+                and (p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me))
             ):
                 return True
         return False
@@ -203,8 +198,10 @@ class ZoneTraffic(Motion):
                 continue
             if PARKED_X < q.x < hi:
                 return True
-            if q.state in HOMEWARD and hi <= q.x < hi + PASSAGE_WAIT_M + 0.15 and (
-                q.x < p.x - QUEUE_TIE_M or (abs(q.x - p.x) <= QUEUE_TIE_M and j < p.robot)
+            if (
+                q.state in HOMEWARD
+                and hi <= q.x < hi + PASSAGE_WAIT_M + 0.15
+                and (q.x < p.x - QUEUE_TIE_M or (abs(q.x - p.x) <= QUEUE_TIE_M and j < p.robot))
             ):
                 return True
         return False
@@ -213,8 +210,9 @@ class ZoneTraffic(Motion):
         """Does ``p``, coming home, wait at a one-line passage (``passage_wait`` as ``p`` sees
         it, with this robot in it)?"""
         view = {j: q for j, q in peers.items() if j != p.robot}
-        view[self.robot_id] = Peer(0, self.robot_id, loc.x, loc.y, loc.heading, True, 1, [],
-                                   TO_FACE, [], 1.0)
+        view[self.robot_id] = Peer(
+            0, self.robot_id, loc.x, loc.y, loc.heading, True, 1, [], TO_FACE, [], 1.0
+        )
         return passage_wait(p.x, -1.0, self.face_half, self._mouth_hi, view)
 
     def _waits_for_aisle(self, p, peers) -> bool:
@@ -248,9 +246,12 @@ class ZoneTraffic(Motion):
         between it and the mouth (they meet); None if none is."""
         mine = math.hypot(x - ZONE_ENTRY_X, y)
         for p in peers.values():
-            if (p.state in HOMEWARD and PARKED_X < p.x < ZONE_ENTRY_X
-                    and math.hypot(p.x - x, p.y - y) < MEET_M
-                    and math.hypot(p.x - ZONE_ENTRY_X, p.y) <= mine + QUEUE_TIE_M):
+            if (
+                p.state in HOMEWARD
+                and PARKED_X < p.x < ZONE_ENTRY_X
+                and math.hypot(p.x - x, p.y - y) < MEET_M
+                and math.hypot(p.x - ZONE_ENTRY_X, p.y) <= mine + QUEUE_TIE_M
+            ):
                 return p
         return None
 
@@ -262,8 +263,10 @@ class ZoneTraffic(Motion):
         for j, p in peers.items():  # an outgoing robot there is giving way, not taking the aisle
             if PARKED_X < p.x < ZONE_ENTRY_X and p.state in AISLE_USERS:
                 return True
-            if p.state in HOMEWARD and ZONE_ENTRY_X <= p.x < ENTRY_WAIT_X and (
-                p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me)
+            if (
+                p.state in HOMEWARD
+                and ZONE_ENTRY_X <= p.x < ENTRY_WAIT_X
+                and (p.x < x - QUEUE_TIE_M or (abs(p.x - x) <= QUEUE_TIE_M and j < me))
             ):
                 return True
         return False
@@ -315,8 +318,11 @@ class ZoneTraffic(Motion):
         if not dead:
             return None
         lay, n = self.layout, self.layout.n_robots
-        bodies = [(p.x, p.y, zone_route.BODY_CLEAR_M) for _, p in sorted(peers.items())
-                  if p.state in OBSTACLES and p.x < zone_route.CORRIDOR_REACH_M]
+        bodies = [
+            (p.x, p.y, zone_route.BODY_CLEAR_M)
+            for _, p in sorted(peers.items())
+            if p.state in OBSTACLES and p.x < zone_route.CORRIDOR_REACH_M
+        ]
         slots = [lay.home_slot(j) for j in range(1, n + 1) if j != self.robot_id]
         grids: dict[tuple, zone_route.Grid] = {}  # one per set of obstacles (most goals share)
         for goal in goals:
@@ -355,8 +361,11 @@ class ZoneTraffic(Motion):
         # home, or else the slot of a robot that died away from it, or a place in the aisle
         # nearest home (charging works anywhere in the zone; parked in the aisle, a robot
         # blocks it only until it is charged and leaves)
-        goals = [self.home] + [self.layout.home_slot(j) for j in sorted(self._mouth_dead)
-                               if j not in peers or peers[j].x > PARKED_X]
+        goals = [self.home] + [
+            self.layout.home_slot(j)
+            for j in sorted(self._mouth_dead)
+            if j not in peers or peers[j].x > PARKED_X
+        ]
         aisle = [(AISLE_X, k * 0.1) for k in range(-8, 9) if abs(k * 0.1) <= self._zone_y]
         goals += sorted(aisle, key=lambda p: (abs(p[1] - hy), p[1]))
         wps = self._planned(x, y, goals, peers, 1.0)

@@ -141,9 +141,20 @@ def run_world(w, acts, steps):
 def stand(world: World, frames, seconds: float, wheels, state: str) -> dict:
     """Robot 1 commands ``wheels`` in ``state``; the others stand at their slots depositing."""
     for _ in range(round(seconds / P.DT)):
-        acts = {r: Act(f.tick, r, list(wheels) if r == 1 else [0.0, 0.0], False, False, False,
-                       [], True, state if r == 1 else "deposit")
-                for r, f in frames.items()}
+        acts = {
+            r: Act(
+                f.tick,
+                r,
+                list(wheels) if r == 1 else [0.0, 0.0],
+                False,
+                False,
+                False,
+                [],
+                True,
+                state if r == 1 else "deposit",
+            )
+            for r, f in frames.items()
+        }
         frames = world.step(acts)
     return world.results()
 
@@ -222,9 +233,14 @@ def cpu_load(hogs: int = 8, seconds: float = 240.0):
 @contextlib.contextmanager
 def cpu_hogs(hogs: int, seconds: float):
     """The hogs alone (``cpu_load`` without taking the machine)."""
-    procs = [subprocess.Popen([sys.executable, "-c", _HOG.format(s=seconds)],
-                              stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
-             for _ in range(hogs)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _HOG.format(s=seconds)],
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+        )
+        for _ in range(hogs)
+    ]
     try:
         yield procs
     finally:
@@ -232,7 +248,6 @@ def cpu_hogs(hogs: int, seconds: float):
             p.kill()
         for p in procs:
             p.wait()
-
 
 
 # --- a faulty network: a TCP proxy that delays, or cuts, what passes through ---------------------

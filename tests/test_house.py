@@ -23,8 +23,14 @@ LAYERS = ("twin.protocol", "twin.world", "robot_agent", "twin.experiments", "das
           "twin.launch", "bench")  # fmt: skip
 BLOCKED = ("zenoh", "viser", "matplotlib", "mcap")
 #: the shells: the modules that put the core on the bus (or drive the process), left out
-SHELLS = ("twin.protocol.transport", "twin.world.node", "twin.world.node_commands",
-          "twin.world.node_lockstep", "robot_agent.node", "robot_agent.__main__")
+SHELLS = (
+    "twin.protocol.transport",
+    "twin.world.node",
+    "twin.world.node_commands",
+    "twin.world.node_lockstep",
+    "robot_agent.node",
+    "robot_agent.__main__",
+)
 
 
 def _modules() -> dict[str, Path]:
@@ -57,8 +63,9 @@ def _imports(modules: dict[str, Path]) -> dict[str, set[str]]:
             if isinstance(node, ast.Import):
                 found |= {resolve(a.name) for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                found |= {resolve(f"{node.module}.{a.name}") or resolve(node.module)
-                          for a in node.names}
+                found |= {
+                    resolve(f"{node.module}.{a.name}") or resolve(node.module) for a in node.names
+                }
         found.discard(None)
         found.discard(name)
         graph[name] = found
@@ -127,15 +134,23 @@ def test_the_packages_import_downwards_only():
 
 def test_the_contract_imports_nothing_else_of_ours():
     graph = _imports(_modules())
-    out = {f"{a} -> {b}" for a, bs in graph.items() if _layer(a) == "twin.protocol"
-           for b in bs if _layer(b) != "twin.protocol"}
+    out = {
+        f"{a} -> {b}"
+        for a, bs in graph.items()
+        if _layer(a) == "twin.protocol"
+        for b in bs
+        if _layer(b) != "twin.protocol"
+    }
     assert out == set()
 
 
 def test_the_core_imports_without_transport_ui_plots_or_recordings():
-    names = sorted(n for n in _modules() if _layer(n) in ("twin.protocol", "twin.world",
-                                                          "robot_agent", "twin.experiments")
-                   and n not in SHELLS)
+    names = sorted(
+        n
+        for n in _modules()
+        if _layer(n) in ("twin.protocol", "twin.world", "robot_agent", "twin.experiments")
+        and n not in SHELLS
+    )
     assert "twin.world.world" in names and "twin.experiments.lockstep" in names
     code = textwrap.dedent(f"""
         import importlib, importlib.abc, sys
@@ -153,15 +168,19 @@ def test_the_core_imports_without_transport_ui_plots_or_recordings():
         assert not leaked, leaked
         print("imported", len({names!r}))
     """)
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     assert f"imported {len(names)}" in r.stdout
 
 
 def test_no_module_is_over_400_lines():
-    long = {name: n for name, path in _modules().items()
-            if (n := len(path.read_text().splitlines())) > 400}
+    long = {
+        name: n
+        for name, path in _modules().items()
+        if (n := len(path.read_text().splitlines())) > 400
+    }
     assert long == {}
 
 
@@ -169,8 +188,9 @@ def _is_table(fn: ast.FunctionDef) -> bool:
     """A function that is a table: it returns one literal (list, tuple, dict) that takes up most
     of its lines (the paper's claims, a figure's rows)."""
     last = fn.body[-1]
-    if not isinstance(last, ast.Return) or not isinstance(last.value,
-                                                          ast.List | ast.Tuple | ast.Dict):
+    if not isinstance(last, ast.Return) or not isinstance(
+        last.value, ast.List | ast.Tuple | ast.Dict
+    ):
         return False
     return (last.end_lineno - last.lineno + 1) >= 0.6 * (fn.end_lineno - fn.lineno + 1)
 

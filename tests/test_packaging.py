@@ -37,8 +37,9 @@ sys.exit(main(["run", "--in-process", "--transport", "direct", "--duration", "0.
 
 
 def test_the_twin_runs_without_the_test_extras():
-    r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
     assert r.returncode == 0, r.stderr
     assert "blocks_excavated=" in r.stdout, r.stdout
 

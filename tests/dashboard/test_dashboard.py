@@ -74,13 +74,21 @@ def test_the_robot_table_shows_an_agent_the_world_lost():
     from dashboard.bus import Snapshot
     from twin.protocol.wire import WorldState
 
-    rows = [{"id": 1, "alive": True, "responsive": True, "battery": 0.9},
-            {"id": 2, "alive": True, "responsive": False, "battery": 0.8},
-            {"id": 3, "alive": False, "responsive": False, "battery": 0.0}]
-    world = WorldState(tick=0, t=0.0, robots=rows, soil_face_x=[], soil_face_mass=[],
-                       metrics={})
-    snap = Snapshot(world=world, agents={r: _agent_state(r, 1) for r in (1, 2, 3)}, run=None,
-                    events=[], replies={}, version=1, agent_age_s={1: 0.1, 2: 12.0, 3: 0.1})
+    rows = [
+        {"id": 1, "alive": True, "responsive": True, "battery": 0.9},
+        {"id": 2, "alive": True, "responsive": False, "battery": 0.8},
+        {"id": 3, "alive": False, "responsive": False, "battery": 0.0},
+    ]
+    world = WorldState(tick=0, t=0.0, robots=rows, soil_face_x=[], soil_face_mass=[], metrics={})
+    snap = Snapshot(
+        world=world,
+        agents={r: _agent_state(r, 1) for r in (1, 2, 3)},
+        run=None,
+        events=[],
+        replies={},
+        version=1,
+        agent_age_s={1: 0.1, 2: 12.0, 3: 0.1},
+    )
     table = robot_table(snap, 3).splitlines()
     assert "| 1 | to_face |" in table[2]
     assert "| 2 | **agent lost** (last: to_face, 12 s ago) |" in table[3]

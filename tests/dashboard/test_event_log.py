@@ -11,12 +11,16 @@ def _ev(t: float, kind: str, robot: int = 0, detail: str = "") -> Event:
     return Event(tick=int(100 * t), t=t, kind=kind, robot=robot, detail=detail)
 
 
-EVENTS = [_ev(1.0, "run_started", 0, "combined seed 0"),
-          _ev(5.0, "fault_raised", 2, "motor"),
-          *[_ev(6.0 + k, "agent_lost" if k % 2 == 0 else "agent_rejoined", 3, "liveliness")
-            for k in range(62)],  # 31 flaps, the 62 lines
-          _ev(80.0, "block_excavated", 1, "row 0"),
-          _ev(90.0, "fault_raised", 1, "excavation")]
+EVENTS = [
+    _ev(1.0, "run_started", 0, "combined seed 0"),
+    _ev(5.0, "fault_raised", 2, "motor"),
+    *[
+        _ev(6.0 + k, "agent_lost" if k % 2 == 0 else "agent_rejoined", 3, "liveliness")
+        for k in range(62)
+    ],  # 31 flaps, the 62 lines
+    _ev(80.0, "block_excavated", 1, "row 0"),
+    _ev(90.0, "fault_raised", 1, "excavation"),
+]
 
 
 def test_flaps_fold_into_one_line_and_the_faults_stay_in_view():
@@ -33,8 +37,10 @@ def test_filters_by_robot_kind_and_text():
     assert len(mine) == 2 and all("` R1 **" in ln for ln in mine)
     faults = event_log(EVENTS, 15, kind="fault_raised").splitlines()
     assert len(faults) == 2 and all("fault_raised" in ln for ln in faults)
-    assert "motor" in event_log(EVENTS, 15, text="MOTOR") and \
-        len(event_log(EVENTS, 15, text="motor").splitlines()) == 1
+    assert (
+        "motor" in event_log(EVENTS, 15, text="MOTOR")
+        and len(event_log(EVENTS, 15, text="motor").splitlines()) == 1
+    )
     assert event_log(EVENTS, 15, robot=4) == "no events yet"
 
 

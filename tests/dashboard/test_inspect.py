@@ -30,9 +30,24 @@ def _agent(robot: int, state: str = "excavate", t: float = 10.0, **fields) -> Ag
     medians: dict[str, float | None] = {n: 0.0 for n in THRESHOLDS}
     medians["motor_both_loaded"] = THRESHOLDS["motor_both_loaded"]  # at its threshold
     medians["motor_single_empty"] = None  # (an empty array)
-    d = dict(tick=int(t * 100), t=t, robot=robot, state=state, x=1.0, y=0.0, heading_rad=0.0,
-             localised=True, hops=2, battery=0.5, payload=0.25, flags=["motor"], pfddr=True,
-             medians=medians, thresholds=dict(THRESHOLDS), fill={n: 7 for n in THRESHOLDS})
+    d = dict(
+        tick=int(t * 100),
+        t=t,
+        robot=robot,
+        state=state,
+        x=1.0,
+        y=0.0,
+        heading_rad=0.0,
+        localised=True,
+        hops=2,
+        battery=0.5,
+        payload=0.25,
+        flags=["motor"],
+        pfddr=True,
+        medians=medians,
+        thresholds=dict(THRESHOLDS),
+        fill={n: 7 for n in THRESHOLDS},
+    )
     return AgentState(**{**d, **fields})
 
 
@@ -41,14 +56,23 @@ def _snapshot() -> Snapshot:
     robots = [{"id": r, "alive": True, "responsive": True, "battery": 0.8 - 0.1 * r,
                "payload": 0.4, "dc": dc if r == 2 else {}, "waiting_operator": r == 2,
                "maintenance": []} for r in (1, 2)]  # fmt: skip
-    world = WorldState(tick=500, t=50.0, robots=robots, soil_face_x=[], soil_face_mass=[],
-                       metrics={})
-    events = [Event(tick=100, t=1.0, kind="fault_raised", robot=2, detail="motor"),
-              Event(tick=200, t=2.0, kind="robot_depleted", robot=1, detail=""),
-              Event(tick=300, t=3.0, kind="maintenance_started", robot=2, detail="motor")]
+    world = WorldState(
+        tick=500, t=50.0, robots=robots, soil_face_x=[], soil_face_mass=[], metrics={}
+    )
+    events = [
+        Event(tick=100, t=1.0, kind="fault_raised", robot=2, detail="motor"),
+        Event(tick=200, t=2.0, kind="robot_depleted", robot=1, detail=""),
+        Event(tick=300, t=3.0, kind="maintenance_started", robot=2, detail="motor"),
+    ]
     run = RunInfo(status="running", tick=500, t=50.0, config={}, version="x", recalled=[2])
-    return Snapshot(world=world, agents={1: _agent(1), 2: _agent(2)}, run=run, events=events,
-                    replies={}, version=1)
+    return Snapshot(
+        world=world,
+        agents={1: _agent(1), 2: _agent(2)},
+        run=run,
+        events=events,
+        replies={},
+        version=1,
+    )
 
 
 def test_the_panel_shows_true_and_inferred_dc_per_subsystem():
@@ -93,8 +117,14 @@ def test_the_panel_text_has_the_robot_its_arrays_states_and_only_its_events():
 
 def test_the_state_history_keeps_the_changes_and_starts_again_after_a_reset():
     h = StateHistory(keep=3)
-    for t, s in [(1.0, "leave_zone"), (1.1, "leave_zone"), (2.0, "to_face"), (5.0, "excavate"),
-                 (6.0, "return"), (6.1, "return")]:
+    for t, s in [
+        (1.0, "leave_zone"),
+        (1.1, "leave_zone"),
+        (2.0, "to_face"),
+        (5.0, "excavate"),
+        (6.0, "return"),
+        (6.1, "return"),
+    ]:
         h.record({1: _agent(1, s, t)})
     assert h.recent(1) == [(6.0, "return"), (5.0, "excavate"), (2.0, "to_face")]
     h.record({1: _agent(1, "leave_zone", 0.1)})  # the run started again

@@ -24,9 +24,21 @@ def test_a_realtime_agent_keeps_a_bounded_number_of_peer_ticks(run_id):
             pub = session.declare_publisher(keys.peer(2))
             n = 10 * PEER_TICKS_KEPT
             for tick in range(0, n):
-                pub.put(Peer(tick=tick, robot=2, x=0.1, y=0.0, heading_rad=0.0, localised=True,
-                             hops=1, heard=[1], state="to_face", flags=[],
-                             battery=1.0).to_msgpack())
+                pub.put(
+                    Peer(
+                        tick=tick,
+                        robot=2,
+                        x=0.1,
+                        y=0.0,
+                        heading_rad=0.0,
+                        localised=True,
+                        hops=1,
+                        heard=[1],
+                        state="to_face",
+                        flags=[],
+                        battery=1.0,
+                    ).to_msgpack()
+                )
             deadline = time.monotonic() + 10.0
             while node._latest_peers.get(2) is None or node._latest_peers[2].tick < n - 1:
                 assert time.monotonic() < deadline, "the peer messages never arrived"

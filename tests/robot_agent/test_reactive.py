@@ -27,8 +27,9 @@ VMAX = P.V_MAX
 def _drive(rf: ReactiveFddr, rng, steps: int, cmd, dc: float, load: float) -> int:
     """Frames whose delivered wheel speeds follow the model; steps until a flag, or -1."""
     for k in range(steps):
-        got = [c * equations.wheel_speed_factor(dc, load, float(rng.standard_normal()))
-               for c in cmd]
+        got = [
+            c * equations.wheel_speed_factor(dc, load, float(rng.standard_normal())) for c in cmd
+        ]
         rf.observe(frame(k, wheel_mps=got, payload=load), cmd)
         if rf.flags:
             return k + 1

@@ -175,7 +175,7 @@ def test_zone_routes_go_round_a_dead_robot_in_the_aisle_or_report_none():
             t = k / 50
             px, py = ax + (bx - ax) * t, ay + (by - ay) * t
             for ox, oy, clear in dead + slots:
-                assert (px - ox) ** 2 + (py - oy) ** 2 >= clear ** 2 - 1e-9
+                assert (px - ox) ** 2 + (py - oy) ** 2 >= clear**2 - 1e-9
     # slot 3, between its neighbours' slots behind that robot: no way there (the controller
     # then parks at the slot of a robot that died away from it)
     others = [(*lay.home_slot(j), zone_route.PARKED_CLEAR_M) for j in (1, 2, 4, 5)]
@@ -192,16 +192,19 @@ def test_the_reachability_check_agrees_with_a_star_on_random_dead_robots():
     rng = random.Random(11)
     found = {True: 0, False: 0}
     for _ in range(60):
-        dead = [(rng.uniform(-0.8, 1.0), rng.uniform(-0.9, 0.9), zone_route.BODY_CLEAR_M)
-                for _ in range(rng.randint(1, 5))]
+        dead = [
+            (rng.uniform(-0.8, 1.0), rng.uniform(-0.9, 0.9), zone_route.BODY_CLEAR_M)
+            for _ in range(rng.randint(1, 5))
+        ]
         grid = zone_route.Grid(lay, dead)
         start = (rng.uniform(-0.7, 2.5), rng.uniform(-0.3, 0.3))
         for goal in [lay.home_slot(j) for j in range(1, 6)] + [(1.5, 0.2), (-0.12, 0.0)]:
             starts = grid.starts(start)
             if not starts:
                 continue
-            a_star = zone_route._a_star(starts, grid.cell(goal), start, grid.centre,
-                                        grid.is_free, grid.nx, grid.ny, 1.0)
+            a_star = zone_route._a_star(
+                starts, grid.cell(goal), start, grid.centre, grid.is_free, grid.nx, grid.ny, 1.0
+            )
             assert grid.reaches(start, goal) == (a_star is not None), (dead, start, goal)
             found[a_star is not None] += 1
     assert found[True] > 20 and found[False] > 20, found  # both answers were put to the test
@@ -215,7 +218,7 @@ def test_a_robot_leaving_round_a_dead_robot_in_the_mouth_plans_its_way_or_waits_
     wps = a.controller._wps
     assert out.act.state == "leave_zone" and wps and wps[-1][0] > 0.6
     for wx, wy in wps:  # round it, not through it
-        assert (wx + 0.1) ** 2 + (wy - 0.1) ** 2 >= zone_route.BODY_CLEAR_M ** 2 - 1e-9
+        assert (wx + 0.1) ** 2 + (wy - 0.1) ** 2 >= zone_route.BODY_CLEAR_M**2 - 1e-9
     # two dead robots across the mouth: no way out; it waits for a person, not travelling
     b = agent_at(home)
     out = run(b, home, 3, peers=_dead((-0.02, -0.06), (0.10, 0.17)))
@@ -361,9 +364,12 @@ def test_a_blocked_robot_wedged_against_something_ahead_backs_off_before_trying_
 
 def test_a_robot_held_by_the_chain_with_no_robot_left_to_extend_it_gives_up_its_trip():
     xy = (1.9, -0.2)  # 1.91 m from the beacon, its only link
-    standing = {2: peer(2, (0.5, 0.2), state="dead"), 3: peer(3, (2.4, 0.2), state="immobile"),
-                4: peer(4, (-0.37, 0.4), state="wait_operator"),
-                5: peer(5, (-0.37, 0.8), state="wait_operator")}
+    standing = {
+        2: peer(2, (0.5, 0.2), state="dead"),
+        3: peer(3, (2.4, 0.2), state="immobile"),
+        4: peer(4, (-0.37, 0.4), state="wait_operator"),
+        5: peer(5, (-0.37, 0.8), state="wait_operator"),
+    }
     a = agent_at(xy)
     a.controller.task = "to_face"
     run(a, xy, 3, peers=standing)

@@ -132,10 +132,14 @@ def test_ideal_run_reactive_raises_nothing():
 # --- traffic (robot_agent.traffic) -----------------------------------------------------------
 
 
-@pytest.mark.parametrize("config", [
-    RunConfig(scenario="ideal", seed=3, duration=600.0),
-    RunConfig(scenario="sensor", faulty=5, pfddr=False, seed=1, duration=900.0),
-], ids=["ideal", "sensor5"])
+@pytest.mark.parametrize(
+    "config",
+    [
+        RunConfig(scenario="ideal", seed=3, duration=600.0),
+        RunConfig(scenario="sensor", faulty=5, pfddr=False, seed=1, duration=900.0),
+    ],
+    ids=["ideal", "sensor5"],
+)
 def test_whole_runs_have_no_deadlock(config):
     result = run_direct(config)
     assert result["deadlocks"] == 0, result["deadlocked_s"]

@@ -35,7 +35,9 @@ def version(i):
     return {"version": i, "ticks": n, "blob": f"{i:08d}" * n, "rows": [[i, k] for k in range(50)]}
 """
 
-WRITER = VERSION + """
+WRITER = (
+    VERSION
+    + """
 import json, sys
 from pathlib import Path
 from twin.experiments.files import write_result
@@ -46,6 +48,7 @@ while True:
     write_result(target, version(i))
     i += 1
 """
+)
 
 
 def _version(i: int) -> dict:
@@ -55,9 +58,13 @@ def _version(i: int) -> dict:
 
 
 def _spawn(code: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            process_group=0)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        process_group=0,
+    )
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
@@ -95,14 +102,17 @@ def test_results_file_survives_sigkill_at_random_points(tmp_path):
         if data != dumps_result(_version(v)):
             partial += 1
         versions_seen.add(v)
-    print(f"{kills} kills ({mid_write} in the middle of a write), {len(versions_seen)} versions "
-          f"seen; partial files found: {partial}")
+    print(
+        f"{kills} kills ({mid_write} in the middle of a write), {len(versions_seen)} versions "
+        f"seen; partial files found: {partial}"
+    )
     assert partial == 0
     assert len(versions_seen) > kills // 2  # the writer did get to write between kills
     assert mid_write >= 5  # and the kills did land inside writes
     # a leftover temp file (a kill between create and rename) is never mistaken for a result
-    assert all(p.name.startswith(".") and p.suffix == ".tmp"
-               for p in tmp_path.iterdir() if p != target)
+    assert all(
+        p.name.startswith(".") and p.suffix == ".tmp" for p in tmp_path.iterdir() if p != target
+    )
 
 
 CAMPAIGN = """
@@ -198,8 +208,10 @@ def test_campaign_killed_at_random_points_resumes_with_complete_runs(tmp_path):
     assert proc.returncode == 0 and b"done" in stdout
     partial += _check_store(out, expected)
     stored = sorted(p.stem for p in (out / "runs").glob("*.json"))
-    print(f"campaign killed {kills} times ({stored_under_kills} of {len(expected)} runs stored "
-          f"between kills); partial files found: {partial}")
+    print(
+        f"campaign killed {kills} times ({stored_under_kills} of {len(expected)} runs stored "
+        f"between kills); partial files found: {partial}"
+    )
     assert kills >= 10
     assert stored_under_kills > first  # the kills did land among stores, not only at start-up
     assert partial == 0

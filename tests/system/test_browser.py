@@ -372,8 +372,11 @@ def test_a_frozen_agent_shows_as_lost_and_comes_back(twin, browser):
     time measured is printed, the assertion allows a loaded machine 15 s); SIGCONT: it returns."""
     page = _open(browser, twin.url)
     expect(page.get_by_role("cell", name="2", exact=True).first).to_be_visible(timeout=60_000)
-    pid = next(p for p in _agent_pids(twin.proc.pid)
-               if "\x00--id\x002\x00" in Path(f"/proc/{p}/cmdline").read_text())
+    pid = next(
+        p
+        for p in _agent_pids(twin.proc.pid)
+        if "\x00--id\x002\x00" in Path(f"/proc/{p}/cmdline").read_text()
+    )
     lost = page.get_by_role("cell", name=re.compile(r"^\*?\*?agent lost|^agent lost"))
     os.kill(pid, signal.SIGSTOP)
     frozen = time.monotonic()

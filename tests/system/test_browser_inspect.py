@@ -195,9 +195,7 @@ def test_a_click_on_a_robot_in_the_scene_opens_its_panel_with_the_worlds_dc(
     page.context.close()
 
 
-def test_a_viewer_opens_a_panel_from_the_table_without_the_operators_buttons(
-    twin, browser, paused
-):
+def test_a_viewer_opens_a_panel_from_the_table_without_the_operators_buttons(twin, browser, paused):
     agents = paused
     page = tb._open(browser, twin.url)
     expect(page.get_by_text("Unlock operator controls")).to_be_visible(timeout=30_000)

@@ -75,10 +75,12 @@ def local_tiny(tmp_path_factory):
 
 def test_a_local_cluster_gives_the_local_pools_runs_csv(local_tiny, tmp_path):
     path, ref = local_tiny
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
-        assert CM.main(str(path), str(tmp_path), workers=1,
-                      scheduler=cluster.scheduler_address) == 0
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        assert (
+            CM.main(str(path), str(tmp_path), workers=1, scheduler=cluster.scheduler_address) == 0
+        )
     assert (tmp_path / "runs.csv").read_bytes() == (ref / "runs.csv").read_bytes()
     rows = list(csv.DictReader((tmp_path / "runs.csv").open()))
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
@@ -109,17 +111,21 @@ def test_on_a_cluster_a_failing_run_is_retried_once_then_recorded(tmp_path, monk
         return real(config_dict)
 
     monkeypatch.setattr(R, "_run_one", flaky)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster, set_as_default=False) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster, set_as_default=False) as client,
+    ):
         rows = R.run_campaign(camp, tmp_path / "out", executor=client.get_executor(pure=False))
     tries = log.read_text().split()
     assert tries.count(str(always)) == 2 and tries.count(str(once)) == 2
     status = {r["seed"]: r["status"] for r in rows}
     assert status[always] == "failed" and status[once] == "ok"
     assert list(status.values()).count("ok") == 3
-    failed = json.loads((tmp_path / "out" / "runs" / f"{camp.runs[0].digest()}.failed.json")
-                        .read_text())
+    failed = json.loads(
+        (tmp_path / "out" / "runs" / f"{camp.runs[0].digest()}.failed.json").read_text()
+    )
     assert "wheel fell off" in failed["error"]
 
 
@@ -131,8 +137,16 @@ def test_a_bad_scheduler_address_names_the_flag(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--scheduler" in err and "tcp://HOST:PORT" in err and "nowhere:8786" in err
     with pytest.raises(SystemExit):
-        cli(["campaign", str(path), "--out", str(tmp_path / "o"), "--scheduler",
-             "tcp://127.0.0.1:99999"])
+        cli(
+            [
+                "campaign",
+                str(path),
+                "--out",
+                str(tmp_path / "o"),
+                "--scheduler",
+                "tcp://127.0.0.1:99999",
+            ]
+        )
     assert "PORT in 1..65535" in capsys.readouterr().err
 
 
@@ -151,16 +165,16 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch
         return real_client(*args, **kwargs)
 
     monkeypatch.setattr(distributed, "Client", client)
-    code = CM.main(str(path), str(tmp_path / "o"), 1, scheduler=f"tcp://127.0.0.1:{port}",
-                  connect_timeout=2.0)
+    code = CM.main(
+        str(path), str(tmp_path / "o"), 1, scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=2.0
+    )
     assert code == 2 and tries == [2.0]
     err = capsys.readouterr().err
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot connect within 2 s" in err
     assert not list((tmp_path / "o").glob("runs/*.json"))  # nothing ran
 
 
-def test_without_distributed_the_scheduler_flag_says_what_to_install(tmp_path, capsys,
-                                                                      monkeypatch):
+def test_without_distributed_the_scheduler_flag_says_what_to_install(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     path = _write(tmp_path, "tiny.toml", TINY)
     assert CM.main(str(path), str(tmp_path / "o"), 1, scheduler="tcp://127.0.0.1:8786") == 2
@@ -169,8 +183,7 @@ def test_without_distributed_the_scheduler_flag_says_what_to_install(tmp_path, c
 
 def _stored(out: Path) -> dict[str, tuple[int, int]]:
     """Stored runs, each with (inode, mtime): a rewrite changes both."""
-    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns)
-            for p in (out / "runs").glob("*.json")}
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "runs").glob("*.json")}
 
 
 @pytest.mark.slow
@@ -182,8 +195,14 @@ def test_an_interrupted_campaign_resumes_with_no_run_lost_or_redone(tmp_path, si
     total = len(C.load(SLOW).runs)
     cmd = [*SWARM_TWIN, "campaign", str(path), "--out", str(out), "--workers", "1"]
     # its own session: the signal goes to the campaign and its worker, as Ctrl-C in a terminal
-    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 240
         while len(_stored(out) if (out / "runs").is_dir() else {}) < 2:
@@ -238,17 +257,25 @@ def test_a_killed_local_worker_costs_a_retry_not_a_run(tmp_path):
     path = _write(tmp_path, "slow.toml", SLOW)
     out = tmp_path / "out"
     total = len(C.load(SLOW).runs)
-    proc = subprocess.Popen([*SWARM_TWIN, "campaign", str(path), "--out", str(out),
-                             "--workers", "1"], cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*SWARM_TWIN, "campaign", str(path), "--out", str(out), "--workers", "1"],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 240
         while len(_stored(out) if (out / "runs").is_dir() else {}) < 1:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no run stored in 240 s"
             time.sleep(0.02)
-        workers = [p for p in _descendants(proc.pid)
-                   if b"resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes()]
+        workers = [
+            p
+            for p in _descendants(proc.pid)
+            if b"resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes()
+        ]
         assert len(workers) == 1, workers
         os.kill(workers[0], signal.SIGKILL)  # the run it was doing dies with it
         _, err = proc.communicate(timeout=600)
@@ -301,8 +328,10 @@ FIGURES = ("blocks_vs_faulty", "power_vs_faulty", "combination", "dc_at_detectio
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_figures_and_report_for_the_papers_campaign_in_small(tmp_path, capsys):
-    camp = C.Campaign("small-paper", C.load(SMALL_ISOLATION).runs + C.load(SMALL_IDEAL).runs
-                      + C.load(SMALL_COMBINATION).runs)
+    camp = C.Campaign(
+        "small-paper",
+        C.load(SMALL_ISOLATION).runs + C.load(SMALL_IDEAL).runs + C.load(SMALL_COMBINATION).runs,
+    )
     out = tmp_path / "out"
     rows = R.run_campaign(camp, out, workers=2)
     assert len(rows) == 15 and all(r["status"] == "ok" for r in rows)
@@ -343,8 +372,12 @@ def test_figures_and_report_for_the_papers_campaign_in_small(tmp_path, capsys):
 def test_a_campaign_without_some_groups_plots_what_it_has(local_tiny):
     _, out = local_tiny  # motor only, 0 or 2 faulty robots, no PFDDR, no detections
     figs = {p.name for p in (out / "figures").iterdir()}
-    assert figs == {"blocks_vs_faulty.png", "blocks_vs_faulty.svg", "power_vs_faulty.png",
-                    "power_vs_faulty.svg"}
+    assert figs == {
+        "blocks_vs_faulty.png",
+        "blocks_vs_faulty.svg",
+        "power_vs_faulty.png",
+        "power_vs_faulty.svg",
+    }
     md = (out / "report.md").read_text()
     assert "not measured" in md and "combination.png" not in md
     assert "](figures/blocks_vs_faulty.png)" in md
@@ -371,8 +404,9 @@ def test_retry_failed_runs_again_only_the_runs_recorded_as_failed(local_tiny, tm
     shutil.copytree(ref, out)
     digest = C.load(TINY).runs[2].digest()
     (out / "runs" / f"{digest}.json").unlink()
-    (out / "runs" / f"{digest}.failed.json").write_text(json.dumps(
-        {"config": {}, "error": "RuntimeError: earlier failure"}))
+    (out / "runs" / f"{digest}.failed.json").write_text(
+        json.dumps({"config": {}, "error": "RuntimeError: earlier failure"})
+    )
     assert CM.main(str(path), str(out), 1) == 1  # a resume keeps the failure
     assert "4 runs, 4 stored, 0 to run" in capsys.readouterr().err
     assert "earlier failure" in (out / "report.md").read_text()

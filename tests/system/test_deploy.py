@@ -27,8 +27,18 @@ ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 MULTI = DEPLOY / "multi-host"
 TLS = DEPLOY / "multi-host-tls"
-IDENTITIES = ["world", "robot1", "robot2", "robot3", "robot4", "robot5", "dashboard", "operator",
-              "recorder", "replay"]
+IDENTITIES = [
+    "world",
+    "robot1",
+    "robot2",
+    "robot3",
+    "robot4",
+    "robot5",
+    "dashboard",
+    "operator",
+    "recorder",
+    "replay",
+]
 #: After a probe went through: time for anything else in flight (e.g. a denied put sent on
 #: another session) to have arrived. Readiness itself is never a fixed sleep: see ``until``.
 SETTLE_S = 1.0
@@ -36,8 +46,9 @@ PROBE = b"probe"
 
 
 def _load_generator():
-    spec = importlib.util.spec_from_file_location("make_router_config",
-                                                  DEPLOY / "make-router-config.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_router_config", DEPLOY / "make-router-config.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -64,10 +75,20 @@ def router_conf(path: Path, endpoint: str, creds: Path | None = None) -> zenoh.C
     return conf
 
 
-def client_conf(path: Path, endpoint: str, user: str | None = None,
-                password_file: Path | None = None, timeout_ms: int = 10_000) -> zenoh.Config:
-    return zenoh_config(config_file=path, connect=[endpoint], user=user,
-                        password_file=password_file, connect_timeout_ms=timeout_ms)
+def client_conf(
+    path: Path,
+    endpoint: str,
+    user: str | None = None,
+    password_file: Path | None = None,
+    timeout_ms: int = 10_000,
+) -> zenoh.Config:
+    return zenoh_config(
+        config_file=path,
+        connect=[endpoint],
+        user=user,
+        password_file=password_file,
+        connect_timeout_ms=timeout_ms,
+    )
 
 
 class Deployment:
@@ -185,8 +206,10 @@ def test_robot_cannot_put_on_another_robots_keys(deployment, run_id):
     assert wait_for(lambda: all(inbox.count(k) == n for k in own), 60.0), inbox.keys
     time.sleep(SETTLE_S)  # sent before the own puts on the same link: already here if ever
     spoofed = sum(inbox.count(f"{keys.root}/robot/2/{leaf}") for leaf in ("act", "peer", "state"))
-    print(f"spoofed puts delivered: {spoofed} of {3 * n}; own puts delivered: "
-          f"{sum(inbox.count(k) for k in own)} of {3 * n}")
+    print(
+        f"spoofed puts delivered: {spoofed} of {3 * n}; own puts delivered: "
+        f"{sum(inbox.count(k) for k in own)} of {3 * n}"
+    )
     assert spoofed == 0
 
 
@@ -203,12 +226,14 @@ def test_robot_cannot_hear_another_robots_sense_or_fake_its_liveliness(deploymen
         robot1.declare_subscriber(keys.all_robots("sense"), wildcard),
         # history: the tokens below are seen even if they reach the router before this
         # subscriber does (on a busy machine they did, and robot 1's own never showed up)
-        world.liveliness().declare_subscriber(keys.alive_robots,
-                                              lambda s: alive.append(str(s.key_expr)),
-                                              history=True),
+        world.liveliness().declare_subscriber(
+            keys.alive_robots, lambda s: alive.append(str(s.key_expr)), history=True
+        ),
     ]
-    deployment.entities += [robot1.liveliness().declare_token(keys.alive_robot(2)),
-                            robot1.liveliness().declare_token(keys.alive_robot(1))]
+    deployment.entities += [
+        robot1.liveliness().declare_token(keys.alive_robot(2)),
+        robot1.liveliness().declare_token(keys.alive_robot(1)),
+    ]
     probe(world, keys.sense(1), inbox)
 
     def frames() -> None:  # robot 2's first: had it been let through, it would be in by now
@@ -234,8 +259,11 @@ class Queryable:
 
 
 def ask(session: zenoh.Session, key: str, timeout: float = 3.0) -> list[bytes]:
-    return [r.ok.payload.to_bytes() for r in session.get(key, payload=b"cmd", timeout=timeout)
-            if r.ok is not None]
+    return [
+        r.ok.payload.to_bytes()
+        for r in session.get(key, payload=b"cmd", timeout=timeout)
+        if r.ok is not None
+    ]
 
 
 def test_only_the_operator_may_command(deployment, run_id):
@@ -249,10 +277,16 @@ def test_only_the_operator_may_command(deployment, run_id):
     robot1 = deployment.login("robot1")
     operator = deployment.login("operator", "operator.json5")
     for s in (viewer, robot1, operator):  # everyone may read the run's configuration
-        until(lambda s=s: None, lambda s=s: ask(s, keys.world_config, 1.0) == [b"done"],
-              what="world/config query")
-    until(lambda: None, lambda: ask(operator, keys.cmd_maintain, 1.0) == [b"done"],
-          what="operator's maintain")
+        until(
+            lambda s=s: None,
+            lambda s=s: ask(s, keys.world_config, 1.0) == [b"done"],
+            what="world/config query",
+        )
+    until(
+        lambda: None,
+        lambda: ask(operator, keys.cmd_maintain, 1.0) == [b"done"],
+        what="operator's maintain",
+    )
     assert ask(operator, f"{keys.root}/world/cmd/control") == [b"done"]
     seen = (maintain.received, control.received)
     for s in (viewer, robot1):
@@ -285,9 +319,9 @@ def test_the_recorder_hears_everything_a_robot_only_its_share(deployment, run_id
     everything, nosy, alive = Inbox(), Inbox(), []
     deployment.entities += [
         recorder.declare_subscriber(f"{keys.root}/**", everything),
-        recorder.liveliness().declare_subscriber(f"{keys.root}/**",
-                                                 lambda s: alive.append(str(s.key_expr)),
-                                                 history=True),
+        recorder.liveliness().declare_subscriber(
+            f"{keys.root}/**", lambda s: alive.append(str(s.key_expr)), history=True
+        ),
         robot1.declare_subscriber(f"{keys.root}/**", nosy),
     ]
     probe(robot1, keys.act(1), everything)
@@ -313,8 +347,11 @@ def test_replay_may_publish_the_recorded_run(deployment, run_id):
     probe(replay, keys.state(3), inbox)
     config = Queryable(replay, keys.world_config)
     deployment.entities.append(config.q)
-    until(lambda: None, lambda: ask(viewer, keys.world_config, 1.0) == [b"done"],
-          what="world/config answered by the replay")
+    until(
+        lambda: None,
+        lambda: ask(viewer, keys.world_config, 1.0) == [b"done"],
+        what="world/config answered by the replay",
+    )
 
 
 def test_wrong_password_is_refused_at_connect(deployment, tmp_path):
@@ -322,8 +359,9 @@ def test_wrong_password_is_refused_at_connect(deployment, tmp_path):
     bad.write_text("not-the-password\n")
     t0 = time.monotonic()
     with pytest.raises(zenoh.ZError):
-        zenoh.open(client_conf(MULTI / "agent.json5", deployment.endpoint, "robot1", bad,
-                               timeout_ms=2000))
+        zenoh.open(
+            client_conf(MULTI / "agent.json5", deployment.endpoint, "robot1", bad, timeout_ms=2000)
+        )
     with pytest.raises(zenoh.ZError):  # nor without credentials at all
         zenoh.open(client_conf(MULTI / "agent.json5", deployment.endpoint, timeout_ms=2000))
     print(f"two refused logins took {time.monotonic() - t0:.1f} s")
@@ -349,8 +387,11 @@ def test_an_unknown_identity_may_do_nothing(deployment, tmp_path, run_id):
         d2.entities.append(config.q)
         robot1 = d2.login("robot1")
         probe(robot1, keys.act(1), inbox)
-        until(lambda: None, lambda: ask(robot1, keys.world_config, 1.0) == [b"done"],
-              what="world/config query")
+        until(
+            lambda: None,
+            lambda: ask(robot1, keys.world_config, 1.0) == [b"done"],
+            what="world/config query",
+        )
         seen = config.received
         guest = d2.login("guest")
         put(guest, keys.act(1), b"x")
@@ -376,8 +417,11 @@ def test_the_spoofing_check_can_fail_without_access_control(tmp_path, run_id):
         inbox = Inbox()
         d.entities.append(world.declare_subscriber(keys.all_robots("act"), inbox))
         robot1 = d.login("robot1")
-        until(lambda: put(robot1, keys.act(2), b"spoofed"), lambda: inbox.count(keys.act(2)) > 0,
-              what="spoofed put without access control")
+        until(
+            lambda: put(robot1, keys.act(2), b"spoofed"),
+            lambda: inbox.count(keys.act(2)) > 0,
+            what="spoofed put without access control",
+        )
     finally:
         d.close()
 
@@ -385,8 +429,9 @@ def test_the_spoofing_check_can_fail_without_access_control(tmp_path, run_id):
 # --- payload size: zenoh's low_pass_filter in every shipped config --------------------------
 
 
-def _size_check(router: zenoh.Config, publisher: zenoh.Config, subscriber: zenoh.Config,
-                key: str) -> list[int]:
+def _size_check(
+    router: zenoh.Config, publisher: zenoh.Config, subscriber: zenoh.Config, key: str
+) -> list[int]:
     """Put MAX_PAYLOAD_BYTES + 1, then MAX_PAYLOAD_BYTES; the sizes that arrived."""
     with zenoh.open(router), zenoh.open(subscriber) as sub_s, zenoh.open(publisher) as pub_s:
         inbox = Inbox()
@@ -410,8 +455,12 @@ def test_router_configs_refuse_oversized_payloads(tmp_path, run_id):
     """Clients without a filter of their own; each shipped router drops the oversized put."""
     key = Keys(run_id).world_state
     ep = free_tcp_endpoint()
-    sizes = _size_check(router_conf(DEPLOY / "single-host" / "world.json5", ep),
-                        _plain_client(ep), _plain_client(ep), key)
+    sizes = _size_check(
+        router_conf(DEPLOY / "single-host" / "world.json5", ep),
+        _plain_client(ep),
+        _plain_client(ep),
+        key,
+    )
     assert sizes == [MAX_PAYLOAD_BYTES], "single-host world.json5"
 
     creds, pw = write_credentials(tmp_path)
@@ -423,14 +472,22 @@ def test_router_configs_refuse_oversized_payloads(tmp_path, run_id):
         c.insert_json5("transport/auth/usrpwd/password", json.dumps(pw[user].read_text().strip()))
         return c
 
-    sizes = _size_check(router_conf(MULTI / "router.json5", ep, creds), login("world"),
-                        login("dashboard"), key)
+    sizes = _size_check(
+        router_conf(MULTI / "router.json5", ep, creds), login("world"), login("dashboard"), key
+    )
     assert sizes == [MAX_PAYLOAD_BYTES], "multi-host router.json5"
 
 
-@pytest.mark.parametrize("client_file", [DEPLOY / "single-host" / "client.json5",
-                                         MULTI / "agent.json5", MULTI / "world.json5",
-                                         MULTI / "dashboard.json5", MULTI / "operator.json5"])
+@pytest.mark.parametrize(
+    "client_file",
+    [
+        DEPLOY / "single-host" / "client.json5",
+        MULTI / "agent.json5",
+        MULTI / "world.json5",
+        MULTI / "dashboard.json5",
+        MULTI / "operator.json5",
+    ],
+)
 def test_client_configs_refuse_to_send_oversized_payloads(client_file, run_id):
     """A router without a filter: the publisher's own shipped config drops the oversized put."""
     key = Keys(run_id).world_state
@@ -453,8 +510,12 @@ def test_every_shipped_config_parses_and_filters_payloads():
     for f in files:
         conf = zenoh.Config.from_file(str(f))  # raises on any key zenoh does not know
         filters = json.loads(conf.get_json("low_pass_filter"))
-        assert any(lp["size_limit"] == MAX_PAYLOAD_BYTES and "swarm/@v1/**" in lp["key_exprs"]
-                   and {"put", "query", "reply"} <= set(lp["messages"]) for lp in filters), f
+        assert any(
+            lp["size_limit"] == MAX_PAYLOAD_BYTES
+            and "swarm/@v1/**" in lp["key_exprs"]
+            and {"put", "query", "reply"} <= set(lp["messages"])
+            for lp in filters
+        ), f
         assert json.loads(conf.get_json("scouting/multicast/enabled")) is False, f
 
 
@@ -476,8 +537,12 @@ def test_every_shipped_tcp_config_opens_a_session(tmp_path):
         zenoh.open(client_conf(single / "client.json5", ep)).close()
     ep = free_tcp_endpoint()
     with zenoh.open(router_conf(MULTI / "router.json5", ep, creds)):
-        for name, user in (("world", "world"), ("agent", "robot3"), ("dashboard", "dashboard"),
-                           ("operator", "operator")):
+        for name, user in (
+            ("world", "world"),
+            ("agent", "robot3"),
+            ("dashboard", "dashboard"),
+            ("operator", "operator"),
+        ):
             zenoh.open(client_conf(MULTI / f"{name}.json5", ep, user, pw[user])).close()
 
 
@@ -489,8 +554,12 @@ def dev_certs(tmp_path) -> Path:
     if shutil.which("openssl") is None:
         pytest.skip("openssl not installed: cannot make development certificates")
     out = tmp_path / "tls"
-    p = subprocess.run(["sh", str(TLS / "make-dev-certs.sh"), str(out), "swarm-router",
-                        "127.0.0.1"], capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        ["sh", str(TLS / "make-dev-certs.sh"), str(out), "swarm-router", "127.0.0.1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 0, p.stderr
     assert (out / "router-key.pem").stat().st_mode & 0o077 == 0  # the key is private
     return out
@@ -498,17 +567,18 @@ def dev_certs(tmp_path) -> Path:
 
 def tls_router(certs: Path, endpoint: str, creds: Path) -> zenoh.Config:
     conf = router_conf(TLS / "router.json5", endpoint, creds)
-    conf.insert_json5("transport/link/tls/listen_certificate",
-                      json.dumps(str(certs / "router.pem")))
-    conf.insert_json5("transport/link/tls/listen_private_key",
-                      json.dumps(str(certs / "router-key.pem")))
+    conf.insert_json5(
+        "transport/link/tls/listen_certificate", json.dumps(str(certs / "router.pem"))
+    )
+    conf.insert_json5(
+        "transport/link/tls/listen_private_key", json.dumps(str(certs / "router-key.pem"))
+    )
     return conf
 
 
 def tls_client(file: str, endpoint: str, user: str, pw: Path, ca: Path | None) -> zenoh.Config:
     conf = client_conf(TLS / file, endpoint, user, pw, timeout_ms=3000)
-    conf.insert_json5("transport/link/tls/root_ca_certificate",
-                      json.dumps(str(ca) if ca else None))
+    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(ca) if ca else None))
     return conf
 
 
@@ -519,8 +589,10 @@ def test_tls_with_the_swarms_ca_and_a_password(tmp_path, dev_certs, run_id):
     ep = f"tls/127.0.0.1:{port}"
     ca = dev_certs / "ca.pem"
     with zenoh.open(tls_router(dev_certs, ep, creds)):
-        with zenoh.open(tls_client("world.json5", ep, "world", pw["world"], ca)) as world, \
-                zenoh.open(tls_client("agent.json5", ep, "robot1", pw["robot1"], ca)) as robot1:
+        with (
+            zenoh.open(tls_client("world.json5", ep, "world", pw["world"], ca)) as world,
+            zenoh.open(tls_client("agent.json5", ep, "robot1", pw["robot1"], ca)) as robot1,
+        ):
             inbox = Inbox()
             sub = world.declare_subscriber(keys.all_robots("act"), inbox)
             try:
@@ -537,17 +609,28 @@ def test_tls_with_the_swarms_ca_and_a_password(tmp_path, dev_certs, run_id):
         # no CA (zenoh then trusts only the public web roots), another CA, a wrong password,
         # plain tcp: all refused
         other = tmp_path / "other"
-        subprocess.run(["sh", str(TLS / "make-dev-certs.sh"), str(other), "127.0.0.1"],
-                       capture_output=True, timeout=60, check=True)
+        subprocess.run(
+            ["sh", str(TLS / "make-dev-certs.sh"), str(other), "127.0.0.1"],
+            capture_output=True,
+            timeout=60,
+            check=True,
+        )
         bad = tmp_path / "bad.password"
         bad.write_text("wrong\n")
         for label, conf in (
             ("no CA", tls_client("agent.json5", ep, "robot1", pw["robot1"], None)),
-            ("another CA", tls_client("agent.json5", ep, "robot1", pw["robot1"],
-                                      other / "ca.pem")),
+            ("another CA", tls_client("agent.json5", ep, "robot1", pw["robot1"], other / "ca.pem")),
             ("wrong password", tls_client("agent.json5", ep, "robot1", bad, ca)),
-            ("plain tcp", client_conf(MULTI / "agent.json5", f"tcp/127.0.0.1:{port}", "robot1",
-                                      pw["robot1"], timeout_ms=3000)),
+            (
+                "plain tcp",
+                client_conf(
+                    MULTI / "agent.json5",
+                    f"tcp/127.0.0.1:{port}",
+                    "robot1",
+                    pw["robot1"],
+                    timeout_ms=3000,
+                ),
+            ),
         ):
             with pytest.raises(zenoh.ZError):
                 zenoh.open(conf)
@@ -560,9 +643,14 @@ def test_tls_with_the_swarms_ca_and_a_password(tmp_path, dev_certs, run_id):
 def _router_process(args: list[str], tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     log = tmp_path / "router.log"
     with open(log, "w") as f:
-        p = subprocess.Popen([sys.executable, "-m", "twin.launch", "router", *args], cwd=ROOT,
-                             stdout=f, stderr=subprocess.STDOUT, start_new_session=True,
-                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        p = subprocess.Popen(
+            [sys.executable, "-m", "twin.launch", "router", *args],
+            cwd=ROOT,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
     return p, log
 
 
@@ -576,14 +664,17 @@ def _wait_listening(p: subprocess.Popen, log: Path) -> str:
 def test_router_command_serves_clients_and_stops_cleanly_on_sigterm(tmp_path, run_id):
     creds, pw = write_credentials(tmp_path)
     ep = free_tcp_endpoint()
-    p, log = _router_process(["-c", str(MULTI / "router.json5"), "--credentials", str(creds),
-                              "-l", ep], tmp_path)
+    p, log = _router_process(
+        ["-c", str(MULTI / "router.json5"), "--credentials", str(creds), "-l", ep], tmp_path
+    )
     try:
         text = _wait_listening(p, log)
         assert ep in text and "user/password auth, access control on" in text, text
         keys = Keys(run_id)
-        with zenoh.open(client_conf(MULTI / "world.json5", ep, "world", pw["world"])) as world, \
-                zenoh.open(client_conf(MULTI / "agent.json5", ep, "robot4", pw["robot4"])) as r4:
+        with (
+            zenoh.open(client_conf(MULTI / "world.json5", ep, "world", pw["world"])) as world,
+            zenoh.open(client_conf(MULTI / "agent.json5", ep, "robot4", pw["robot4"])) as r4,
+        ):
             inbox = Inbox()
             sub = world.declare_subscriber(keys.act(4), inbox)
             probe(r4, keys.act(4), inbox)
@@ -620,14 +711,32 @@ def test_router_command_defaults_to_loopback(tmp_path):
 
 
 def test_router_command_names_a_bad_flag(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "twin.launch", "router", "--credentials",
-                        str(tmp_path / "missing")], cwd=ROOT, capture_output=True, text=True,
-                       timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-m", "twin.launch", "router", "--credentials", str(tmp_path / "missing")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 2 and "--credentials" in p.stderr, p.stderr
-    p = subprocess.run([sys.executable, "-m", "twin.launch", "agent", "--id", "1",
-                        "--user", "robot1",
-                        "--password-file", str(tmp_path / "missing")], cwd=ROOT,
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.launch",
+            "agent",
+            "--id",
+            "1",
+            "--user",
+            "robot1",
+            "--password-file",
+            str(tmp_path / "missing"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 2 and "--password-file" in p.stderr, p.stderr
 
 
@@ -642,18 +751,39 @@ def test_lockstep_run_through_the_acl_router_equals_one_host(tmp_path):
 
     port = int(free_tcp_endpoint().rsplit(":", 1)[1])
     deployed = deployed_run(tmp_path, "127.0.0.1", port)
-    assert json.dumps(deployed, sort_keys=True) == json.dumps(single_host_run(tmp_path),
-                                                                sort_keys=True)
+    assert json.dumps(deployed, sort_keys=True) == json.dumps(
+        single_host_run(tmp_path), sort_keys=True
+    )
 
 
 def test_maintain_with_a_wrong_password_gives_up(deployment, tmp_path):
     bad = tmp_path / "bad.password"
     bad.write_text("wrong\n")
     t0 = time.monotonic()
-    p = subprocess.run([sys.executable, "-m", "twin.launch", "maintain", "--robot", "1",
-                        "-c", str(MULTI / "operator.json5"), "-e", deployment.endpoint,
-                        "--user", "operator", "--password-file", str(bad), "--timeout", "2"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.launch",
+            "maintain",
+            "--robot",
+            "1",
+            "-c",
+            str(MULTI / "operator.json5"),
+            "-e",
+            deployment.endpoint,
+            "--user",
+            "operator",
+            "--password-file",
+            str(bad),
+            "--timeout",
+            "2",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     took = time.monotonic() - t0
     assert p.returncode == 2 and "cannot reach the world" in p.stderr, p.stderr
     print(f"maintain with a wrong password exited {p.returncode} after {took:.1f} s")

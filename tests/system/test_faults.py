@@ -81,17 +81,20 @@ def live_run(config: RunConfig, start_tick: int):
 
             def on_state(sample):
                 ws = decode(WorldState, sample.payload.to_bytes())
-                live.states.append((time.monotonic(), ws.tick,
-                                    {row["id"]: row for row in ws.robots}))
+                live.states.append(
+                    (time.monotonic(), ws.tick, {row["id"]: row for row in ws.robots})
+                )
 
             def on_agent(sample):
                 robot = keys.robot_id(str(sample.key_expr))
                 msg = decode(AgentState, sample.payload.to_bytes(), robot=robot)
                 live.agent_states.setdefault(robot, []).append((time.monotonic(), msg))
 
-            subs = [session.declare_subscriber(keys.world_events, on_event),
-                    session.declare_subscriber(keys.world_state, on_state),
-                    session.declare_subscriber(keys.all_robots("state"), on_agent)]
+            subs = [
+                session.declare_subscriber(keys.world_events, on_event),
+                session.declare_subscriber(keys.world_state, on_state),
+                session.declare_subscriber(keys.all_robots("state"), on_agent),
+            ]
             t.start()
             try:
                 while node.world.tick < start_tick and t.is_alive():
@@ -111,15 +114,21 @@ def live_run(config: RunConfig, start_tick: int):
 # A child of a process that has zenoh open must not run Python between fork and exec (a zenoh
 # thread may hold a lock the child then waits for): this launcher sets PR_SET_PDEATHSIG after
 # the exec instead, then becomes the real command.
-_LAUNCH = ("import ctypes, os, signal, sys; "
-           "ctypes.CDLL('libc.so.6').prctl(1, signal.SIGTERM); "
-           "os.execv(sys.executable, [sys.executable, '-m', 'twin.launch', *sys.argv[1:]])")
+_LAUNCH = (
+    "import ctypes, os, signal, sys; "
+    "ctypes.CDLL('libc.so.6').prctl(1, signal.SIGTERM); "
+    "os.execv(sys.executable, [sys.executable, '-m', 'twin.launch', *sys.argv[1:]])"
+)
 
 
 def spawn_cli(*args: str, log=None) -> subprocess.Popen:
     """``swarm-twin ARGS`` as a process that dies with this one (safe with zenoh open here)."""
-    return subprocess.Popen([sys.executable, "-c", _LAUNCH, *args], stdin=subprocess.DEVNULL,
-                            stdout=log or subprocess.DEVNULL, stderr=log or subprocess.DEVNULL)
+    return subprocess.Popen(
+        [sys.executable, "-c", _LAUNCH, *args],
+        stdin=subprocess.DEVNULL,
+        stdout=log or subprocess.DEVNULL,
+        stderr=log or subprocess.DEVNULL,
+    )
 
 
 def run_flags(config: RunConfig) -> list[str]:
@@ -194,8 +203,19 @@ def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
         os.kill(live.procs[0].pid, signal.SIGKILL)
         lost_at = live.wait_event("agent_lost", 1, after=killed_at)
         started_at = time.monotonic()
-        live.procs.append(spawn_cli("agent", "--id", "1", "--run-id", run_id, "--mode", "client",
-                                    "--connect", live.endpoint))
+        live.procs.append(
+            spawn_cli(
+                "agent",
+                "--id",
+                "1",
+                "--run-id",
+                run_id,
+                "--mode",
+                "client",
+                "--connect",
+                live.endpoint,
+            )
+        )
         rejoined_at = live.wait_event("agent_rejoined", 1, after=started_at)
         deadline = time.monotonic() + 120
         localised = moved = None
@@ -206,15 +226,18 @@ def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
             rows = [(t, rows[1]) for t, _, rows in live.states if t > rejoined_at]
             if rows:
                 x0, y0 = rows[0][1]["x"], rows[0][1]["y"]
-                moved = moved or next((t for t, r in rows
-                                       if math.dist((r["x"], r["y"]), (x0, y0)) > 0.05), None)
+                moved = moved or next(
+                    (t for t, r in rows if math.dist((r["x"], r["y"]), (x0, y0)) > 0.05), None
+                )
         tick_rejoined = live.node.world.tick
         result = live.finish()
     states_after = [m.state for t, m in live.agent_states.get(1, []) if t > rejoined_at]
-    print(f"agent 1 lost {1000 * (lost_at - killed_at):.0f} ms after SIGKILL; new process "
-          f"rejoined {rejoined_at - started_at:.2f} s after its start, localised "
-          f"{(localised or 0) - rejoined_at:.2f} s and moving {(moved or 0) - rejoined_at:.2f} s "
-          f"later; states after: {sorted(set(states_after))}")
+    print(
+        f"agent 1 lost {1000 * (lost_at - killed_at):.0f} ms after SIGKILL; new process "
+        f"rejoined {rejoined_at - started_at:.2f} s after its start, localised "
+        f"{(localised or 0) - rejoined_at:.2f} s and moving {(moved or 0) - rejoined_at:.2f} s "
+        f"later; states after: {sorted(set(states_after))}"
+    )
     assert localised is not None, "the restarted agent never reported itself localised"
     assert moved is not None, "robot 1 never moved after its agent rejoined"
     assert result is not None and result["ticks"] == 6000
@@ -245,9 +268,11 @@ class Observer:
             up = {row["id"] for row in ws.robots if row["responsive"]}
             self.states.append((time.monotonic(), ws.tick, up))
 
-        self.subs = [self.session.declare_subscriber(keys.world_run, on_run),
-                     self.session.declare_subscriber(keys.world_events, on_event),
-                     self.session.declare_subscriber(keys.world_state, on_state)]
+        self.subs = [
+            self.session.declare_subscriber(keys.world_run, on_run),
+            self.session.declare_subscriber(keys.world_events, on_event),
+            self.session.declare_subscriber(keys.world_state, on_state),
+        ]
 
     def tick(self) -> int:
         return self.runs[-1][1].tick if self.runs else -1
@@ -292,8 +317,18 @@ def routed(config: RunConfig, tmp_path):
     try:
         _wait_listening(endpoint)
         for r in range(1, config.robots + 1):
-            procs[f"agent-{r}"] = spawn_cli("agent", "--id", str(r), "--run-id", config.run_id,
-                                            "-m", "client", "-e", endpoint, log=log)
+            procs[f"agent-{r}"] = spawn_cli(
+                "agent",
+                "--id",
+                str(r),
+                "--run-id",
+                config.run_id,
+                "-m",
+                "client",
+                "-e",
+                endpoint,
+                log=log,
+            )
         observer = Observer(endpoint, config.run_id)
         yield endpoint, procs, observer, log
     finally:
@@ -330,8 +365,7 @@ def test_world_restarted_under_running_agents(run_id, tmp_path):
         crashed = [n for n, p in procs.items() if n != "world" and p.poll() is not None]
         assert not crashed, f"{crashed} died with the world"
         second = tmp_path / "second.json"
-        procs["world2"] = spawn_cli("world", *flags, "-e", endpoint, "--out", str(second),
-                                    log=log)
+        procs["world2"] = spawn_cli("world", *flags, "-e", endpoint, "--out", str(second), log=log)
         assert procs["world2"].wait(timeout=240) == 0
         done_s = time.monotonic() - killed_at
         agents = [p for n, p in procs.items() if n.startswith("agent")]
@@ -342,8 +376,10 @@ def test_world_restarted_under_running_agents(run_id, tmp_path):
     clean = run_direct(config)
     clean.pop("rejected_messages")
     identical = dumps_result(result) == dumps_result(clean)
-    print(f"world restarted: new run completed {done_s:.1f} s after the kill; "
-          f"results identical to a clean run: {identical}")
+    print(
+        f"world restarted: new run completed {done_s:.1f} s after the kill; "
+        f"results identical to a clean run: {identical}"
+    )
     assert result["ticks"] == 2000
     assert identical
 
@@ -353,8 +389,9 @@ def test_router_restarted_the_twin_resumes(run_id, tmp_path):
     """kill -9 the router of a multi-host deployment (world, agents and an observer are its
     clients over loopback tcp) and start it again on the same port: everyone reconnects, the
     agents rejoin, the ticks advance again and the run completes."""
-    config = RunConfig(scenario="ideal", duration=30.0, seed=2, run_id=run_id, clock="realtime",
-                       speed=2.0)
+    config = RunConfig(
+        scenario="ideal", duration=30.0, seed=2, run_id=run_id, clock="realtime", speed=2.0
+    )
     flags = [*run_flags(config), "-m", "client", "--quiet"]
     with routed(config, tmp_path) as (endpoint, procs, observer, log):
         out = tmp_path / "result.json"
@@ -373,16 +410,24 @@ def test_router_restarted_the_twin_resumes(run_id, tmp_path):
         deadline = time.monotonic() + 60
         resumed = None
         while resumed is None and time.monotonic() < deadline:
-            resumed = next(((t, tick) for t, tick, up in list(observer.states)
-                            if t > listening_at and up == everyone), None)
+            resumed = next(
+                (
+                    (t, tick)
+                    for t, tick, up in list(observer.states)
+                    if t > listening_at and up == everyone
+                ),
+                None,
+            )
             time.sleep(0.02)
         assert procs["world"].wait(timeout=120) == 0
     result = json.loads(out.read_text())
     rejoined = {r for t, kind, r in observer.event_log if kind == "agent_rejoined"}
-    print(f"router restarted: listening {listening_at - killed_at:.2f} s after the kill; world "
-          f"heard again {heard_at - listening_at:.2f} s and all agents responsive "
-          f"{(resumed[0] if resumed else float('nan')) - listening_at:.2f} s after it listened "
-          f"(rejoin events seen for {sorted(rejoined)})")
+    print(
+        f"router restarted: listening {listening_at - killed_at:.2f} s after the kill; world "
+        f"heard again {heard_at - listening_at:.2f} s and all agents responsive "
+        f"{(resumed[0] if resumed else float('nan')) - listening_at:.2f} s after it listened "
+        f"(rejoin events seen for {sorted(rejoined)})"
+    )
     assert resumed is not None, "the agents never became responsive again"
     assert resumed[1] > tick_at_kill
     assert result["ticks"] == 3000
@@ -410,9 +455,11 @@ def _ticks_per_s(config: RunConfig, stalled_keys: list[str] | None) -> float:
     with live_run(config, start_tick=100) as live:
         stalled = None
         if stalled_keys:
-            stalled = subprocess.Popen([sys.executable, "-c", STALLED, live.endpoint,
-                                        config.run_id, *stalled_keys],
-                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+            stalled = subprocess.Popen(
+                [sys.executable, "-c", STALLED, live.endpoint, config.run_id, *stalled_keys],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+            )
             assert stalled.stdout.readline().strip() == b"ready"
         t0, tick0 = time.monotonic(), live.node.world.tick
         result = live.finish()
@@ -435,6 +482,8 @@ def test_a_stalled_dashboard_does_not_slow_the_world(run_id):
     other = config.replace(run_id=run_id + "s")
     keys = Keys(other.run_id)
     stalled = _ticks_per_s(other, [keys.world_state, keys.all_robots("state"), keys.world_events])
-    print(f"lockstep ticks/s: {free:.0f} alone, {stalled:.0f} with a stalled dashboard "
-          f"(ratio {stalled / free:.2f})")
+    print(
+        f"lockstep ticks/s: {free:.0f} alone, {stalled:.0f} with a stalled dashboard "
+        f"(ratio {stalled / free:.2f})"
+    )
     assert stalled > 0.3 * free

@@ -66,8 +66,9 @@ def valid_messages(config: RunConfig) -> dict[type, list[dict]]:
     world = World(config)
     frames = world.reset()
     agents = {r: RobotAgent(r, config) for r in frames}
-    out: dict[type, list[dict]] = {c: [] for c in (SenseFrame, Act, Peer, AgentState,
-                                                   WorldState, Event, RunInfo)}
+    out: dict[type, list[dict]] = {
+        c: [] for c in (SenseFrame, Act, Peer, AgentState, WorldState, Event, RunInfo)
+    }
     for _ in range(25):
         acts = {}
         for r, f in frames.items():
@@ -82,12 +83,14 @@ def valid_messages(config: RunConfig) -> dict[type, list[dict]]:
         frames = world.step(acts)
     out[WorldState].append(world.world_state().to_dict())
     out[Event] = [Event(tick=3, t=0.03, kind="fault_raised", robot=2, detail="motor").to_dict()]
-    out[RunInfo] = [RunInfo(status="ended", tick=5, t=0.05, config=config.to_dict(),
-                            version="1").to_dict()]
+    out[RunInfo] = [
+        RunInfo(status="ended", tick=5, t=0.05, config=config.to_dict(), version="1").to_dict()
+    ]
     out[MaintainCommand] = [MaintainCommand(robot=1, subsystems=["motor"]).to_dict()]
-    out[ControlCommand] = [ControlCommand(action="pause").to_dict(),
-                           ControlCommand(action="degrade", robot=2, value=0.1,
-                                          subsystem="motor").to_dict()]
+    out[ControlCommand] = [
+        ControlCommand(action="pause").to_dict(),
+        ControlCommand(action="degrade", robot=2, value=0.1, subsystem="motor").to_dict(),
+    ]
     return out
 
 
@@ -97,13 +100,36 @@ WRONG_TYPES = ["x", "", [], [1], {}, {"a": 1}, None, b"\x00", 1.5, True, False, 
 BAD_FLOATS = [math.nan, math.inf, -math.inf]
 OUT_OF_RANGE = [1e300, -1e300, 2**63, -(2**63), -1, 10**18, 1e9 + 1, -4.5, 1e5]
 BAD_VERSIONS = [0, 2, 99, -1, "1", 1.0, None, True, 2**64 - 1, [1]]
-HUGE_HEADERS = [b"\xdd\xff\xff\xff\xff", b"\xdf\xff\xff\xff\xff", b"\xdb\xff\xff\xff\xff",
-                b"\xc6\xff\xff\xff\xff", b"\xc9\xff\xff\xff\xff\x01", b"\xdc\xff\xff",
-                b"\xde\xff\xff", b"\xda\xff\xff"]
-FAMILIES = ["random_bytes", "truncated", "trailing", "deep_nesting", "huge_length", "oversize",
-            "not_a_map", "wrong_type", "nan_inf", "out_of_range", "bad_length",
-            "schema_version", "missing_field", "other_robot", "ext_type", "bad_utf8",
-            "non_str_keys", "deep_field"]
+HUGE_HEADERS = [
+    b"\xdd\xff\xff\xff\xff",
+    b"\xdf\xff\xff\xff\xff",
+    b"\xdb\xff\xff\xff\xff",
+    b"\xc6\xff\xff\xff\xff",
+    b"\xc9\xff\xff\xff\xff\x01",
+    b"\xdc\xff\xff",
+    b"\xde\xff\xff",
+    b"\xda\xff\xff",
+]
+FAMILIES = [
+    "random_bytes",
+    "truncated",
+    "trailing",
+    "deep_nesting",
+    "huge_length",
+    "oversize",
+    "not_a_map",
+    "wrong_type",
+    "nan_inf",
+    "out_of_range",
+    "bad_length",
+    "schema_version",
+    "missing_field",
+    "other_robot",
+    "ext_type",
+    "bad_utf8",
+    "non_str_keys",
+    "deep_field",
+]
 # oversize payloads are 1 MiB each: a few of them make the point without hogging the machine
 FAMILY_WEIGHTS = {f: (0.05 if f == "oversize" else 1.0) for f in FAMILIES}
 
@@ -138,8 +164,9 @@ def candidate(rng: random.Random, family: str, cls: type, good: dict, robot: int
         return rng.choice([head, _field_header(name) + head, head + rng.randbytes(8)])
     if family == "oversize":
         n = MAX_PAYLOAD_BYTES + rng.randint(1, 4096)
-        return rng.choice([b"\x00" * n, _field_header(name) + b"\xc6" + n.to_bytes(4, "big")
-                           + bytes(n)])
+        return rng.choice(
+            [b"\x00" * n, _field_header(name) + b"\xc6" + n.to_bytes(4, "big") + bytes(n)]
+        )
     if family == "not_a_map":
         return _pack(rng.choice([[good], [1, 2, 3], 5, "act", None, 1.5, True, b"raw"]))
     if family == "ext_type":
@@ -153,8 +180,11 @@ def candidate(rng: random.Random, family: str, cls: type, good: dict, robot: int
     if family == "wrong_type":
         d[name] = rng.choice(WRONG_TYPES)
     elif family == "nan_inf":
-        floats = [n for n, v in good.items() if isinstance(v, float)
-                  or (isinstance(v, list) and v and isinstance(v[0], float))]
+        floats = [
+            n
+            for n, v in good.items()
+            if isinstance(v, float) or (isinstance(v, list) and v and isinstance(v[0], float))
+        ]
         name = rng.choice(floats or names)
         bad = rng.choice(BAD_FLOATS)
         d[name] = [bad] * len(good[name]) if isinstance(good.get(name), list) else bad
@@ -185,8 +215,9 @@ class DecoderBug(AssertionError):
     pass
 
 
-def malformed(rng: random.Random, cls: type, goods: list[dict], robot: int | None,
-              stats: Counter) -> bytes:
+def malformed(
+    rng: random.Random, cls: type, goods: list[dict], robot: int | None, stats: Counter
+) -> bytes:
     """An invalid payload for ``cls`` (as received on ``robot``'s key): ``decode`` must raise
     ``WireError``; a payload that decodes is drawn again, any other exception is a bug."""
     while True:
@@ -223,9 +254,11 @@ class Plan:
     def schedule(self) -> list[tuple[str, str, bytes | None]]:
         """Every message in one seeded order: queries and tokens spread among the puts."""
         out: list[tuple[str, str, bytes | None]] = [("put", k, p) for k, p in self.puts]
-        extra = ([("query", k, p) for k, p in self.queries]
-                 + [("query", self.config_key, p) for p in self.config_queries]
-                 + [("token", k, None) for k in self.tokens])
+        extra = (
+            [("query", k, p) for k, p in self.queries]
+            + [("query", self.config_key, p) for p in self.config_queries]
+            + [("token", k, None) for k in self.tokens]
+        )
         rng = random.Random(self.seed)
         for item in extra:
             out.insert(rng.randrange(len(out) + 1), item)
@@ -278,7 +311,7 @@ def make_plan(config: RunConfig, seed: int = 1) -> Plan:
         for _ in range(n):
             puts.append((key, malformed(rng, cls, goods[cls], None, fam)))
             bus += 1
-            per_key[key[len(root) + 1:]] += 1
+            per_key[key[len(root) + 1 :]] += 1
     for _ in range(700):  # the dashboard: agents' telemetry
         key, rid = robot_key("state")
         puts.append((key, malformed(rng, AgentState, goods[AgentState], rid, fam)))
@@ -288,10 +321,11 @@ def make_plan(config: RunConfig, seed: int = 1) -> Plan:
     queries: list[tuple[str, bytes | None]] = []
     for cls, key in ((MaintainCommand, keys.cmd_maintain), (ControlCommand, keys.cmd_control)):
         for i in range(300):
-            queries.append((key, None if i % 50 == 0 else malformed(rng, cls, goods[cls],
-                                                                     None, fam)))
+            queries.append(
+                (key, None if i % 50 == 0 else malformed(rng, cls, goods[cls], None, fam))
+            )
             world += 1
-            per_key[key[len(root) + 1:]] += 1
+            per_key[key[len(root) + 1 :]] += 1
     rng.shuffle(queries)
     config_queries = [rng.randbytes(rng.randint(0, 200)) for _ in range(100)]
     per_key["world/config"] += len(config_queries)
@@ -299,8 +333,9 @@ def make_plan(config: RunConfig, seed: int = 1) -> Plan:
     tokens = [f"{root}/alive/robot/{rng.choice(ids)}" for _ in range(100)]
     world += len(tokens)  # every one of them matches alive/robot/* and names no robot of ours
     per_key["alive/robot/*"] += len(tokens)
-    return Plan(keys.world_config, puts, queries, config_queries, tokens, world, agent, bus, fam,
-                per_key)
+    return Plan(
+        keys.world_config, puts, queries, config_queries, tokens, world, agent, bus, fam, per_key
+    )
 
 
 # --- the run under attack --------------------------------------------------------------------
@@ -312,9 +347,17 @@ def test_plan_covers_every_family_and_listened_key(run_id):
     total = len(plan.puts) + len(plan.queries) + len(plan.config_queries) + len(plan.tokens)
     assert total >= 10_000
     assert plan.per_key.keys() == {
-        "robot/*/act", "robot/<id>/sense", "robot/*/peer", "world/run", "world/state",
-        "world/events", "robot/*/state", "world/cmd/maintain", "world/cmd/control",
-        "world/config", "alive/robot/*",
+        "robot/*/act",
+        "robot/<id>/sense",
+        "robot/*/peer",
+        "world/run",
+        "world/state",
+        "world/events",
+        "robot/*/state",
+        "world/cmd/maintain",
+        "world/cmd/control",
+        "world/config",
+        "alive/robot/*",
     }
 
 
@@ -400,13 +443,17 @@ def test_ten_thousand_malformed_messages_change_nothing(run_id):
     rejected_world = world.rejects.snapshot()["total"]
     rejected_agents = {a.robot_id: a.rejects.snapshot()["total"] for a in agents}
     rejected_bus = bus.rejects.snapshot()["total"]
-    print(f"\nfuzz: {total_sent} malformed messages sent in {wall:.1f} s of a {result['ticks']}"
-          f"-tick lockstep run (attack finished at tick {sent['finished_at_tick']})")
+    print(
+        f"\nfuzz: {total_sent} malformed messages sent in {wall:.1f} s of a {result['ticks']}"
+        f"-tick lockstep run (attack finished at tick {sent['finished_at_tick']})"
+    )
     print(f"  by key: {dict(plan.per_key)}")
     print(f"  by family: {dict(plan.families)}")
-    print(f"  rejected: world {rejected_world} (expected {plan.expect_world}, in results "
-          f"{result['rejected_messages']}), agents {rejected_agents} (expected "
-          f"{plan.expect_agent}), dashboard {rejected_bus} (expected {plan.expect_bus})")
+    print(
+        f"  rejected: world {rejected_world} (expected {plan.expect_world}, in results "
+        f"{result['rejected_messages']}), agents {rejected_agents} (expected "
+        f"{plan.expect_agent}), dashboard {rejected_bus} (expected {plan.expect_bus})"
+    )
     print(f"  answers: {dict(answers)}; crashes: {len(errors)}")
     assert not errors, errors
     assert total_sent >= 10_000

@@ -85,8 +85,17 @@ def test_separate_processes_match_direct_and_each_other(short_config):
 
 def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     """Malformed messages for every key the world and the agents listen to."""
-    good_act = Act(tick=1, robot=2, wheel_mps=[0.1, 0.1], excavate=False, deposit=False,
-                   charge=False, maintenance_request=[], localised=True, state="to_face")
+    good_act = Act(
+        tick=1,
+        robot=2,
+        wheel_mps=[0.1, 0.1],
+        excavate=False,
+        deposit=False,
+        charge=False,
+        maintenance_request=[],
+        localised=True,
+        state="to_face",
+    )
     act = good_act.to_dict()
     bad_acts = [
         {**act, "wheel_mps": [math.nan, 0.0]},
@@ -98,8 +107,19 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
         {**act, "maintenance_request": ["everything"]},
         {k: v for k, v in act.items() if k != "excavate"},
     ]
-    peer = Peer(tick=0, robot=2, x=0.0, y=0.0, heading_rad=0.0, localised=True, hops=1,
-                heard=[1], state="to_face", flags=[], battery=1.0).to_dict()
+    peer = Peer(
+        tick=0,
+        robot=2,
+        x=0.0,
+        y=0.0,
+        heading_rad=0.0,
+        localised=True,
+        hops=1,
+        heard=[1],
+        state="to_face",
+        flags=[],
+        battery=1.0,
+    ).to_dict()
     bad_peers = [{**peer, "x": math.nan}, {**peer, "robot": 4}, {**peer, "hops": -1}]
     out: list[tuple[str, bytes]] = []
     for _ in range(20):
@@ -113,10 +133,12 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
         out.append((keys.peer(2), msgpack.packb(d)))
     valid = good_act.to_msgpack()
     out += [(keys.act(2), valid[:cut]) for cut in range(0, len(valid), 7)]
-    out += [(keys.sense(1), msgpack.packb({"v": 1, "robot": 1})),
-            (keys.sense(1), b"\x91" * 5000 + b"\xc0"),
-            (keys.act(1), b"\xdd\xff\xff\xff\xff"),
-            (keys.world_run, msgpack.packb({"v": 1, "status": "ended"}))]
+    out += [
+        (keys.sense(1), msgpack.packb({"v": 1, "robot": 1})),
+        (keys.sense(1), b"\x91" * 5000 + b"\xc0"),
+        (keys.act(1), b"\xdd\xff\xff\xff\xff"),
+        (keys.world_run, msgpack.packb({"v": 1, "status": "ended"})),
+    ]
     return out
 
 
@@ -168,8 +190,16 @@ def test_sense_frames_survive_the_wire(short_config):
 
 def test_operator_maintenance_over_the_bus(run_id):
     """Operator mode: a flagged robot waits in the zone until `maintain` services it."""
-    config = RunConfig(scenario="motor", faulty=1, fault_rate=1.0, duration=120.0,
-                       maintenance="operator", seed=3, run_id=run_id, robots=2)
+    config = RunConfig(
+        scenario="motor",
+        faulty=1,
+        fault_rate=1.0,
+        duration=120.0,
+        maintenance="operator",
+        seed=3,
+        run_id=run_id,
+        robots=2,
+    )
     keys = Keys(run_id)
     replies: list[str] = []
     events: list[str] = []
@@ -213,8 +243,9 @@ def test_operator_maintenance_over_the_bus(run_id):
 
 def test_realtime_world_does_not_wait_for_a_missing_agent(run_id, monkeypatch, caplog):
     """Realtime: the world keeps the wall clock even when one of its agents never comes."""
-    config = RunConfig(scenario="ideal", robots=2, duration=3.0, clock="realtime", speed=3.0,
-                       run_id=run_id, seed=1)
+    config = RunConfig(
+        scenario="ideal", robots=2, duration=3.0, clock="realtime", speed=3.0, run_id=run_id, seed=1
+    )
     # the world's clock starts as its first tick does; from then on only its sleeps move it
     clock = WorldClock(monkeypatch, started=False)
     wait_for_agents = WorldNode._wait_for_agents
@@ -251,8 +282,7 @@ def test_realtime_world_does_not_wait_for_a_missing_agent(run_id, monkeypatch, c
     assert moved  # robot 1's agent drove it; robot 2 held still
 
 
-def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monkeypatch,
-                                                              caplog):
+def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monkeypatch, caplog):
     """Issue 12: its process ended before it joined, so the world starts without it at once
     (not after ``agent_wait_s``, here an hour: the test would time out) and the run goes on
     with the others at their usual pace; its robot holds still."""
@@ -261,15 +291,16 @@ def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monk
     real = runner.agent_command
 
     def command(robot, *args):
-        return [sys.executable, "-c", "raise SystemExit(3)"] if robot == 1 else \
-            real(robot, *args)
+        return [sys.executable, "-c", "raise SystemExit(3)"] if robot == 1 else real(robot, *args)
 
     monkeypatch.setattr(runner, "agent_command", command)
     with caplog.at_level("WARNING", logger="twin.world"):
         result = run_multiprocess(short_config, agent_wait_s=3600.0)
     assert result["sim_time_s"] == pytest.approx(short_config.duration)
-    assert any("robot 1 agent exited with code 3 before it joined" in r.getMessage()
-               for r in caplog.records), [r.getMessage() for r in caplog.records]
+    assert any(
+        "robot 1 agent exited with code 3 before it joined" in r.getMessage()
+        for r in caplog.records
+    ), [r.getMessage() for r in caplog.records]
 
 
 def test_every_sample_says_what_it_holds(short_config):
@@ -282,7 +313,8 @@ def test_every_sample_says_what_it_holds(short_config):
     with zenoh.open(in_memory_config()) as session:
         sub = session.declare_subscriber(
             f"{keys.root}/**",
-            lambda s: seen.setdefault(str(s.key_expr), set()).add(str(s.encoding)))
+            lambda s: seen.setdefault(str(s.key_expr), set()).add(str(s.encoding)),
+        )
         run_in_process(short_config.replace(duration=2.0), session)
         time.sleep(0.2)
         sub.undeclare()

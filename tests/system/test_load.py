@@ -30,12 +30,14 @@ def test_a_lockstep_run_under_load_equals_a_clean_run(run_id):
 
 
 def test_realtime_agents_under_load_rejoin_and_nobody_sends_an_invalid_message(
-        run_id, monkeypatch, caplog, capfd):
+    run_id, monkeypatch, caplog, capfd
+):
     """Agents starved of CPU (and one frozen past its lease, 2.5 s) are marked lost and rejoin
     once they catch up; no message our processes send is rejected, by the world (its
     ``rejected_messages``) or by an agent (its log)."""
-    config = RunConfig(scenario="combined", seed=7, duration=14.0, clock="realtime",
-                       speed=1.0, run_id=run_id)
+    config = RunConfig(
+        scenario="combined", seed=7, duration=14.0, clock="realtime", speed=1.0, run_id=run_id
+    )
     procs: list = []
     spawn = runner.spawn_agents
 

@@ -25,8 +25,20 @@ ROOT = Path(__file__).resolve().parents[2]
 MULTI = ROOT / "deploy" / "multi-host"
 CLI = [sys.executable, "-m", "twin.launch"]
 #: 3 robots, 30 simulated seconds, lockstep: about 10 s of wall time on an idle machine.
-RUN_ARGS = ["--robots", "3", "--duration", "30", "--clock", "lockstep", "--seed", "3",
-            "--scenario", "combined", "--run-id", "netns"]
+RUN_ARGS = [
+    "--robots",
+    "3",
+    "--duration",
+    "30",
+    "--clock",
+    "lockstep",
+    "--seed",
+    "3",
+    "--scenario",
+    "combined",
+    "--run-id",
+    "netns",
+]
 RUN_TIMEOUT_S = 240.0
 
 
@@ -39,8 +51,12 @@ def credentials(tmp: Path, robots: int) -> tuple[Path, dict[str, Path]]:
     if shutil.which("openssl") is None:
         pytest.skip("openssl not installed: make-credentials.sh needs it")
     out = tmp / "credentials.d"
-    p = subprocess.run(["sh", str(MULTI / "make-credentials.sh"), str(out), str(robots)],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        ["sh", str(MULTI / "make-credentials.sh"), str(out), str(robots)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 0, p.stderr
     users = ["world", "dashboard", "operator", *[f"robot{r}" for r in range(1, robots + 1)]]
     return out / "credentials", {u: out / u for u in users}
@@ -55,8 +71,14 @@ class Processes:
 
     def start(self, name: str, cmd: list[str]) -> subprocess.Popen:
         log = open(self.tmp / f"{name}.log", "w")
-        p = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                             start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        p = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
         log.close()
         self.procs[name] = p
         return p
@@ -65,8 +87,9 @@ class Processes:
         return (self.tmp / f"{name}.log").read_text()
 
     def logs(self) -> str:
-        return "\n".join(f"--- {n} (rc {p.poll()}):\n{self.log(n)[-3000:]}"
-                         for n, p in self.procs.items())
+        return "\n".join(
+            f"--- {n} (rc {p.poll()}):\n{self.log(n)[-3000:]}" for n, p in self.procs.items()
+        )
 
     def wait_for_line(self, name: str, text: str, timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout
@@ -92,33 +115,82 @@ class Processes:
                 pass
 
 
-def deployed_run(tmp: Path, host: str, port: int, robots: int = 3,
-                 router_ns: list[str] = (), agents_ns: list[str] = ()) -> dict:
+def deployed_run(
+    tmp: Path,
+    host: str,
+    port: int,
+    robots: int = 3,
+    router_ns: list[str] = (),
+    agents_ns: list[str] = (),
+) -> dict:
     """Router and world (prefixed by ``router_ns``), agents (``agents_ns``), shipped configs."""
     creds, passwords = credentials(tmp, robots)
     endpoint = f"tcp/{host}:{port}"
     out = tmp / "deployed.json"
     procs = Processes(tmp)
     try:
-        router = procs.start("router", [*router_ns, *CLI, "router", "-c",
-                                        str(MULTI / "router.json5"), "--credentials", str(creds),
-                                        "-l", endpoint])
+        router = procs.start(
+            "router",
+            [
+                *router_ns,
+                *CLI,
+                "router",
+                "-c",
+                str(MULTI / "router.json5"),
+                "--credentials",
+                str(creds),
+                "-l",
+                endpoint,
+            ],
+        )
         procs.wait_for_line("router", "listening on")
         for r in range(1, robots + 1):
-            procs.start(f"agent{r}", [*agents_ns, *CLI, "agent", "--id", str(r),
-                                      "--run-id", "netns",
-                                      "-c", str(MULTI / "agent.json5"), "-e", endpoint,
-                                      "--user", f"robot{r}", "--password-file",
-                                      str(passwords[f"robot{r}"])])
-        world = procs.start("world", [*router_ns, *CLI, "world", *RUN_ARGS, "-q", "--out", str(out),
-                                      "-c", str(MULTI / "world.json5"), "-e", endpoint,
-                                      "--user", "world", "--password-file",
-                                      str(passwords["world"])])
+            procs.start(
+                f"agent{r}",
+                [
+                    *agents_ns,
+                    *CLI,
+                    "agent",
+                    "--id",
+                    str(r),
+                    "--run-id",
+                    "netns",
+                    "-c",
+                    str(MULTI / "agent.json5"),
+                    "-e",
+                    endpoint,
+                    "--user",
+                    f"robot{r}",
+                    "--password-file",
+                    str(passwords[f"robot{r}"]),
+                ],
+            )
+        world = procs.start(
+            "world",
+            [
+                *router_ns,
+                *CLI,
+                "world",
+                *RUN_ARGS,
+                "-q",
+                "--out",
+                str(out),
+                "-c",
+                str(MULTI / "world.json5"),
+                "-e",
+                endpoint,
+                "--user",
+                "world",
+                "--password-file",
+                str(passwords["world"]),
+            ],
+        )
         try:
             rc = world.wait(timeout=RUN_TIMEOUT_S)
         except subprocess.TimeoutExpired:
-            raise AssertionError(f"the world did not finish in {RUN_TIMEOUT_S} s\n"
-                                 f"{procs.logs()}") from None
+            raise AssertionError(
+                f"the world did not finish in {RUN_TIMEOUT_S} s\n{procs.logs()}"
+            ) from None
         assert rc == 0, procs.logs()
         assert "starting without agents" not in procs.log("world"), procs.logs()
         for r in range(1, robots + 1):  # agents leave once they hear the run ended
@@ -136,8 +208,13 @@ def deployed_run(tmp: Path, host: str, port: int, robots: int = 3,
 
 def single_host_run(tmp: Path) -> dict:
     out = tmp / "single.json"
-    p = subprocess.run([*CLI, "run", *RUN_ARGS, "-q", "--out", str(out)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    p = subprocess.run(
+        [*CLI, "run", *RUN_ARGS, "-q", "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+    )
     assert p.returncode == 0, p.stderr
     return json.loads(out.read_text())
 
@@ -182,8 +259,10 @@ def namespaces_or_skip() -> Namespaces:
     if sys.platform != "linux" or shutil.which("ip") is None:
         pytest.skip("multi-namespace test needs Linux with iproute2 (`ip netns`)")
     if os.geteuid() != 0:
-        pytest.skip("multi-namespace test needs root to create network namespaces "
-                    "(`sudo .venv/bin/python -m pytest tests/system/test_netns.py`)")
+        pytest.skip(
+            "multi-namespace test needs root to create network namespaces "
+            "(`sudo .venv/bin/python -m pytest tests/system/test_netns.py`)"
+        )
     ns = Namespaces()
     try:
         ns.setup()
@@ -199,14 +278,17 @@ def test_router_and_world_in_one_namespace_agents_in_another_equal_one_host(tmp_
         if shutil.which("ping"):
             reach = sh(*ns.exec(ns.b), "ping", "-c", "1", "-W", "5", ns.addr_a)
             assert reach.returncode == 0, reach.stdout + reach.stderr
-        deployed = deployed_run(tmp_path, ns.addr_a, 7447,
-                                router_ns=ns.exec(ns.a), agents_ns=ns.exec(ns.b))
+        deployed = deployed_run(
+            tmp_path, ns.addr_a, 7447, router_ns=ns.exec(ns.a), agents_ns=ns.exec(ns.b)
+        )
     finally:
         ns.close()
     single = single_host_run(tmp_path)
-    print(f"namespaces {ns.a} ({ns.addr_a}: router, world) / {ns.b} ({ns.addr_b}: agents): "
-          f"blocks {deployed['blocks_excavated']}, power {deployed['power_consumed_pct']:.3f} %, "
-          f"ticks {deployed['ticks']}")
+    print(
+        f"namespaces {ns.a} ({ns.addr_a}: router, world) / {ns.b} ({ns.addr_b}: agents): "
+        f"blocks {deployed['blocks_excavated']}, power {deployed['power_consumed_pct']:.3f} %, "
+        f"ticks {deployed['ticks']}"
+    )
     assert deployed["ticks"] > 0
     assert json.dumps(deployed, sort_keys=True) == json.dumps(single, sort_keys=True)
     listed = sh("ip", "netns", "list").stdout

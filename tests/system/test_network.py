@@ -54,8 +54,10 @@ class _Watched:
             with zenoh.open(zenoh_config(mode="router", listen=[self.endpoint])) as session:
                 node = WorldNode(session, self.config)
                 keys = Keys(self.config.run_id)
-                subs = [session.declare_subscriber(keys.world_events, self._on_event),
-                        session.declare_subscriber(keys.world_state, self._on_state)]
+                subs = [
+                    session.declare_subscriber(keys.world_events, self._on_event),
+                    session.declare_subscriber(keys.world_state, self._on_state),
+                ]
                 t = threading.Thread(target=lambda: self.result.update(node.run()), daemon=True)
                 t.start()
                 try:
@@ -86,8 +88,10 @@ def test_a_lockstep_run_over_a_50_ms_link_equals_a_clean_run(run_id):
     config = RunConfig(scenario="combined", seed=7, duration=0.5, run_id=run_id)
     started = time.monotonic()
     result = _Watched(config, delay_s=0.05).run()
-    print(f"\nlockstep over a 50 ms link: {config.duration:g} s simulated in "
-          f"{time.monotonic() - started:.1f} s")
+    print(
+        f"\nlockstep over a 50 ms link: {config.duration:g} s simulated in "
+        f"{time.monotonic() - started:.1f} s"
+    )
     assert dumps_result(result) == dumps_result(run_direct(config))
 
 
@@ -103,9 +107,11 @@ def test_a_lockstep_run_over_a_link_losing_5_percent_of_packets_equals_a_clean_r
     dropped, passed = w.link.dropped, w.link.passed
     assert dropped > 0.02 * (dropped + passed), (dropped, passed)  # the link did lose packets
     assert dumps_result(result) == dumps_result(run_direct(config))
-    print(f"\nlockstep over a link losing {dropped} of {dropped + passed} datagrams: "
-          f"{config.duration:g} s simulated in {time.monotonic() - started:.1f} s; results "
-          "identical to a clean run")
+    print(
+        f"\nlockstep over a link losing {dropped} of {dropped + passed} datagrams: "
+        f"{config.duration:g} s simulated in {time.monotonic() - started:.1f} s; results "
+        "identical to a clean run"
+    )
 
 
 def test_a_lockstep_run_through_a_3_s_partition_equals_a_clean_run(run_id):
@@ -126,13 +132,16 @@ def test_a_lockstep_run_through_a_3_s_partition_equals_a_clean_run(run_id):
     back = {r for t, kind, r in w.events if kind == "agent_rejoined" and t >= cut["to"]}
     assert lost and lost == back, w.events  # the partition did cut them off, and they came back
     assert dumps_result(result) == dumps_result(run_direct(config))
-    print(f"\nlockstep through a 3 s partition: agents {sorted(lost)} lost and back; results "
-          "identical to a clean run")
+    print(
+        f"\nlockstep through a 3 s partition: agents {sorted(lost)} lost and back; results "
+        "identical to a clean run"
+    )
 
 
 def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
-    config = RunConfig(scenario="ideal", seed=2, duration=13.0, clock="realtime", speed=1.0,
-                       run_id=run_id)
+    config = RunConfig(
+        scenario="ideal", seed=2, duration=13.0, clock="realtime", speed=1.0, run_id=run_id
+    )
     cut: dict[str, float] = {}
 
     def partition(w: _Watched) -> None:
@@ -157,6 +166,8 @@ def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
     # after: the swarm carries on (someone moves again)
     after = [pos for t, pos in w.states if t > max(back.values())]
     assert any(math.dist(after[0][r], after[-1][r]) > 0.05 for r in robots)
-    print(f"\npartition 3.0 s: agents lost {min(lost.values()) - cut['from']:.2f}-"
-          f"{all_lost - cut['from']:.2f} s after the cut, back "
-          f"{first_back - cut['to']:.2f}-{max(back.values()) - cut['to']:.2f} s after it healed")
+    print(
+        f"\npartition 3.0 s: agents lost {min(lost.values()) - cut['from']:.2f}-"
+        f"{all_lost - cut['from']:.2f} s after the cut, back "
+        f"{first_back - cut['to']:.2f}-{max(back.values()) - cut['to']:.2f} s after it healed"
+    )

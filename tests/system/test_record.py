@@ -67,9 +67,25 @@ def recorded(tmp_path_factory):
     d = tmp_path_factory.mktemp("rec")
     run_id = f"rec{os.getpid()}"
     mcap, out = d / "run.mcap", d / "run.json"
-    r = _cli("run", "--in-process", "--robots", str(ROBOTS), "--duration", str(DURATION),
-             "--seed", "3", "--scenario", "combined", "--run-id", run_id,
-             "--record", str(mcap), "--out", str(out), "-q")
+    r = _cli(
+        "run",
+        "--in-process",
+        "--robots",
+        str(ROBOTS),
+        "--duration",
+        str(DURATION),
+        "--seed",
+        "3",
+        "--scenario",
+        "combined",
+        "--run-id",
+        run_id,
+        "--record",
+        str(mcap),
+        "--out",
+        str(out),
+        "-q",
+    )
     assert r.returncode == 0, r.stderr
     assert not [p for p in d.iterdir() if p.name.endswith(".tmp")], "temporary file left"
     return mcap, json.loads(out.read_text()), run_id
@@ -102,8 +118,9 @@ class Listener:
         with self.lock:
             return len(self.samples)
 
-    def command(self, action: str, speed: float = 1.0, payload: bytes | None = None,
-                timeout: float = 30.0) -> wire.ReplayStatus:
+    def command(
+        self, action: str, speed: float = 1.0, payload: bytes | None = None, timeout: float = 30.0
+    ) -> wire.ReplayStatus:
         """Send a ReplayCommand, retrying until the replay answers (the link may be coming up)."""
         body = payload if payload is not None else wire.ReplayCommand(action, speed).to_msgpack()
         deadline = time.monotonic() + timeout
@@ -136,11 +153,17 @@ def test_recording_has_every_channel_and_the_results(recorded):
     root = wire.Keys(run_id).root
     summary = _summary(mcap)
     topics = {c.topic: c for c in summary.channels.values()}
-    counts = {summary.channels[cid].topic: n
-              for cid, n in summary.statistics.channel_message_counts.items()}
+    counts = {
+        summary.channels[cid].topic: n
+        for cid, n in summary.statistics.channel_message_counts.items()
+    }
     for r in range(1, ROBOTS + 1):
-        for leaf, cls in (("sense", "SenseFrame"), ("act", "Act"), ("peer", "Peer"),
-                          ("state", "AgentState")):
+        for leaf, cls in (
+            ("sense", "SenseFrame"),
+            ("act", "Act"),
+            ("peer", "Peer"),
+            ("state", "AgentState"),
+        ):
             c = topics[f"{root}/robot/{r}/{leaf}"]
             assert c.message_encoding == "msgpack"
             assert summary.schemas[c.schema_id].name == cls
@@ -149,8 +172,12 @@ def test_recording_has_every_channel_and_the_results(recorded):
         assert counts[f"{root}/robot/{r}/sense"] == results["ticks"]
         assert counts[f"{root}/robot/{r}/act"] == results["ticks"]
         assert topics[f"{root}/alive/robot/{r}"].metadata["kind"] == LIVELINESS
-    for leaf, cls in (("world/state", "WorldState"), ("world/events", "Event"),
-                      ("world/run", "RunInfo"), ("world/results", "RunResults")):
+    for leaf, cls in (
+        ("world/state", "WorldState"),
+        ("world/events", "Event"),
+        ("world/run", "RunInfo"),
+        ("world/results", "RunResults"),
+    ):
         assert summary.schemas[topics[f"{root}/{leaf}"].schema_id].name == cls
     assert counts[f"{root}/world/results"] == 1
     assert counts[f"{root}/world/state"] == results["ticks"] // 10
@@ -177,9 +204,22 @@ def test_replayed_run_has_the_recorded_final_metrics(recorded):
     expected = sum(len(v) for v in data.values())
     endpoint = free_tcp_endpoint()
     # --linger: a slow subscriber still gets the tail after the replay's end; stop ends it
-    proc = subprocess.Popen([*CLI, "replay", str(mcap), "--as-fast-as-possible", "--paused",
-                             "--linger", "300", "-l", endpoint],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            *CLI,
+            "replay",
+            str(mcap),
+            "--as-fast-as-possible",
+            "--paused",
+            "--linger",
+            "300",
+            "-l",
+            endpoint,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     listener = None
     err = ""
     try:
@@ -214,8 +254,10 @@ def test_replayed_run_has_the_recorded_final_metrics(recorded):
     assert not short, f"(received, recorded) per key: {short}; replay said: {err}"
     assert set(got) == set(data)
     for key in data:
-        assert hashlib.sha256(b"".join(got[key])).digest() == \
-            hashlib.sha256(b"".join(data[key])).digest(), key
+        assert (
+            hashlib.sha256(b"".join(got[key])).digest()
+            == hashlib.sha256(b"".join(data[key])).digest()
+        ), key
     # the final metrics: the replayed RunResults and the last ground truth
     replayed = wire.decode(wire.RunResults, got[f"{root}/world/results"][-1]).results
     assert _normal(replayed) == results
@@ -318,14 +360,18 @@ def test_bad_commands_are_answered_not_obeyed(recorded):
     with _replaying(mcap, speed=1.0, paused=True) as replaying:
         recording, _, replay, thread, listener = replaying
         listener.command("status")
-        for payload in (b"\xc1", wire.MaintainCommand(robot=1).to_msgpack(),
-                        msgpack_packb({"v": 1, "action": "rewind"})):
+        for payload in (
+            b"\xc1",
+            wire.MaintainCommand(robot=1).to_msgpack(),
+            msgpack_packb({"v": 1, "action": "rewind"}),
+        ):
             s = listener.command("status", payload=payload)
             assert s.reason and s.paused
             if payload != b"\xc1":
                 assert s.reason.startswith("ReplayCommand"), s.reason
-        s = listener.command("status", payload=msgpack_packb({"v": 1, "action": "speed",
-                                                              "speed": 5000.0}))
+        s = listener.command(
+            "status", payload=msgpack_packb({"v": 1, "action": "speed", "speed": 5000.0})
+        )
         assert "speed" in s.reason and s.speed == 1.0
 
 
@@ -344,20 +390,27 @@ def test_replay_under_another_run_id_answers_config_and_refuses_maintenance(reco
         info = wire.decode(wire.RunInfo, listener.get("world/config"))
         assert info.status == "waiting" and info.config["run_id"] == other
         assert info.config["robots"] == ROBOTS and info.config["seed"] == 3
-        reply = wire.decode(wire.CommandReply, listener.get(
-            "world/cmd/maintain", wire.MaintainCommand(robot=1).to_msgpack()))
+        reply = wire.decode(
+            wire.CommandReply,
+            listener.get("world/cmd/maintain", wire.MaintainCommand(robot=1).to_msgpack()),
+        )
         assert not reply.ok and "replay" in reply.reason
         # the world's run controls (a dashboard's pause and speed buttons) steer the replay
-        for cmd, ok in ((wire.ControlCommand(action="speed", value=4.0), True),
-                        (wire.ControlCommand(action="speed", value=99.0), False),
-                        (wire.ControlCommand(action="reset"), False)):
-            reply = wire.decode(wire.CommandReply, listener.get(
-                "world/cmd/control", cmd.to_msgpack()))
+        for cmd, ok in (
+            (wire.ControlCommand(action="speed", value=4.0), True),
+            (wire.ControlCommand(action="speed", value=99.0), False),
+            (wire.ControlCommand(action="reset"), False),
+        ):
+            reply = wire.decode(
+                wire.CommandReply, listener.get("world/cmd/control", cmd.to_msgpack())
+            )
             assert reply.ok == ok, reply.reason
         s = listener.command("status")
         assert s.speed == 4.0 and s.paused
-        reply = wire.decode(wire.CommandReply, listener.get(
-            "world/cmd/control", wire.ControlCommand(action="resume").to_msgpack()))
+        reply = wire.decode(
+            wire.CommandReply,
+            listener.get("world/cmd/control", wire.ControlCommand(action="resume").to_msgpack()),
+        )
         assert reply.ok and not listener.command("status").paused
         listener.command("speed", speed=0.0)
         thread.join(timeout=180)
@@ -370,8 +423,9 @@ def test_replay_under_another_run_id_answers_config_and_refuses_maintenance(reco
             keys = {k for k, _ in listener.samples}
         assert done in keys
         assert not any(k.startswith(wire.Keys(run_id).root + "/") for k in keys)
-        runs = [wire.decode(wire.RunInfo, p) for k, p in listener.samples
-                if k.endswith("/world/run")]
+        runs = [
+            wire.decode(wire.RunInfo, p) for k, p in listener.samples if k.endswith("/world/run")
+        ]
         assert runs and all(r.config["run_id"] == other for r in runs)
         assert runs[-1].status == "ended"
 
@@ -379,9 +433,24 @@ def test_replay_under_another_run_id_answers_config_and_refuses_maintenance(reco
 def _start_long_recording(tmp_path: Path, name: str, run_id: str):
     target = tmp_path / name
     proc = subprocess.Popen(
-        [*CLI, "run", "--in-process", "--robots", "3", "--duration", "3000", "--run-id",
-         run_id, "--record", str(target), "-q"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            *CLI,
+            "run",
+            "--in-process",
+            "--robots",
+            "3",
+            "--duration",
+            "3000",
+            "--run-id",
+            run_id,
+            "--record",
+            str(target),
+            "-q",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     tmp = None
     while time.monotonic() < deadline and proc.poll() is None:
@@ -424,8 +493,22 @@ def test_interrupted_run_leaves_a_complete_shorter_recording(tmp_path, run_id):
 
 def test_multiprocess_run_records_the_agents_too(tmp_path, run_id):
     mcap, out = tmp_path / "mp.mcap", tmp_path / "mp.json"
-    r = _cli("run", "--robots", "2", "--duration", "5", "--seed", "1", "--run-id", run_id,
-             "--record", str(mcap), "--out", str(out), "-q")
+    r = _cli(
+        "run",
+        "--robots",
+        "2",
+        "--duration",
+        "5",
+        "--seed",
+        "1",
+        "--run-id",
+        run_id,
+        "--record",
+        str(mcap),
+        "--out",
+        str(out),
+        "-q",
+    )
     assert r.returncode == 0, r.stderr
     results = json.loads(out.read_text())
     data, _ = _recorded(mcap)
@@ -438,18 +521,29 @@ def test_multiprocess_run_records_the_agents_too(tmp_path, run_id):
 
 
 def test_record_needs_a_bus(tmp_path):
-    r = _cli("run", "--in-process", "--transport", "direct", "--duration", "1",
-             "--record", str(tmp_path / "x.mcap"))
+    r = _cli(
+        "run",
+        "--in-process",
+        "--transport",
+        "direct",
+        "--duration",
+        "1",
+        "--record",
+        str(tmp_path / "x.mcap"),
+    )
     assert r.returncode == 2 and "--record" in r.stderr and "direct" in r.stderr
     assert not (tmp_path / "x.mcap").exists()
 
 
-@pytest.mark.parametrize("content, why", [
-    (None, "no such file"),
-    (b"not an mcap file at all\n", "not a readable MCAP file"),
-    ("half", "MCAP"),
-    ("foreign", "not a swarm-twin recording"),
-])
+@pytest.mark.parametrize(
+    "content, why",
+    [
+        (None, "no such file"),
+        (b"not an mcap file at all\n", "not a readable MCAP file"),
+        ("half", "MCAP"),
+        ("foreign", "not a swarm-twin recording"),
+    ],
+)
 def test_replay_refuses_bad_files_in_one_line(tmp_path, recorded, content, why):
     path = tmp_path / "bad.mcap"
     if content == "half":
@@ -489,7 +583,11 @@ def test_a_dashboard_bus_attaches_to_a_replay_and_pauses_it(recorded):
 
     mcap, results, run_id = recorded
     with _replaying(mcap, speed=0.05, paused=True, listen=False) as (
-        recording, endpoint, replay, thread, _
+        recording,
+        endpoint,
+        replay,
+        thread,
+        _,
     ):
         client = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
         bus = Bus(client, run_id)
@@ -522,8 +620,11 @@ def test_recorder_gets_every_message_put_before_it_closes(tmp_path, mode):
 
     keys = wire.Keys(f"flush{os.getpid()}")
     path = tmp_path / "burst.mcap"
-    conf = (in_memory_config() if mode == "in-memory"
-            else zenoh_config(mode="router", listen=[free_tcp_endpoint()]))
+    conf = (
+        in_memory_config()
+        if mode == "in-memory"
+        else zenoh_config(mode="router", listen=[free_tcp_endpoint()])
+    )
     with zenoh.open(conf) as session:
         rec = Recorder(session, path, keys)
         for i in range(3000):

@@ -20,9 +20,27 @@ def test_the_soak_bench_samples_the_whole_of_up(tmp_path):
     """Sampled until stopped: a SIGTERM (or Ctrl-C) after a few samples still writes them all
     and stops ``up`` with every agent."""
     out = tmp_path / "soak.json"
-    proc = subprocess.Popen([sys.executable, "-m", "bench.soak", "--minutes", "5", "--speed", "4",
-                             "--sample-s", "3", "--warmup-min", "0.05", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bench.soak",
+            "--minutes",
+            "5",
+            "--speed",
+            "4",
+            "--sample-s",
+            "3",
+            "--warmup-min",
+            "0.05",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     try:
         lines = [proc.stdout.readline() for _ in range(4)]  # four samples, the last at ~9 s
         proc.send_signal(signal.SIGTERM)

@@ -28,7 +28,10 @@ class Up:
     def __init__(self, deploy: Path, cwd: Path = ROOT):
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "twin.launch", "up", "--deploy", str(deploy)],
-            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, cwd=cwd,
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+            cwd=cwd,
         )
         self.lines: list[str] = []
         self._q: queue.Queue[str] = queue.Queue()
@@ -88,8 +91,9 @@ def _wait_gone(pids: list[int], timeout: float = 20.0) -> list[int]:
     return [p for p in pids if not _gone(p)]
 
 
-def _deploy(tmp_path: Path, run_id: str, world_args: list[str], robots: int,
-            extra: str = "") -> Path:
+def _deploy(
+    tmp_path: Path, run_id: str, world_args: list[str], robots: int, extra: str = ""
+) -> Path:
     endpoint = free_tcp_endpoint()
     text = f"""
 [host]
@@ -119,8 +123,12 @@ stop_grace_s = 5
 
 
 def test_a_killed_agent_is_restarted_and_sigterm_leaves_nothing_behind(tmp_path, run_id):
-    f = _deploy(tmp_path, run_id, ["--scenario", "ideal", "--clock", "realtime",
-                                   "--duration", "600", "--quiet"], robots=2)
+    f = _deploy(
+        tmp_path,
+        run_id,
+        ["--scenario", "ideal", "--clock", "realtime", "--duration", "600", "--quiet"],
+        robots=2,
+    )
     up = Up(f)
     try:
         first = int(up.wait_for(r"started agent-2 \(pid (\d+)\)").group(1))
@@ -151,8 +159,12 @@ def test_a_killed_agent_is_restarted_and_sigterm_leaves_nothing_behind(tmp_path,
 def test_a_run_that_ends_ends_the_supervisor(tmp_path, run_id):
     """Lockstep world: its run ends, the agents leave, nobody is restarted, exit code 0."""
     out = tmp_path / "result.json"
-    f = _deploy(tmp_path, run_id, ["--scenario", "ideal", "--duration", "3", "--quiet",
-                                   "--out", str(out)], robots=2)
+    f = _deploy(
+        tmp_path,
+        run_id,
+        ["--scenario", "ideal", "--duration", "3", "--quiet", "--out", str(out)],
+        robots=2,
+    )
     up = Up(f)
     try:
         assert up.proc.wait(timeout=120) == 0
@@ -167,8 +179,12 @@ def test_a_run_that_ends_ends_the_supervisor(tmp_path, run_id):
 
 
 def test_children_die_with_a_sigkilled_supervisor(tmp_path, run_id):
-    f = _deploy(tmp_path, run_id, ["--scenario", "ideal", "--clock", "realtime",
-                                   "--duration", "600", "--quiet"], robots=2)
+    f = _deploy(
+        tmp_path,
+        run_id,
+        ["--scenario", "ideal", "--clock", "realtime", "--duration", "600", "--quiet"],
+        robots=2,
+    )
     up = Up(f)
     try:
         up.wait_for(r"started agent-2 \(pid (\d+)\)")
@@ -223,8 +239,12 @@ def test_a_killed_world_is_restarted_and_its_agents_carry_on(tmp_path, run_id):
     """kill -9 the world: the supervisor restarts it, the agents (which survive) start afresh
     on the new run, it completes and everyone leaves normally."""
     out = tmp_path / "result.json"
-    f = _deploy(tmp_path, run_id, ["--scenario", "ideal", "--duration", "60", "--quiet",
-                                   "--out", str(out)], robots=2)
+    f = _deploy(
+        tmp_path,
+        run_id,
+        ["--scenario", "ideal", "--duration", "60", "--quiet", "--out", str(out)],
+        robots=2,
+    )
     up = Up(f)
     try:
         world = int(up.wait_for(r"started world \(pid (\d+)\)").group(1))

@@ -42,7 +42,8 @@ def test_sensor_faults_are_caught_by_the_handshake():
 def test_without_pfddr_motor_faults_kill_robots():
     # motors degrading four times the paper's rate: a robot runs out of charge within 240 s
     # (at the paper's rate it takes most of a 900 s run; docs/results/paper has those runs)
-    result = run_direct(RunConfig(scenario="motor", faulty=5, pfddr=False, seed=2,
-                                  duration=240.0, fault_rate=0.6))
+    result = run_direct(
+        RunConfig(scenario="motor", faulty=5, pfddr=False, seed=2, duration=240.0, fault_rate=0.6)
+    )
     assert result["detections"] == []
     assert result["robots_depleted"] >= 1

@@ -47,12 +47,17 @@ def test_an_agent_killed_for_good_stops_every_part_of_up(tmp_path):
     with out.open("w") as o, err_path.open("w") as e:
         proc = subprocess.Popen(
             [*CLI, "up", "--port", str(port), "--listen", free_tcp_endpoint()],
-            stdout=o, stderr=e, start_new_session=True,
+            stdout=o,
+            stderr=e,
+            start_new_session=True,
         )
     try:
         _wait_for_line(out, proc, "dashboard:", 120)
-        agents = {int(cmd[cmd.index("--id") + 1]): pid
-                  for pid, cmd in _children(proc.pid).items() if "--id" in cmd}
+        agents = {
+            int(cmd[cmd.index("--id") + 1]): pid
+            for pid, cmd in _children(proc.pid).items()
+            if "--id" in cmd
+        }
         assert sorted(agents) == [1, 2, 3, 4, 5], agents
         killed = time.monotonic()
         os.kill(agents[3], signal.SIGKILL)
@@ -60,12 +65,16 @@ def test_an_agent_killed_for_good_stops_every_part_of_up(tmp_path):
         print(f"\nup stopped {time.monotonic() - killed:.2f} s after its agent 3 was killed")
         err = err_path.read_text()
         assert rc == 1, err
-        assert "swarm-twin up: agent 3 killed by SIGKILL before the run ended; every part " \
-               "stopped" in err, err
+        assert (
+            "swarm-twin up: agent 3 killed by SIGKILL before the run ended; every part "
+            "stopped" in err
+        ), err
         assert "Traceback" not in err, err
         for pid in agents.values():  # every agent stopped with it
-            assert not Path(f"/proc/{pid}").exists() or \
-                Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+            assert (
+                not Path(f"/proc/{pid}").exists()
+                or Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+            )
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

@@ -74,7 +74,8 @@ def _fraction(text: str) -> float:
     value = float(text)
     if not 0.05 <= value <= 1.0:
         raise argparse.ArgumentTypeError(
-            f"cruise: {value} is outside 0.05..1 (a fraction of v_max)")
+            f"cruise: {value} is outside 0.05..1 (a fraction of v_max)"
+        )
     return value
 
 
@@ -94,11 +95,16 @@ def stored_configs(runs: Path, experiments, seeds: int) -> list[dict[str, Any]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m twin.experiments.cruise_trial",
-                                 description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m twin.experiments.cruise_trial", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("--cruise", type=_fraction, nargs="+", default=[P.CRUISE_FRACTION, 0.6])
-    ap.add_argument("--experiments", type=_experiment, nargs="+",
-                    default=[("ideal", 0, False), ("sensor", 5, True), ("sensor", 5, False)])
+    ap.add_argument(
+        "--experiments",
+        type=_experiment,
+        nargs="+",
+        default=[("ideal", 0, False), ("sensor", 5, True), ("sensor", 5, False)],
+    )
     ap.add_argument("--seeds", type=int, default=2, help="stored seeds per experiment")
     ap.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="a campaign's runs/ folder")
     ap.add_argument("--duration", type=float, default=None, help="override the runs' duration")
@@ -115,13 +121,18 @@ def main(argv: list[str] | None = None) -> int:
             name = f"{config['scenario']}:{config['faulty']}:{int(config['pfddr'])}"
             s = summarise(result)
             rows.setdefault((fraction, name), []).append(s)
-            print(f"cruise {fraction:.2f} {name:14s} seed {str(config['seed'])[:8]:8s} "
-                  + " ".join(f"{k} {v:.3g}" for k, v in s.items()), flush=True)
+            print(
+                f"cruise {fraction:.2f} {name:14s} seed {str(config['seed'])[:8]:8s} "
+                + " ".join(f"{k} {v:.3g}" for k, v in s.items()),
+                flush=True,
+            )
     print("\nmeans per cruise fraction and experiment")
     for (fraction, name), group in sorted(rows.items()):
         means = {k: statistics.fmean(g[k] for g in group) for k in group[0]}
-        print(f"cruise {fraction:.2f} {name:14s} runs {len(group)} "
-              + " ".join(f"{k} {v:.3g}" for k, v in means.items()))
+        print(
+            f"cruise {fraction:.2f} {name:14s} runs {len(group)} "
+            + " ".join(f"{k} {v:.3g}" for k, v in means.items())
+        )
     return 0
 
 

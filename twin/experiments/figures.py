@@ -85,13 +85,25 @@ def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure
                 continue
             xs = sorted({int(_num(r["faulty"])) for r in sel})
             shift = -0.08 if not pf else 0.08
-            stats = [_mean_sd([_num(r[metric]) for r in sel if int(_num(r["faulty"])) == x])
-                     for x in xs]
-            ax.errorbar([x + shift for x in xs], [m for m, _ in stats],
-                        yerr=[sd for _, sd in stats], color=colour, marker=marker, capsize=3,
-                        label=label)
-            ax.scatter([int(_num(r["faulty"])) + shift for r in sel],
-                       [_num(r[metric]) for r in sel], color=colour, alpha=0.25, s=10)
+            stats = [
+                _mean_sd([_num(r[metric]) for r in sel if int(_num(r["faulty"])) == x]) for x in xs
+            ]
+            ax.errorbar(
+                [x + shift for x in xs],
+                [m for m, _ in stats],
+                yerr=[sd for _, sd in stats],
+                color=colour,
+                marker=marker,
+                capsize=3,
+                label=label,
+            )
+            ax.scatter(
+                [int(_num(r["faulty"])) + shift for r in sel],
+                [_num(r[metric]) for r in sel],
+                color=colour,
+                alpha=0.25,
+                s=10,
+            )
         if not math.isnan(ideal):
             ax.axhline(ideal, color="grey", linestyle="--", linewidth=1, label="ideal")
         ax.set_title(f"{fault} faults")
@@ -110,16 +122,20 @@ def _vs_faulty(rows: list[dict], metric: str, ylabel: str, title: str) -> Figure
 def _combination(rows: list[dict]) -> Figure | None:
     from matplotlib.figure import Figure
 
-    picks = [("ideal", lambda r: r["scenario"] == "ideal"),
-             ("combined", lambda r: r["scenario"] == "combined" and not _bool(r["pfddr"])),
-             ("combined\n+ PFDDR", lambda r: r["scenario"] == "combined" and _bool(r["pfddr"]))]
+    picks = [
+        ("ideal", lambda r: r["scenario"] == "ideal"),
+        ("combined", lambda r: r["scenario"] == "combined" and not _bool(r["pfddr"])),
+        ("combined\n+ PFDDR", lambda r: r["scenario"] == "combined" and _bool(r["pfddr"])),
+    ]
     bars = [(name, [r for r in rows if pick(r)]) for name, pick in picks]
     bars = [(name, sel) for name, sel in bars if sel]
     if not any(name.startswith("combined") for name, _ in bars):
         return None
-    metrics = [("blocks_excavated", "blocks excavated"),
-               ("power_consumed_pct", "power consumed (% of a battery)"),
-               ("robots_depleted", "robots depleted per run")]
+    metrics = [
+        ("blocks_excavated", "blocks excavated"),
+        ("power_consumed_pct", "power consumed (% of a battery)"),
+        ("robots_depleted", "robots depleted per run"),
+    ]
     fig = Figure(figsize=(11, 3.6), layout="constrained")
     axes = fig.subplots(1, len(metrics))
     colours = {"ideal": "tab:grey", "combined": "tab:red", "combined\n+ PFDDR": "tab:blue"}
@@ -139,8 +155,10 @@ def _combination(rows: list[dict]) -> Figure | None:
 def _dc_at_detection(detections: list[dict]) -> Figure | None:
     from matplotlib.figure import Figure
 
-    data = [(sub, [d["dc"] for d in detections if d["subsystem"] == sub and not
-             d.get("false_alarm")]) for sub in SUBSYSTEMS]
+    data = [
+        (sub, [d["dc"] for d in detections if d["subsystem"] == sub and not d.get("false_alarm")])
+        for sub in SUBSYSTEMS
+    ]
     data = [(sub, xs) for sub, xs in data if xs]
     if not data:
         return None
@@ -159,8 +177,9 @@ def _dc_at_detection(detections: list[dict]) -> Figure | None:
     return fig
 
 
-def write_all(out_dir: str | Path, rows: list[dict],
-              detections: list[dict] | None = None) -> list[tuple[str, str]]:
+def write_all(
+    out_dir: str | Path, rows: list[dict], detections: list[dict] | None = None
+) -> list[tuple[str, str]]:
     """Draw every figure the runs have data for; returns (caption, PNG path relative to
     out_dir) for each. ``rows``: runs.csv rows (strings or typed); ``detections``: every
     detection of every run (from the results files), for the dc plot."""
@@ -168,16 +187,32 @@ def write_all(out_dir: str | Path, rows: list[dict],
     rows = _ok(rows)
     made = []
     plans = [
-        ("blocks_vs_faulty", "Blocks excavated vs number of faulty robots, PFDDR off and on",
-         lambda: _vs_faulty(rows, "blocks_excavated", "blocks excavated",
-                            "faults in isolation: blocks excavated")),
-        ("power_vs_faulty", "Swarm power consumed vs number of faulty robots, PFDDR off and on",
-         lambda: _vs_faulty(rows, "power_consumed_pct", "power consumed (% of a battery)",
-                            "faults in isolation: power consumed")),
-        ("combination", "Ideal vs combined vs combined + PFDDR",
-         lambda: _combination(rows)),
-        ("dc_at_detection", "dc at detection per subsystem (PFDDR runs)",
-         lambda: _dc_at_detection(detections or [])),
+        (
+            "blocks_vs_faulty",
+            "Blocks excavated vs number of faulty robots, PFDDR off and on",
+            lambda: _vs_faulty(
+                rows,
+                "blocks_excavated",
+                "blocks excavated",
+                "faults in isolation: blocks excavated",
+            ),
+        ),
+        (
+            "power_vs_faulty",
+            "Swarm power consumed vs number of faulty robots, PFDDR off and on",
+            lambda: _vs_faulty(
+                rows,
+                "power_consumed_pct",
+                "power consumed (% of a battery)",
+                "faults in isolation: power consumed",
+            ),
+        ),
+        ("combination", "Ideal vs combined vs combined + PFDDR", lambda: _combination(rows)),
+        (
+            "dc_at_detection",
+            "dc at detection per subsystem (PFDDR runs)",
+            lambda: _dc_at_detection(detections or []),
+        ),
     ]
     for stem, caption, draw in plans:
         fig = draw()

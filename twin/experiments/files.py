@@ -88,4 +88,3 @@ def save_result(path: str | os.PathLike, result: dict[str, Any]) -> Path:
         os.close(fd)
         write_result(fallback, result)
         return Path(fallback)
-

@@ -43,8 +43,12 @@ class Measure:
     def dcs(self, subsystem: str) -> list[float]:
         """dc at detection of ``subsystem``, in the combination experiment with PFDDR (the
         paper's Fig. 4C)."""
-        xs = [d["dc"] for r in self.runs("combined, PFDDR") for d in r["detections"]
-              if d["subsystem"] == subsystem]
+        xs = [
+            d["dc"]
+            for r in self.runs("combined, PFDDR")
+            for d in r["detections"]
+            if d["subsystem"] == subsystem
+        ]
         if not xs:
             raise Unmeasured(f"no {subsystem} detections")
         return xs

@@ -30,8 +30,11 @@ def run_all(seeds: int, duration: float, workers: int, runs_dir: Path) -> dict[s
     from twin.experiments.plan import Campaign
     from twin.experiments.runs import run_campaign
 
-    jobs = [(name, RunConfig(seed=seed, duration=duration, run_id="outcomes", **fields))
-            for name, fields in GROUPS for seed in range(seeds)]
+    jobs = [
+        (name, RunConfig(seed=seed, duration=duration, run_id="outcomes", **fields))
+        for name, fields in GROUPS
+        for seed in range(seeds)
+    ]
     run_campaign(Campaign("outcomes", [cfg for _, cfg in jobs]), runs_dir, workers)
     out: dict[str, list[dict]] = {name: [] for name, _ in GROUPS}
     for name, cfg in jobs:
@@ -90,13 +93,21 @@ def checks(g: dict[str, list[dict]]) -> list[Outcome]:
     out = []
     for statement, verdicts in judge(g):
         held = [v.held for v in verdicts if v.held is not None]
-        status = ("not measured" if not held else "yes" if all(held)
-                  else "no" if not any(held) else "partly")
+        status = (
+            "not measured"
+            if not held
+            else "yes"
+            if all(held)
+            else "no"
+            if not any(held)
+            else "partly"
+        )
         if held and len(held) < len(verdicts):
             status += f" ({len(held)} of {len(verdicts)} claims measured)"
-        figure = "; ".join(f"{v.label}: {v.figure}" + ("" if v.held is None
-                                                       else " ✓" if v.held else " ✗")
-                           for v in verdicts)
+        figure = "; ".join(
+            f"{v.label}: {v.figure}" + ("" if v.held is None else " ✓" if v.held else " ✗")
+            for v in verdicts
+        )
         tolerance = "; ".join(f"{v.label}: {v.tolerance}" for v in verdicts)
         out.append(Outcome(statement, status, figure, tolerance))
     return out
@@ -104,21 +115,28 @@ def checks(g: dict[str, list[dict]]) -> list[Outcome]:
 
 def outcome_table(groups: dict[str, list[dict]]) -> str:
     """The outcomes as a markdown table, each claim's tolerance in the last column."""
-    rows = "\n".join(f"| {o.statement} | {'**no**' if o.status == 'no' else o.status} "
-                     f"| {o.figure} | {o.tolerance} |" for o in checks(groups))
-    return ("| outcome (docs/MODEL_NOTES.md) | reproduced | our figures "
-            "| tolerance (docs/model.md, section 5) |\n|---|---|---|---|\n" + rows)
+    rows = "\n".join(
+        f"| {o.statement} | {'**no**' if o.status == 'no' else o.status} "
+        f"| {o.figure} | {o.tolerance} |"
+        for o in checks(groups)
+    )
+    return (
+        "| outcome (docs/MODEL_NOTES.md) | reproduced | our figures "
+        "| tolerance (docs/model.md, section 5) |\n|---|---|---|---|\n" + rows
+    )
 
 
 def group(results: list[dict]) -> dict[str, list[dict]]:
     """Results files sorted into the headline groups by their config (a run may be in none)."""
-    return {name: [r for r in results
-                   if all(r["config"].get(k) == v for k, v in fields.items())]
-            for name, fields in GROUPS}
+    return {
+        name: [r for r in results if all(r["config"].get(k) == v for k, v in fields.items())]
+        for name, fields in GROUPS
+    }
 
 
-def report(groups: dict[str, list[dict]], seeds: int, duration: float, wall_s: float,
-           made_by: str = "") -> str:
+def report(
+    groups: dict[str, list[dict]], seeds: int, duration: float, wall_s: float, made_by: str = ""
+) -> str:
     made = f" Made by the code at {made_by}." if made_by else ""
     return (
         f"# The paper's outcomes, reproduced\n\n"
@@ -151,8 +169,13 @@ def wall_time_s(runs_dir: Path, this_session_s: float) -> float:
 def main(seeds: int, duration: float, workers: int, out: str | None, runs_dir: str) -> int:
     t0 = time.monotonic()
     groups = run_all(seeds, duration, workers, Path(runs_dir))
-    text = report(groups, seeds, duration, wall_time_s(Path(runs_dir), time.monotonic() - t0),
-                  made_by(Path(runs_dir)))
+    text = report(
+        groups,
+        seeds,
+        duration,
+        wall_time_s(Path(runs_dir), time.monotonic() - t0),
+        made_by(Path(runs_dir)),
+    )
     print(text)
     if out:
         from twin.experiments.files import atomic_write_bytes

@@ -48,8 +48,9 @@ class Campaign:
     runs: list[RunConfig]
 
 
-def derive_seed(campaign_seed: int, config: RunConfig, replicate: int,
-                paired: tuple[str, ...] = ()) -> int:
+def derive_seed(
+    campaign_seed: int, config: RunConfig, replicate: int, paired: tuple[str, ...] = ()
+) -> int:
     """A run's seed from the campaign seed, its config (seed and the ``paired`` fields aside)
     and its replicate index."""
     fields = {**config.stable_dict(), "seed": None, "run_id": None}
@@ -79,8 +80,9 @@ def _grid_tables(grid: Any) -> list[tuple[str, dict]]:
     elif isinstance(grid, list) and grid:
         tables = [(f"grid[{i}]", t) for i, t in enumerate(grid, start=1)]
     else:
-        raise CampaignError("grid: must be a table ([grid]) or a non-empty array of tables "
-                            "([[grid]])")
+        raise CampaignError(
+            "grid: must be a table ([grid]) or a non-empty array of tables ([[grid]])"
+        )
     for section, table in tables:
         _check_table(section, table)
         for k, values in table.items():
@@ -95,8 +97,10 @@ def _paired(doc: dict) -> tuple[str, ...]:
         raise CampaignError(f"paired: must be a list of run option names, got {paired!r}")
     for k in paired:
         if k not in _RULES or k in ("seed", "run_id"):
-            raise CampaignError(f"paired: {k!r} is not a run option (options: "
-                                f"{', '.join(n for n in _RULES if n not in ('seed', 'run_id'))})")
+            raise CampaignError(
+                f"paired: {k!r} is not a run option (options: "
+                f"{', '.join(n for n in _RULES if n not in ('seed', 'run_id'))})"
+            )
     return tuple(paired)
 
 
@@ -119,8 +123,10 @@ def load(text: str) -> Campaign:
     paired = _paired(doc)
     if "grid" not in doc and "base" not in doc:
         # an empty (or truncated) file must not quietly run one default 900 s experiment
-        raise CampaignError("no runs: give a [base] table and/or [grid] tables of run options "
-                            "(see campaigns/*.toml)")
+        raise CampaignError(
+            "no runs: give a [base] table and/or [grid] tables of run options "
+            "(see campaigns/*.toml)"
+        )
     base = doc.get("base", {})
     _check_table("base", base)
     tables = _grid_tables(doc.get("grid", {}))
@@ -143,8 +149,11 @@ def load(text: str) -> Campaign:
                     continue
                 seen.add(config.digest())
             configs.append(config)
-    runs = [config.replace(seed=derive_seed(seed, config, r, paired))
-            for config in configs for r in range(replicates)]
+    runs = [
+        config.replace(seed=derive_seed(seed, config, r, paired))
+        for config in configs
+        for r in range(replicates)
+    ]
     return Campaign(name=name, runs=runs)
 
 
@@ -178,8 +187,11 @@ def paper() -> Campaign:
     ideal control, combined without and with PFDDR)."""
     iso = load(PAPER)
     combo = load(PAPER_COMBINATION)
-    ideal = load(PAPER_COMBINATION.replace('["combined"]', '["ideal"]').replace(
-        "pfddr = [false, true]", "pfddr = [false]"))
+    ideal = load(
+        PAPER_COMBINATION.replace('["combined"]', '["ideal"]').replace(
+            "pfddr = [false, true]", "pfddr = [false]"
+        )
+    )
     return Campaign(name="paper", runs=iso.runs + ideal.runs + combo.runs)
 
 

@@ -26,8 +26,15 @@ class Progress:
     last), each complete, e.g. ``  12/390 runs  failed 0  elapsed 139 s  ETA 4376 s``.
     """
 
-    def __init__(self, total: int, already: int = 0, *, unit: str = "runs",
-                 stream: TextIO | None = None, every: int = 1):
+    def __init__(
+        self,
+        total: int,
+        already: int = 0,
+        *,
+        unit: str = "runs",
+        stream: TextIO | None = None,
+        every: int = 1,
+    ):
         self.total, self.done, self.failed = total, already, 0
         self.base, self.unit, self.every = already, unit, max(1, every)
         self.stream = stream if stream is not None else sys.stderr
@@ -36,8 +43,15 @@ class Progress:
         if _is_tty(self.stream):
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, initial=already, unit=f" {unit}", file=self.stream,
-                             dynamic_ncols=True, smoothing=0.1, leave=True)
+            self._bar = tqdm(
+                total=total,
+                initial=already,
+                unit=f" {unit}",
+                file=self.stream,
+                dynamic_ncols=True,
+                smoothing=0.1,
+                leave=True,
+            )
             self._bar.set_postfix_str("failed 0")
 
     def note(self, text: str) -> None:
@@ -66,8 +80,10 @@ class Progress:
         if (self.done - self.base) % self.every and self.done < self.total:
             return
         elapsed = time.monotonic() - self.start
-        self.stream.write(f"  {self.done}/{self.total} {self.unit}  failed {self.failed}  "
-                          f"elapsed {elapsed:.0f} s  ETA {self.eta_s():.0f} s\n")
+        self.stream.write(
+            f"  {self.done}/{self.total} {self.unit}  failed {self.failed}  "
+            f"elapsed {elapsed:.0f} s  ETA {self.eta_s():.0f} s\n"
+        )
         self.stream.flush()
 
     def close(self) -> None:

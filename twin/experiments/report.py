@@ -56,28 +56,35 @@ def _num(v) -> float:
 
 def configurations_table(rows: list[dict]) -> str:
     """Means per configuration: rows grouped by every config field that varies (seed aside)."""
-    fields = [k for k in _RULES if k not in _NOT_GROUPING
-              and len({r.get(k) for r in rows}) > 1]
+    fields = [k for k in _RULES if k not in _NOT_GROUPING and len({r.get(k) for r in rows}) > 1]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r.get(k) for k in fields), []).append(r)
     head = fields or ["(all runs)"]
     unrun = any(r.get("status") == "missing" for r in rows)
-    lines = ["| " + " | ".join(head) + " | runs ok | failed |" + (" not run |" if unrun else "")
-             + " blocks | power % | depleted (total) | detections / run |",
-             "|" + "---|" * (len(head) + 6 + unrun)]
+    lines = [
+        "| "
+        + " | ".join(head)
+        + " | runs ok | failed |"
+        + (" not run |" if unrun else "")
+        + " blocks | power % | depleted (total) | detections / run |",
+        "|" + "---|" * (len(head) + 6 + unrun),
+    ]
     for key, rs in groups.items():
         ok = [r for r in rs if r.get("status") == "ok"]
         failed = sum(r.get("status") == "failed" for r in rs)
         dep = sum(int(_num(r["robots_depleted"])) for r in ok)
         det = statistics.fmean([_num(r["detections"]) for r in ok]) if ok else math.nan
         cells = list(key) if fields else ["all"]
-        lines.append("| " + " | ".join(str(c) for c in cells)
-                     + f" | {len(ok)} | {failed} |"
-                     + (f" {len(rs) - len(ok) - failed} |" if unrun else "")
-                     + f" {_fmt([_num(r['blocks_excavated']) for r in ok])} "
-                     f"| {_fmt([_num(r['power_consumed_pct']) for r in ok], 0)} | {dep} "
-                     f"| {'-' if math.isnan(det) else f'{det:.1f}'} |")
+        lines.append(
+            "| "
+            + " | ".join(str(c) for c in cells)
+            + f" | {len(ok)} | {failed} |"
+            + (f" {len(rs) - len(ok) - failed} |" if unrun else "")
+            + f" {_fmt([_num(r['blocks_excavated']) for r in ok])} "
+            f"| {_fmt([_num(r['power_consumed_pct']) for r in ok], 0)} | {dep} "
+            f"| {'-' if math.isnan(det) else f'{det:.1f}'} |"
+        )
     return "\n".join(lines)
 
 
@@ -94,15 +101,17 @@ def _sessions(out_dir: Path) -> tuple[str | None, str]:
     return meta.get("name"), (
         f"wall time: {wall:.0f} s over {len(sessions)} session(s), {executed} runs executed"
         + (f" ({'; '.join(where)})" if where else "")
-        + (f"; made by the code at {' and '.join(codes)}" if codes else ""))
+        + (f"; made by the code at {' and '.join(codes)}" if codes else "")
+    )
 
 
 def render(out_dir: str | Path, rows: list[dict], name: str) -> str:
     """The report's text; also draws the figures into ``DIR/figures/``."""
     out = Path(out_dir)
     results = _results(out, rows)
-    made = figures.write_all(out, rows, [d for r in results if r["config"]["pfddr"]
-                                         for d in r["detections"]])
+    made = figures.write_all(
+        out, rows, [d for r in results if r["config"]["pfddr"] for d in r["detections"]]
+    )
     status = [r.get("status") for r in rows]
     _, wall = _sessions(out)
     failed = [r for r in rows if r.get("status") == "failed"]
@@ -115,27 +124,41 @@ def render(out_dir: str | Path, rows: list[dict], name: str) -> str:
         f"(running nothing) with `swarm-twin campaign --report-only {out}`.\n",
     ]
     if failed:
-        parts.append("Failed runs (each tried twice; `swarm-twin campaign FILE --out DIR "
-                     "--retry-failed` tries them again):\n\n"
-                     + "\n".join(f"- `{r['digest']}` {r['scenario']} seed {r['seed']}: "
-                                 f"{r.get('error', '')[:200]}" for r in failed[:20]) + "\n")
-    parts.append("## The paper's outcomes\n\n"
-                 "Each outcome the paper reports (docs/MODEL_NOTES.md, last section), checked "
-                 "on this campaign's runs of the headline experiments (isolation: all 5 robots "
-                 "faulty, and motor with 1 faulty robot). Each claim is judged against the "
-                 "tolerance in the last column (reasons: docs/model.md, section 5). "
-                 "`reproduced`: yes if every claim holds, partly if some do, no if none; a "
-                 "claim the campaign has no runs (or no results field) for is not measured."
-                 "\n\n"
-                 + outcomes.outcome_table(outcomes.group(results)) + "\n")
+        parts.append(
+            "Failed runs (each tried twice; `swarm-twin campaign FILE --out DIR "
+            "--retry-failed` tries them again):\n\n"
+            + "\n".join(
+                f"- `{r['digest']}` {r['scenario']} seed {r['seed']}: {r.get('error', '')[:200]}"
+                for r in failed[:20]
+            )
+            + "\n"
+        )
+    parts.append(
+        "## The paper's outcomes\n\n"
+        "Each outcome the paper reports (docs/MODEL_NOTES.md, last section), checked "
+        "on this campaign's runs of the headline experiments (isolation: all 5 robots "
+        "faulty, and motor with 1 faulty robot). Each claim is judged against the "
+        "tolerance in the last column (reasons: docs/model.md, section 5). "
+        "`reproduced`: yes if every claim holds, partly if some do, no if none; a "
+        "claim the campaign has no runs (or no results field) for is not measured."
+        "\n\n" + outcomes.outcome_table(outcomes.group(results)) + "\n"
+    )
     if groups:
         parts.append("## The headline experiments\n\n" + outcomes.table(groups) + "\n")
-    parts.append("## Every configuration\n\nMean ± standard deviation over replicates.\n\n"
-                 + configurations_table(rows) + "\n")
+    parts.append(
+        "## Every configuration\n\nMean ± standard deviation over replicates.\n\n"
+        + configurations_table(rows)
+        + "\n"
+    )
     if made:
-        parts.append("## Figures\n\n" + "\n\n".join(
-            f"![{caption}]({png})\n\n*{caption}* ([SVG]({png[:-4]}.svg))"
-            for caption, png in made) + "\n")
+        parts.append(
+            "## Figures\n\n"
+            + "\n\n".join(
+                f"![{caption}]({png})\n\n*{caption}* ([SVG]({png[:-4]}.svg))"
+                for caption, png in made
+            )
+            + "\n"
+        )
     else:
         parts.append("## Figures\n\nNo figure: no finished run yet.\n")
     return "\n".join(parts)
@@ -161,8 +184,11 @@ def main(out_dir: str, campaign=None) -> int:
 
         collect(campaign, out)
     elif not (out / "runs.csv").is_file():
-        print(f"swarm-twin campaign: --report-only {out_dir}: no runs.csv there (give the "
-              f"campaign FILE too, to rebuild it from {out / 'runs'})", file=sys.stderr)
+        print(
+            f"swarm-twin campaign: --report-only {out_dir}: no runs.csv there (give the "
+            f"campaign FILE too, to rebuild it from {out / 'runs'})",
+            file=sys.stderr,
+        )
         return 2
     path = write(out, campaign.name if campaign is not None else None)
     print(f"report: {path}")

@@ -38,8 +38,9 @@ def sample(files: list[Path], n: int) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m twin.experiments.reproduce", description=__doc__
-                                 .split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m twin.experiments.reproduce", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("results", type=Path, help="a campaign's output folder (holds runs/)")
     ap.add_argument("--runs", type=int, default=4, help="how many stored runs to rerun (>= 1)")
     ap.add_argument("--workers", type=int, default=1, help="worker processes (>= 1)")

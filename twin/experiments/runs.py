@@ -39,8 +39,14 @@ def _run_one(config_dict: dict[str, Any]) -> dict[str, Any]:
     return run_direct(RunConfig.from_dict(config_dict))
 
 
-METRICS = ("blocks_excavated", "power_consumed_pct", "robots_depleted", "tunnel_depth_m",
-           "tunnel_max_depth_m", "mass_deposited")
+METRICS = (
+    "blocks_excavated",
+    "power_consumed_pct",
+    "robots_depleted",
+    "tunnel_depth_m",
+    "tunnel_max_depth_m",
+    "mass_deposited",
+)
 
 
 def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: str = "") -> dict:
@@ -56,9 +62,18 @@ def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: st
         out[f"mean_dc_{sub}"] = statistics.fmean(xs) if xs else ""
     out["false_alarms"] = sum(d["false_alarm"] for d in det) if result else ""
     # added after the first release: runs stored before them leave these empty
-    for k in ("localisation_losses", "comm_chain_breaks", "deadlocks", "deadlocked_s",
-              "unlocalised_stalls", "unlocalised_stalled_s", "immobile_stalls",
-              "immobile_stalled_s", "stranded", "stranded_s"):
+    for k in (
+        "localisation_losses",
+        "comm_chain_breaks",
+        "deadlocks",
+        "deadlocked_s",
+        "unlocalised_stalls",
+        "unlocalised_stalled_s",
+        "immobile_stalls",
+        "immobile_stalled_s",
+        "stranded",
+        "stranded_s",
+    ):
         out[k] = result.get(k, "") if result else ""
     delays = [d["repaired_t"] - d["t"] for d in det if d.get("repaired_t") is not None]
     out["mean_repair_s"] = statistics.fmean(delays) if delays else ""
@@ -72,8 +87,11 @@ def _ignore_sigint() -> None:
 
 
 def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
-    return cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
-                                  mp_context=multiprocessing.get_context("spawn"))
+    return cf.ProcessPoolExecutor(
+        max_workers=workers,
+        initializer=_ignore_sigint,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
 
 
 def _abandon(pool: cf.Executor, futures: dict) -> None:
@@ -90,13 +108,24 @@ def _abandon(pool: cf.Executor, futures: dict) -> None:
 def pending_runs(campaign: Campaign, out_dir: str | Path) -> list[RunConfig]:
     """The runs not yet stored (neither finished nor recorded as failed)."""
     store = Path(out_dir) / "runs"
-    return [c for c in campaign.runs if not (store / f"{c.digest()}.json").is_file()
-            and not (store / f"{c.digest()}.failed.json").is_file()]
+    return [
+        c
+        for c in campaign.runs
+        if not (store / f"{c.digest()}.json").is_file()
+        and not (store / f"{c.digest()}.failed.json").is_file()
+    ]
 
 
-def _take_result(fut: cf.Future, config: RunConfig, digest: str, attempts: dict[str, int],
-                 pending: list[RunConfig], store: Path, session: dict,
-                 progress: Progress) -> None:
+def _take_result(
+    fut: cf.Future,
+    config: RunConfig,
+    digest: str,
+    attempts: dict[str, int],
+    pending: list[RunConfig],
+    store: Path,
+    session: dict,
+    progress: Progress,
+) -> None:
     """One finished run: its result stored, or retried once, or recorded as failed."""
     attempts[digest] += 1
     try:
@@ -107,12 +136,16 @@ def _take_result(fut: cf.Future, config: RunConfig, digest: str, attempts: dict[
         # failed is tried again by `--retry-failed`.
         err = "".join(traceback.format_exception_only(type(e), e)).strip()
         if attempts[digest] < 2:
-            progress.note(f"retrying {config.scenario} seed {config.seed} "
-                          f"({digest}): {err.splitlines()[-1][:160]}")
+            progress.note(
+                f"retrying {config.scenario} seed {config.seed} "
+                f"({digest}): {err.splitlines()[-1][:160]}"
+            )
             pending.append(config)
             return
-        atomic_write_bytes(store / f"{digest}.failed.json", json.dumps(
-            {"config": config.to_dict(), "error": err}, indent=2).encode())
+        atomic_write_bytes(
+            store / f"{digest}.failed.json",
+            json.dumps({"config": config.to_dict(), "error": err}, indent=2).encode(),
+        )
         session["failed"] += 1
         progress.update(False)
         return
@@ -121,8 +154,13 @@ def _take_result(fut: cf.Future, config: RunConfig, digest: str, attempts: dict[
     progress.update(True)
 
 
-def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
-                 executor: cf.Executor | None = None, where: str = "") -> list[dict]:
+def run_campaign(
+    campaign: Campaign,
+    out_dir: str | Path,
+    workers: int = 1,
+    executor: cf.Executor | None = None,
+    where: str = "",
+) -> list[dict]:
     """Run every run not already stored; returns the runs.csv rows (also written).
 
     ``executor``: any ``concurrent.futures`` executor (a Dask ``ClientExecutor`` for a cluster);
@@ -137,11 +175,17 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
     by_digest = {c.digest(): c for c in todo}
     own = executor is None
     pending = list(todo)
-    session = {"id": f"{time.time_ns()}-{os.getpid()}",
-               "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-               "where": where or (f"{workers} local worker processes" if own else "executor"),
-               "to_run": len(todo), "executed": 0, "failed": 0, "wall_s": 0.0,
-               "interrupted": False, "code": code_version()}
+    session = {
+        "id": f"{time.time_ns()}-{os.getpid()}",
+        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "where": where or (f"{workers} local worker processes" if own else "executor"),
+        "to_run": len(todo),
+        "executed": 0,
+        "failed": 0,
+        "wall_s": 0.0,
+        "interrupted": False,
+        "code": code_version(),
+    }
     t0 = time.monotonic()
     _record_session(campaign, out, session, start=True)
     try:
@@ -153,8 +197,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, workers: int = 1,
                 for fut in cf.as_completed(futures):
                     digest = futures[fut]
                     config = by_digest[digest]
-                    _take_result(fut, config, digest, attempts, pending, store, session,
-                                 progress)
+                    _take_result(fut, config, digest, attempts, pending, store, session, progress)
             except BaseException:
                 _abandon(pool, futures)
                 raise
@@ -180,11 +223,18 @@ def code_version() -> str:
 
     root = Path(__file__).resolve().parent.parent
     try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
-                              capture_output=True, text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
-                                "twin", "robot_agent"], capture_output=True, text=True,
-                               timeout=10).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "twin", "robot_agent"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         head, dirty = "", ""
     commit = (head + ("-dirty" if dirty else "")) if head else "unknown commit"
@@ -228,8 +278,9 @@ def collect(campaign: Campaign, out: Path) -> list[dict]:
         else:
             rows.append(row(c, None, "missing"))
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["digest"],
-                            lineterminator="\n")
+    writer = csv.DictWriter(
+        buf, fieldnames=list(rows[0]) if rows else ["digest"], lineterminator="\n"
+    )
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_bytes(out / "runs.csv", buf.getvalue().encode())
@@ -243,8 +294,9 @@ def parse_scheduler(text: str) -> str:
     """A Dask scheduler address, ``tcp://HOST:PORT`` (or ``tls://``); ValueError otherwise."""
     m = _SCHEDULER.match(text)
     if not m or not 1 <= int(m.group(3)) <= 65535:
-        raise ValueError(f"must be tcp://HOST:PORT (or tls://HOST:PORT), PORT in 1..65535, "
-                         f"got {text!r}")
+        raise ValueError(
+            f"must be tcp://HOST:PORT (or tls://HOST:PORT), PORT in 1..65535, got {text!r}"
+        )
     return text
 
 
@@ -263,27 +315,34 @@ def connect(address: str, timeout: float = 10.0):
     try:
         from distributed import Client
     except ImportError:
-        raise SchedulerError("--scheduler needs dask's distributed package: "
-                             "pip install 'swarm-twin[cluster]'") from None
+        raise SchedulerError(
+            "--scheduler needs dask's distributed package: pip install 'swarm-twin[cluster]'"
+        ) from None
     try:
         client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as e:
-        raise SchedulerError(f"--scheduler {address}: cannot connect within {timeout:g} s "
-                             f"({type(e).__name__}: {e}); is `dask scheduler` running "
-                             f"there?") from None
+        raise SchedulerError(
+            f"--scheduler {address}: cannot connect within {timeout:g} s "
+            f"({type(e).__name__}: {e}); is `dask scheduler` running "
+            f"there?"
+        ) from None
     from twin import __version__
 
     try:
         versions = client.run(_worker_version)
     except Exception as e:  # a worker that cannot unpickle twin.experiments.runs: no swarm-twin
         client.close()
-        raise SchedulerError(f"--scheduler {address}: a worker cannot import swarm-twin "
-                             f"({type(e).__name__}: {e}); install it on every worker") from None
+        raise SchedulerError(
+            f"--scheduler {address}: a worker cannot import swarm-twin "
+            f"({type(e).__name__}: {e}); install it on every worker"
+        ) from None
     wrong = {w: v for w, v in versions.items() if v != __version__}
     if wrong:
         client.close()
-        raise SchedulerError(f"--scheduler {address}: workers run other swarm-twin versions "
-                             f"({wrong}; here {__version__})")
+        raise SchedulerError(
+            f"--scheduler {address}: workers run other swarm-twin versions "
+            f"({wrong}; here {__version__})"
+        )
     if not versions:
         print(f"  no workers on {address} yet: runs start when workers join", file=sys.stderr)
     return client

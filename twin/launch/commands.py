@@ -1,4 +1,6 @@
-"""What each ``swarm-twin`` command does, and the process entry point (the parser: twin.launch.cli).
+"""What each ``swarm-twin`` command does, and the process entry point.
+
+The parser is :mod:`twin.launch.cli`; a run's progress line, :mod:`twin.launch.run_progress`.
 """
 
 from __future__ import annotations
@@ -8,9 +10,9 @@ import logging
 import os
 import signal
 import sys
-import time
 
 from twin.launch import cli
+from twin.launch.run_progress import run_progress
 from twin.protocol.config import _RULES, ConfigError, RunConfig
 from twin.protocol.process import run_entry, terminate_as_interrupt
 
@@ -26,59 +28,14 @@ def config_from_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> Ru
         p.error(f"argument --{field.replace('_', '-')}: {why}")
 
 
-def _progress_printer(quiet: bool):
-    """A run's progress: a bar on a terminal (tqdm), a plain line every 10 % in a pipe. The
-    pace is measured from the first report (the run's first simulated second), so the wait
-    for agents to start does not read as a crawl."""
-    if quiet:
-        return None
-    first: list[float] = []  # the first report: simulated time, wall time
-
-    def pace(t: float) -> float:
-        now = time.monotonic()
-        if not first:
-            first.extend((t, now))
-        return (t - first[0]) / (now - first[1]) if now > first[1] else 0.0
-
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = None
-
-        def show_bar(t: float, duration: float) -> None:
-            nonlocal bar
-            if bar is None:
-                bar = tqdm(total=round(duration, 1), unit=" sim s", file=sys.stderr,
-                           dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} "
-                           "sim s [{elapsed}<{remaining}{postfix}]")
-            bar.set_postfix_str(f"{pace(t):.1f}x real time", refresh=False)
-            bar.update(round(t, 1) - bar.n)
-            if t >= duration:
-                bar.close()
-
-        return show_bar
-    last = [-1]
-
-    def show(t: float, duration: float) -> None:
-        pct = int(100 * t / duration)
-        if pct // 10 == last[0] // 10:
-            return
-        last[0] = pct
-        rate = pace(t)
-        speed = (f"{rate:6.1f}x real time  ETA {(duration - t) / rate:5.0f} s" if rate > 0
-                 else "started")
-        sys.stderr.write(f"  t = {t:7.1f} / {duration:.0f} s  {pct:3d}%  {speed}\n")
-        sys.stderr.flush()
-
-    return show
-
-
 def _summary(result: dict) -> str:
-    return (f"blocks_excavated={result['blocks_excavated']} "
-            f"power_consumed_pct={result['power_consumed_pct']:.1f} "
-            f"robots_depleted={result['robots_depleted']} "
-            f"detections={len(result['detections'])} "
-            f"tunnel_depth_m={result['tunnel_depth_m']:.2f}")
+    return (
+        f"blocks_excavated={result['blocks_excavated']} "
+        f"power_consumed_pct={result['power_consumed_pct']:.1f} "
+        f"robots_depleted={result['robots_depleted']} "
+        f"detections={len(result['detections'])} "
+        f"tunnel_depth_m={result['tunnel_depth_m']:.2f}"
+    )
 
 
 def _check_out(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -108,10 +65,12 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     config = config_from_args(p, args)
     _check_out(p, args)
-    progress = _progress_printer(args.quiet)
+    progress = run_progress(args.quiet)
     if args.record and args.in_process and args.transport == "direct":
-        p.error("argument --record: --transport direct has no bus to record; use --in-process "
-                "alone (records its in-memory zenoh session) or the default multi-process run")
+        p.error(
+            "argument --record: --transport direct has no bus to record; use --in-process "
+            "alone (records its in-memory zenoh session) or the default multi-process run"
+        )
     if args.in_process and args.transport == "direct":
         result = run_direct(config, progress=progress)
     elif args.in_process and args.record:
@@ -124,8 +83,10 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if args.mode not in (None, "router"):
             p.error("argument --mode: run hosts the agents' router; allowed: router")
         if args.user or args.password_file:
-            p.error("argument --user: run hosts its own router for its agents; log in to "
-                    "another router with swarm-twin world/agent --user")
+            p.error(
+                "argument --user: run hosts its own router for its agents; log in to "
+                "another router with swarm-twin world/agent --user"
+            )
         run_multiprocess = runner.run_multiprocess
         if args.record:
             from functools import partial
@@ -134,8 +95,13 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
             run_multiprocess = partial(record.record_multiprocess, path=args.record)
         result = run_multiprocess(
-            config, listen=args.listen, connect=args.connect, config_file=args.config,
-            prefix=args.prefix, progress=progress, log_level=args.log_level,
+            config,
+            listen=args.listen,
+            connect=args.connect,
+            config_file=args.config,
+            prefix=args.prefix,
+            progress=progress,
+            log_level=args.log_level,
         )
     rc = _write_out(args, result)
     print(_summary(result))
@@ -159,13 +125,23 @@ def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     speed = 0.0 if args.as_fast_as_possible else args.speed
     try:
         with zenoh.open(zconf(args)) as session:
-            replay = Replay(session, recording, run_id=args.run_id, prefix=args.prefix,
-                            speed=speed, loop=args.loop, paused=args.paused,
-                            progress=None if args.quiet else _replay_progress)
+            replay = Replay(
+                session,
+                recording,
+                run_id=args.run_id,
+                prefix=args.prefix,
+                speed=speed,
+                loop=args.loop,
+                paused=args.paused,
+                progress=None if args.quiet else _replay_progress,
+            )
             if not args.quiet:
-                print(f"replaying {args.file} ({recording.total} messages, "
-                      f"{recording.duration_s:.1f} s) on {replay.keys.root}; "
-                      f"control: {replay.keys.replay_cmd}", file=sys.stderr)
+                print(
+                    f"replaying {args.file} ({recording.total} messages, "
+                    f"{recording.duration_s:.1f} s) on {replay.keys.root}; "
+                    f"control: {replay.keys.replay_cmd}",
+                    file=sys.stderr,
+                )
             status = replay.run(linger_s=args.linger)
     except ReplayError as e:
         print(f"swarm-twin replay: {e}", file=sys.stderr)
@@ -178,8 +154,10 @@ def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 def _replay_progress(s) -> None:
     state = "done" if s.done else "paused" if s.paused else f"{s.speed:g}x" if s.speed else "max"
-    sys.stderr.write(f"  replay {s.position_s:7.1f} / {s.duration_s:.1f} s  t = {s.t:7.1f} s  "
-                     f"{s.messages}/{s.total} messages  {state}\n")
+    sys.stderr.write(
+        f"  replay {s.position_s:7.1f} / {s.duration_s:.1f} s  t = {s.t:7.1f} s  "
+        f"{s.messages}/{s.total} messages  {state}\n"
+    )
     sys.stderr.flush()
 
 
@@ -194,9 +172,13 @@ def cmd_world(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if not args.listen and not args.connect and not args.config:
         args.listen = [DEFAULT_ENDPOINT]
     with zenoh.open(zconf(args)) as session:
-        node = WorldNode(session, config, prefix=args.prefix,
-                         operator_token=args.operator_token or "",
-                         progress=_progress_printer(args.quiet))
+        node = WorldNode(
+            session,
+            config,
+            prefix=args.prefix,
+            operator_token=args.operator_token or "",
+            progress=run_progress(args.quiet),
+        )
         try:
             result = node.run()
         finally:
@@ -222,16 +204,23 @@ def cmd_maintain(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if not args.connect and not args.listen and not args.config:
         args.connect = [DEFAULT_ENDPOINT]
     keys = Keys(args.run_id, args.prefix) if args.prefix else Keys(args.run_id)
-    cmd = MaintainCommand(robot=args.robot, subsystems=args.subsystem or [],
-                          token=args.token or os.environ.get("SWARM_TWIN_TOKEN", ""))
+    cmd = MaintainCommand(
+        robot=args.robot,
+        subsystems=args.subsystem or [],
+        token=args.token or os.environ.get("SWARM_TWIN_TOKEN", ""),
+    )
     try:
         session = zenoh.open(zconf(args, connect_timeout_ms=int(args.timeout * 1000)))
     except zenoh.ZError as e:
         print(f"cannot reach the world at {', '.join(args.connect)}: {e}", file=sys.stderr)
         return 2
     with session:
-        for reply in session.get(keys.cmd_maintain, payload=cmd.to_msgpack(),
-                                 encoding=encoding(MaintainCommand), timeout=args.timeout):
+        for reply in session.get(
+            keys.cmd_maintain,
+            payload=cmd.to_msgpack(),
+            encoding=encoding(MaintainCommand),
+            timeout=args.timeout,
+        ):
             if reply.ok is None:
                 continue
             try:
@@ -250,8 +239,10 @@ def cmd_campaign(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     if args.report_only is not None:
         if args.out is not None or args.scheduler is not None:
-            p.error("campaign --report-only DIR: takes no --out or --scheduler (DIR is the "
-                    "campaign's --out)")
+            p.error(
+                "campaign --report-only DIR: takes no --out or --scheduler (DIR is the "
+                "campaign's --out)"
+            )
     elif args.file is None or args.out is None:
         p.error("campaign: FILE.toml|paper and --out DIR are required (or --report-only DIR)")
     else:
@@ -260,8 +251,14 @@ def cmd_campaign(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         why = unwritable(args.out, directory=True)
         if why:
             p.error(f"argument --out: {why}")
-    return campaign.main(args.file, args.out, args.workers, scheduler=args.scheduler,
-                         report_only=args.report_only, retry_failed=args.retry_failed)
+    return campaign.main(
+        args.file,
+        args.out,
+        args.workers,
+        scheduler=args.scheduler,
+        report_only=args.report_only,
+        retry_failed=args.retry_failed,
+    )
 
 
 def cmd_outcomes(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -283,12 +280,27 @@ def cmd_up(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from twin.launch import supervisor
 
         return supervisor.main(args.deploy, log_level=args.log_level)
-    config = RunConfig(scenario=args.scenario, robots=args.robots, seed=args.seed,
-                       speed=args.speed, duration=args.duration, run_id=args.run_id,
-                       clock="realtime", maintenance=args.maintenance, pfddr=args.pfddr,
-                       spacing_patience_s=args.spacing_patience_s)
-    return serve_up(config, host=args.host, port=args.port, listen=args.listen,
-                    operator_token=args.token, log_level=args.log_level, demo=args.demo)
+    config = RunConfig(
+        scenario=args.scenario,
+        robots=args.robots,
+        seed=args.seed,
+        speed=args.speed,
+        duration=args.duration,
+        run_id=args.run_id,
+        clock="realtime",
+        maintenance=args.maintenance,
+        pfddr=args.pfddr,
+        spacing_patience_s=args.spacing_patience_s,
+    )
+    return serve_up(
+        config,
+        host=args.host,
+        port=args.port,
+        listen=args.listen,
+        operator_token=args.token,
+        log_level=args.log_level,
+        demo=args.demo,
+    )
 
 
 def cmd_dashboard(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -297,13 +309,28 @@ def cmd_dashboard(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     if not args.connect and not args.listen and not args.config:
         args.connect = [DEFAULT_ENDPOINT]
-    return serve_dashboard(zconf(args), args.run_id, host=args.host, port=args.port,
-                           prefix=args.prefix, token=args.token)
+    return serve_dashboard(
+        zconf(args),
+        args.run_id,
+        host=args.host,
+        port=args.port,
+        prefix=args.prefix,
+        token=args.token,
+    )
 
 
-COMMANDS = {"run": cmd_run, "replay": cmd_replay, "world": cmd_world, "agent": cmd_agent,
-            "maintain": cmd_maintain, "outcomes": cmd_outcomes, "campaign": cmd_campaign,
-            "beyond": cmd_beyond, "up": cmd_up, "dashboard": cmd_dashboard}
+COMMANDS = {
+    "run": cmd_run,
+    "replay": cmd_replay,
+    "world": cmd_world,
+    "agent": cmd_agent,
+    "maintain": cmd_maintain,
+    "outcomes": cmd_outcomes,
+    "campaign": cmd_campaign,
+    "beyond": cmd_beyond,
+    "up": cmd_up,
+    "dashboard": cmd_dashboard,
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -318,8 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=args.log_level,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
     signal.signal(signal.SIGTERM, terminate_as_interrupt)
     sub = cli.subcommands(parser)[args.command]
     try:

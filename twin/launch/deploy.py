@@ -106,10 +106,15 @@ def _robots(where: str, value: Any) -> list[int]:
         if not 1 <= value <= MAX_ROBOT_ID:
             raise DeployError(f"{where}: a count must be in [1, {MAX_ROBOT_ID}], got {value}")
         return list(range(1, value + 1))
-    if (not isinstance(value, list) or not value
-            or not all(type(r) is int and 1 <= r <= MAX_ROBOT_ID for r in value)):
-        raise DeployError(f"{where}: must be a count or a non-empty list of robot ids in "
-                          f"[1, {MAX_ROBOT_ID}], got {value!r}")
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(type(r) is int and 1 <= r <= MAX_ROBOT_ID for r in value)
+    ):
+        raise DeployError(
+            f"{where}: must be a count or a non-empty list of robot ids in "
+            f"[1, {MAX_ROBOT_ID}], got {value!r}"
+        )
     if len(set(value)) != len(value):
         raise DeployError(f"{where}: robot ids repeat: {value!r}")
     return list(value)
@@ -169,13 +174,16 @@ def _parse_restart(data: dict[str, Any]) -> RestartPolicy:
             raise DeployError(f"restart.{key}: must be a number in [{lo:g}, {hi:g}], got {v!r}")
         values[key] = float(v)
     if values["backoff_max_s"] < values["backoff_initial_s"]:
-        raise DeployError(f"restart.backoff_max_s: must be >= backoff_initial_s "
-                          f"({values['backoff_initial_s']:g}), got {values['backoff_max_s']:g}")
+        raise DeployError(
+            f"restart.backoff_max_s: must be >= backoff_initial_s "
+            f"({values['backoff_initial_s']:g}), got {values['backoff_max_s']:g}"
+        )
     return RestartPolicy(**values)
 
 
-def _parse_process(where: str, p: Any, check_cli: bool, run_id: str, host_zenoh: list[str],
-                   prefix: str | None) -> list[ProcessSpec]:
+def _parse_process(
+    where: str, p: Any, check_cli: bool, run_id: str, host_zenoh: list[str], prefix: str | None
+) -> list[ProcessSpec]:
     """One [[process]] table checked: its process, or one per robot for kind = "agent"."""
     if not isinstance(p, dict):
         raise DeployError(f"{where}: must be a table ([[process]])")
@@ -184,22 +192,26 @@ def _parse_process(where: str, p: Any, check_cli: bool, run_id: str, host_zenoh:
     if kind not in KINDS:
         raise DeployError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
     if kind == "router" and check_cli and not _has_command("router"):
-        raise DeployError(f"{where}.kind: 'router' needs the `swarm-twin router` command, "
-                          "which this install lacks; allowed here: world, agent, dashboard")
+        raise DeployError(
+            f"{where}.kind: 'router' needs the `swarm-twin router` command, "
+            "which this install lacks; allowed here: world, agent, dashboard"
+        )
     args = _strings(f"{where}.args", p.get("args", []))
     # the router serves the others: [host] zenoh (how to reach it) is not its own
-    zflags = _strings(f"{where}.zenoh",
-                      p.get("zenoh", [] if kind == "router" else host_zenoh))
+    zflags = _strings(f"{where}.zenoh", p.get("zenoh", [] if kind == "router" else host_zenoh))
     for a in args + zflags:
         if a.split("=", 1)[0] in _RESERVED_ARGS:
-            raise DeployError(f"{where}.args: {a.split('=', 1)[0]} is set by the supervisor "
-                              "(use [host] run_id / prefix, process.robots)")
+            raise DeployError(
+                f"{where}.args: {a.split('=', 1)[0]} is set by the supervisor "
+                "(use [host] run_id / prefix, process.robots)"
+            )
     restart = p.get("restart", "on-failure")
     if restart not in RESTART_POLICIES:
-        raise DeployError(f"{where}.restart: must be one of {', '.join(RESTART_POLICIES)}, "
-                          f"got {restart!r}")
+        raise DeployError(
+            f"{where}.restart: must be one of {', '.join(RESTART_POLICIES)}, got {restart!r}"
+        )
     if "robots" in p and kind != "agent":
-        raise DeployError(f"{where}.robots: only for kind = \"agent\", not {kind!r}")
+        raise DeployError(f'{where}.robots: only for kind = "agent", not {kind!r}')
     name = p.get("name", kind)
     if not isinstance(name, str) or not name or any(c.isspace() for c in name):
         raise DeployError(f"{where}.name: must be a non-empty word, got {name!r}")
@@ -207,11 +219,18 @@ def _parse_process(where: str, p: Any, check_cli: bool, run_id: str, host_zenoh:
     if kind == "agent":
         robots = _robots(f"{where}.robots", p.get("robots", 1))
         # "{id}" in a flag is the robot's id: --user robot{id} logs each in as itself
-        new = [ProcessSpec(f"{name}-{r}", kind,
-                           tuple(a.replace("{id}", str(r)) for a in
-                                 ("agent", "--id", str(r), "--run-id", run_id, *common, *args)),
-                           restart)
-               for r in robots]
+        new = [
+            ProcessSpec(
+                f"{name}-{r}",
+                kind,
+                tuple(
+                    a.replace("{id}", str(r))
+                    for a in ("agent", "--id", str(r), "--run-id", run_id, *common, *args)
+                ),
+                restart,
+            )
+            for r in robots
+        ]
     elif kind == "router":
         new = [ProcessSpec(name, kind, ("router", *zflags, *args), restart)]
     else:
@@ -234,8 +253,10 @@ def parse_deploy(data: dict[str, Any], check_cli: bool = True) -> Deployment:
         new = _parse_process(where, p, check_cli, run_id, host_zenoh, prefix)
         for spec in new:
             if any(s.name == spec.name for s in specs):
-                raise DeployError(f"{where}.name: {spec.name!r} is used twice; names must be "
-                                  "unique (set name = \"...\")")
+                raise DeployError(
+                    f"{where}.name: {spec.name!r} is used twice; names must be "
+                    'unique (set name = "...")'
+                )
             if check_cli:
                 _check_cli(where, list(spec.argv))
             specs.append(spec)

@@ -64,15 +64,21 @@ WORLD_KEYS: dict[str, type[wire.Message]] = {
     "replay/status": wire.ReplayStatus,
 }
 
-_JSON_TYPES = {"int": "integer", "float": "number", "bool": "boolean", "str": "string",
-               "list": "array", "dict": "object"}
+_JSON_TYPES = {
+    "int": "integer",
+    "float": "number",
+    "bool": "boolean",
+    "str": "string",
+    "list": "array",
+    "dict": "object",
+}
 
 
 def wire_class(root: str, key: str) -> type[wire.Message] | None:
     """The message class published on ``key`` (under ``root``), or None for an unknown key."""
     if not key.startswith(root + "/"):
         return None
-    rest = key[len(root) + 1:]
+    rest = key[len(root) + 1 :]
     parts = rest.split("/")
     if len(parts) == 3 and parts[0] == "robot":
         return ROBOT_LEAVES.get(parts[2])
@@ -92,13 +98,15 @@ def json_schema(cls: type[wire.Message]) -> bytes:
     for f in fields(cls):
         props[f.name] = {"type": _JSON_TYPES.get(str(f.type), "object")}
     doc = (cls.__doc__ or "").strip().splitlines()
-    return json.dumps({
-        "title": cls.__name__,
-        "description": doc[0] if doc else "",
-        "type": "object",
-        "properties": props,
-        "required": ["v", *(f.name for f in fields(cls))],
-    }).encode()
+    return json.dumps(
+        {
+            "title": cls.__name__,
+            "description": doc[0] if doc else "",
+            "type": "object",
+            "properties": props,
+            "required": ["v", *(f.name for f in fields(cls))],
+        }
+    ).encode()
 
 
 class Recorder:
@@ -125,8 +133,9 @@ class Recorder:
         self._error: BaseException | None = None
         self._closed = False
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                   dir=self.path.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+        )
         self._tmp = Path(tmp)
         umask = os.umask(0)
         os.umask(umask)
@@ -136,13 +145,16 @@ class Recorder:
         self._writer.start(profile="", library=f"swarm-twin/{__version__}")
         self._t0_wall = time.time_ns()
         self._t0_mono = time.monotonic_ns()
-        self._writer.add_metadata(METADATA_NAME, {
-            "version": __version__,
-            "prefix": keys.prefix,
-            "run": keys.run,
-            "root": keys.root,
-            "started_unix_ns": str(self._t0_wall),
-        })
+        self._writer.add_metadata(
+            METADATA_NAME,
+            {
+                "version": __version__,
+                "prefix": keys.prefix,
+                "run": keys.run,
+                "root": keys.root,
+                "started_unix_ns": str(self._t0_wall),
+            },
+        )
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._sequence: dict[int, int] = {}
@@ -177,14 +189,23 @@ class Recorder:
         if ts is not None:
             with contextlib.suppress(Exception):
                 publish_time = int(ts.get_time().timestamp() * 1e9)
-        self._q.put((log_time, publish_time, str(sample.key_expr), False,
-                     sample.payload.to_bytes(), str(sample.encoding)))
+        self._q.put(
+            (
+                log_time,
+                publish_time,
+                str(sample.key_expr),
+                False,
+                sample.payload.to_bytes(),
+                str(sample.encoding),
+            )
+        )
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         alive = sample.kind == zenoh.SampleKind.PUT
         now = self._now()
-        self._q.put((now, now, str(sample.key_expr), True, json.dumps({"alive": alive}).encode(),
-                     ""))
+        self._q.put(
+            (now, now, str(sample.key_expr), True, json.dumps({"alive": alive}).encode(), "")
+        )
 
     # --- the writer thread -------------------------------------------------------------------
 
@@ -194,10 +215,17 @@ class Recorder:
         if cid is not None:
             return cid
         if liveliness:
-            sid = self._schema("Liveliness", json.dumps({
-                "title": "Liveliness", "type": "object",
-                "properties": {"alive": {"type": "boolean"}}, "required": ["alive"],
-            }).encode())
+            sid = self._schema(
+                "Liveliness",
+                json.dumps(
+                    {
+                        "title": "Liveliness",
+                        "type": "object",
+                        "properties": {"alive": {"type": "boolean"}},
+                        "required": ["alive"],
+                    }
+                ).encode(),
+            )
             cid = self._writer.register_channel(key, "json", sid, {"kind": kind})
         else:
             # what the sample says it is (its encoding's schema), else what its key implies
@@ -225,8 +253,9 @@ class Recorder:
                 cid = self._channel(key, liveliness, enc)
                 seq = self._sequence.get(cid, 0)
                 self._sequence[cid] = seq + 1
-                self._writer.add_message(cid, log_time=log_time, data=data,
-                                         publish_time=publish_time, sequence=seq)
+                self._writer.add_message(
+                    cid, log_time=log_time, data=data, publish_time=publish_time, sequence=seq
+                )
                 self.messages += 1
                 self.bytes += len(data)
             except BaseException as e:  # disk full, ...: reported by close()
@@ -243,14 +272,18 @@ class Recorder:
         returns. A barrier put on our own key arrives after them.
         """
         try:
-            self._session.put(self._flush_key, self._flush_token,
-                              congestion_control=zenoh.CongestionControl.BLOCK)
+            self._session.put(
+                self._flush_key, self._flush_token, congestion_control=zenoh.CongestionControl.BLOCK
+            )
         except Exception as e:  # a closed session: nothing more can arrive anyway
             log.debug("flush put failed: %s", e)
             return
         if not self._flushed.wait(FLUSH_TIMEOUT_S):
-            log.warning("recorder: zenoh did not deliver the flush barrier in %.0f s; "
-                        "the last messages may be missing", FLUSH_TIMEOUT_S)
+            log.warning(
+                "recorder: zenoh did not deliver the flush barrier in %.0f s; "
+                "the last messages may be missing",
+                FLUSH_TIMEOUT_S,
+            )
 
     def _stop(self) -> None:
         if self._entities:
@@ -310,14 +343,17 @@ class Recorder:
 Progress = Callable[[float, float], None]
 
 
-def record_in_process(config: RunConfig, path: str | os.PathLike,
-                      progress: Progress | None = None) -> dict[str, Any]:
+def record_in_process(
+    config: RunConfig, path: str | os.PathLike, progress: Progress | None = None
+) -> dict[str, Any]:
     """``run_in_process`` on one in-memory session, with a recorder on that session."""
     from twin.launch import runner
     from twin.protocol.transport import in_memory_config
 
-    with zenoh.open(in_memory_config()) as session, \
-            Recorder(session, path, wire.Keys(config.run_id)):
+    with (
+        zenoh.open(in_memory_config()) as session,
+        Recorder(session, path, wire.Keys(config.run_id)),
+    ):
         return runner.run_in_process(config, session=session, progress=progress)
 
 
@@ -341,6 +377,12 @@ def record_multiprocess(
 
     keys = wire.Keys(config.run_id, prefix) if prefix else wire.Keys(config.run_id)
     return runner.run_multiprocess(
-        config, listen=listen, connect=connect, config_file=config_file, prefix=prefix,
-        progress=progress, log_level=log_level,
-        attach=lambda session: Recorder(session, path, keys))
+        config,
+        listen=listen,
+        connect=connect,
+        config_file=config_file,
+        prefix=prefix,
+        progress=progress,
+        log_level=log_level,
+        attach=lambda session: Recorder(session, path, keys),
+    )

@@ -33,8 +33,9 @@ class Recording:
             self._reader = make_reader(self._file)
             summary = self._reader.get_summary()
             if summary is None or summary.statistics is None:
-                raise ReplayError(f"{self.path}: MCAP file without a summary "
-                                  "(an unfinished recording?)")
+                raise ReplayError(
+                    f"{self.path}: MCAP file without a summary (an unfinished recording?)"
+                )
             meta = {m.name: m.metadata for m in self._reader.iter_metadata()}
         except ReplayError:
             self._file.close()
@@ -44,8 +45,9 @@ class Recording:
             raise ReplayError(f"{self.path}: not a readable MCAP file ({_why(e)})") from None
         if METADATA_NAME not in meta or "root" not in meta[METADATA_NAME]:
             self._file.close()
-            raise ReplayError(f"{self.path}: not a swarm-twin recording "
-                              f"(no {METADATA_NAME!r} metadata)")
+            raise ReplayError(
+                f"{self.path}: not a swarm-twin recording (no {METADATA_NAME!r} metadata)"
+            )
         self.meta = meta[METADATA_NAME]
         self.root = self.meta["root"]
         self.prefix = self.meta.get("prefix", wire.DEFAULT_PREFIX)
@@ -64,7 +66,8 @@ class Recording:
         """``(channel, message)`` in recorded order."""
         try:
             for _schema, channel, message in self._reader.iter_messages(
-                    topics=topics, log_time_order=False):
+                topics=topics, log_time_order=False
+            ):
                 yield channel, message
         except Exception as e:  # McapError, and the zstd, struct and EOF errors of a damaged file
             raise ReplayError(f"{self.path}: corrupt MCAP data ({_why(e)})") from None

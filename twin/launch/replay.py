@@ -153,15 +153,23 @@ class Replay:
         with self._cv:
             pos = min(max(0, self._position_ns() - self.rec.start_ns) / 1e9, self.rec.duration_s)
             return wire.ReplayStatus(
-                paused=self._paused, speed=self._speed, position_s=pos,
-                duration_s=self.rec.duration_s, t=self._t, messages=self.sent,
-                total=self.rec.total, loop=self.loop, done=self._done, reason=reason,
+                paused=self._paused,
+                speed=self._speed,
+                position_s=pos,
+                duration_s=self.rec.duration_s,
+                t=self._t,
+                messages=self.sent,
+                total=self.rec.total,
+                loop=self.loop,
+                done=self._done,
+                reason=reason,
             )
 
     def _publish_status(self, status: wire.ReplayStatus) -> None:
         with contextlib.suppress(Exception):  # the session may be closing
-            self.session.put(self.keys.replay_status, status.to_msgpack(),
-                             encoding=encoding(wire.ReplayStatus))
+            self.session.put(
+                self.keys.replay_status, status.to_msgpack(), encoding=encoding(wire.ReplayStatus)
+            )
 
     # --- queryables (each served from its own thread, never from a zenoh callback) ------------
 
@@ -223,14 +231,20 @@ class Replay:
 
     def _declare(self) -> None:
         k = self.keys
-        for key, answer in ((k.replay_cmd, self._answer_cmd),
-                            (k.world_config, self._answer_config),
-                            (k.cmd_maintain, self._answer_maintain),
-                            (k.cmd_control, self._answer_control)):
+        for key, answer in (
+            (k.replay_cmd, self._answer_cmd),
+            (k.world_config, self._answer_config),
+            (k.cmd_maintain, self._answer_maintain),
+            (k.cmd_control, self._answer_control),
+        ):
             q = self.session.declare_queryable(key)
             self._entities.append(q)
-            t = threading.Thread(target=self._serve, args=(q, answer), daemon=True,
-                                 name=f"replay-{key.rsplit('/', 1)[-1]}")
+            t = threading.Thread(
+                target=self._serve,
+                args=(q, answer),
+                daemon=True,
+                name=f"replay-{key.rsplit('/', 1)[-1]}",
+            )
             t.start()
             self._threads.append(t)
 
@@ -240,7 +254,7 @@ class Replay:
         head = self.rec.root + "/"
         if not key.startswith(head):
             return None
-        return self.keys.root + "/" + key[len(head):]
+        return self.keys.root + "/" + key[len(head) :]
 
     def _remap_payload(self, data: bytes | None) -> bytes | None:
         """A RunInfo under another run id names that run in its config (clients check it)."""
@@ -275,7 +289,7 @@ class Replay:
             if alive:
                 self._tokens[key] = self.session.liveliness().declare_token(key)
             return
-        leaf = key[len(self.keys.root) + 1:]
+        leaf = key[len(self.keys.root) + 1 :]
         if leaf == "world/run":
             data = self._remap_payload(data) or data
             self._run_info = data
@@ -285,8 +299,10 @@ class Replay:
             # BLOCK: a replay is worth something only if every message gets there
             cls = wire_class(self.keys.root, key)
             pub = self._publishers[key] = self.session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK,
-                encoding=encoding(cls) if cls is not None else None)
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                encoding=encoding(cls) if cls is not None else None,
+            )
         pub.put(data)
 
     def _drop_tokens(self) -> None:

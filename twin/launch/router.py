@@ -28,8 +28,9 @@ def router_config(
     """Router mode; loopback unless ``listen`` or the config file says otherwise."""
     if not listen and config_file is None:
         listen = [DEFAULT_LISTEN]
-    conf = zenoh_config(mode="router", listen=listen, config_file=config_file,
-                        multicast_scouting=multicast_scouting)
+    conf = zenoh_config(
+        mode="router", listen=listen, config_file=config_file, multicast_scouting=multicast_scouting
+    )
     if credentials is not None:
         if not Path(credentials).is_file():
             raise ValueError(f"--credentials: no such file {credentials!r}")
@@ -48,8 +49,11 @@ def serve(conf: zenoh.Config, stop: threading.Event, out=sys.stdout) -> None:
         raise ValueError(f"cannot start the router on {', '.join(endpoints)}: {e}") from None
     with session:
         acl = _acl_summary(conf)
-        print(f"swarm-twin router {session.info.zid()} listening on {', '.join(endpoints)}"
-              f" ({acl})", file=out, flush=True)
+        print(
+            f"swarm-twin router {session.info.zid()} listening on {', '.join(endpoints)} ({acl})",
+            file=out,
+            flush=True,
+        )
         try:
             stop.wait()
         except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the CLI turns it into this)
@@ -64,24 +68,45 @@ def _get(conf: zenoh.Config, key: str):
 def _acl_summary(conf: zenoh.Config) -> str:
     auth = _get(conf, "transport/auth/usrpwd/dictionary_file")
     acl = _get(conf, "access_control/enabled")
-    parts = ["user/password auth" if auth else "no auth",
-             "access control on" if acl else "no access control"]
+    parts = [
+        "user/password auth" if auth else "no auth",
+        "access control on" if acl else "no access control",
+    ]
     return ", ".join(parts)
 
 
 def add_router_parser(sub) -> None:
     """The ``router`` subcommand of ``swarm-twin``."""
-    p = sub.add_parser("router", help="a zenoh router for multi-host deployments "
-                       "(world, agents and dashboards connect to it as clients)")
-    p.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
-                   help=f"endpoint to listen on (repeatable; default: {DEFAULT_LISTEN}, or the "
-                        "config file's); tcp/0.0.0.0:7447 serves other machines")
-    p.add_argument("--config", "-c", metavar="FILE.json5",
-                   help="zenoh JSON5 config, e.g. deploy/multi-host/router.json5")
-    p.add_argument("--credentials", metavar="FILE",
-                   help="user:password lines for user/password auth (overrides the config's)")
-    p.add_argument("--multicast-scouting", action="store_true",
-                   help="answer multicast scouting (off by default)")
+    p = sub.add_parser(
+        "router",
+        help="a zenoh router for multi-host deployments "
+        "(world, agents and dashboards connect to it as clients)",
+    )
+    p.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default: {DEFAULT_LISTEN}, or the "
+        "config file's); tcp/0.0.0.0:7447 serves other machines",
+    )
+    p.add_argument(
+        "--config",
+        "-c",
+        metavar="FILE.json5",
+        help="zenoh JSON5 config, e.g. deploy/multi-host/router.json5",
+    )
+    p.add_argument(
+        "--credentials",
+        metavar="FILE",
+        help="user:password lines for user/password auth (overrides the config's)",
+    )
+    p.add_argument(
+        "--multicast-scouting",
+        action="store_true",
+        help="answer multicast scouting (off by default)",
+    )
     p.set_defaults(func=cmd_router)
 
 

@@ -46,8 +46,9 @@ def run_in_process(
         session = zenoh.open(in_memory_config())
     world_node = WorldNode(session, config, progress=progress)
     agent_nodes = [AgentNode(session, r, config) for r in range(1, config.robots + 1)]
-    threads = [threading.Thread(target=n.run, name=f"agent-{n.robot_id}", daemon=True)
-               for n in agent_nodes]
+    threads = [
+        threading.Thread(target=n.run, name=f"agent-{n.robot_id}", daemon=True) for n in agent_nodes
+    ]
     try:
         for t in threads:
             t.start()
@@ -70,8 +71,19 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
 
 
 def agent_command(robot: int, config: RunConfig, endpoint: str, prefix: str | None) -> list[str]:
-    cmd = [sys.executable, "-m", "robot_agent", "--id", str(robot), "--run-id", config.run_id,
-           "--mode", "client", "--connect", endpoint]
+    cmd = [
+        sys.executable,
+        "-m",
+        "robot_agent",
+        "--id",
+        str(robot),
+        "--run-id",
+        config.run_id,
+        "--mode",
+        "client",
+        "--connect",
+        endpoint,
+    ]
     if prefix:
         cmd += ["--prefix", prefix]
     return cmd
@@ -110,8 +122,9 @@ def stop_processes(procs: Sequence[subprocess.Popen], grace_s: float = 5.0) -> N
             p.wait()
 
 
-def _watch_start_up(node: WorldNode, procs: Sequence[subprocess.Popen],
-                    done: threading.Event) -> None:
+def _watch_start_up(
+    node: WorldNode, procs: Sequence[subprocess.Popen], done: threading.Event
+) -> None:
     """While the world waits for its agents: one whose process ended will not come."""
     from twin.launch.supervisor import describe_exit
 
@@ -146,14 +159,17 @@ def run_multiprocess(
     agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
     procs = spawn_agents(config, agent_endpoint, prefix, log_level)
     try:
-        conf = zenoh_config(mode="router", listen=endpoints, connect=connect,
-                            config_file=config_file)
+        conf = zenoh_config(
+            mode="router", listen=endpoints, connect=connect, config_file=config_file
+        )
         with zenoh.open(conf) as session, attach(session) if attach else contextlib.nullcontext():
-            node = WorldNode(session, config, prefix=prefix, progress=progress,
-                             agent_wait_s=agent_wait_s)
+            node = WorldNode(
+                session, config, prefix=prefix, progress=progress, agent_wait_s=agent_wait_s
+            )
             started = threading.Event()
-            threading.Thread(target=_watch_start_up, args=(node, procs, started),
-                             daemon=True).start()
+            threading.Thread(
+                target=_watch_start_up, args=(node, procs, started), daemon=True
+            ).start()
             try:
                 result = node.run()
             finally:

@@ -59,8 +59,9 @@ class Child:
 class Supervisor:
     """Starts the deployment's processes, restarts crashed ones, stops them all at the end."""
 
-    def __init__(self, deployment: Deployment, *, log_level: str = "WARNING",
-                 out=None, poll_s: float = 0.05):
+    def __init__(
+        self, deployment: Deployment, *, log_level: str = "WARNING", out=None, poll_s: float = 0.05
+    ):
         self.deployment = deployment
         self.policy = deployment.restart
         self.children = [Child(s) for s in deployment.processes]
@@ -76,21 +77,29 @@ class Supervisor:
     def _env(self) -> dict[str, str]:
         root = str(Path(__file__).resolve().parent.parent)  # this checkout, wherever cwd is
         path = os.environ.get("PYTHONPATH")
-        return dict(os.environ, SWARM_TWIN_LOG=self.log_level,
-                    PYTHONPATH=root + (os.pathsep + path if path else ""))
+        return dict(
+            os.environ,
+            SWARM_TWIN_LOG=self.log_level,
+            PYTHONPATH=root + (os.pathsep + path if path else ""),
+        )
 
     def _start(self, ch: Child) -> None:
         argv = [sys.executable, "-m", "twin.launch", "--log-level", self.log_level, *ch.spec.argv]
         linux = sys.platform.startswith("linux")
-        ch.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, env=self._env(),
-                                   process_group=0,
-                                   preexec_fn=_die_with_parent if linux else None)
+        ch.proc = subprocess.Popen(
+            argv,
+            stdin=subprocess.DEVNULL,
+            env=self._env(),
+            process_group=0,
+            preexec_fn=_die_with_parent if linux else None,
+        )
         ch.started_at = time.monotonic()
         ch.restart_at = None
         ch.starts += 1
         what = "restarted" if ch.starts > 1 else "started"
-        self.report(f"{what} {ch.spec.name} (pid {ch.proc.pid}): "
-                    f"swarm-twin {' '.join(ch.spec.argv)}")
+        self.report(
+            f"{what} {ch.spec.name} (pid {ch.proc.pid}): swarm-twin {' '.join(ch.spec.argv)}"
+        )
 
     def _exited(self, ch: Child, rc: int, now: float) -> None:
         up_s = now - ch.started_at
@@ -100,16 +109,19 @@ class Supervisor:
         crashed = rc != 0
         again = ch.spec.restart == "always" or (crashed and ch.spec.restart == "on-failure")
         if not again or self._stopping:
-            self.report(f"{ch.spec.name} (pid {pid}) {ch.last_exit} after {up_s:.1f} s; "
-                        "not restarted")
+            self.report(
+                f"{ch.spec.name} (pid {pid}) {ch.last_exit} after {up_s:.1f} s; not restarted"
+            )
             return
         if up_s >= self.policy.reset_after_s:
             ch.failures = 0
         ch.failures += 1 if crashed else 0
         delay = self.policy.delay(max(1, ch.failures))
         ch.restart_at = now + delay
-        self.report(f"{ch.spec.name} (pid {pid}) {ch.last_exit} after {up_s:.1f} s; "
-                    f"restart in {delay:.2f} s (crash {ch.failures} in a row)")
+        self.report(
+            f"{ch.spec.name} (pid {pid}) {ch.last_exit} after {up_s:.1f} s; "
+            f"restart in {delay:.2f} s (crash {ch.failures} in a row)"
+        )
 
     def step(self) -> bool:
         """One supervision pass; False once nothing runs and nothing is due to restart."""
@@ -146,8 +158,10 @@ class Supervisor:
     def summary(self) -> str:
         lines = [f"summary of run {self.deployment.run_id!r}:"]
         for ch in self.children:
-            lines.append(f"  {ch.spec.name:<16} starts {ch.starts:3d}  restarts "
-                         f"{max(0, ch.starts - 1):3d}  last: {ch.last_exit}")
+            lines.append(
+                f"  {ch.spec.name:<16} starts {ch.starts:3d}  restarts "
+                f"{max(0, ch.starts - 1):3d}  last: {ch.last_exit}"
+            )
         return "\n".join(lines)
 
     def run(self) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import secrets
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -109,6 +110,42 @@ def _print_banner(config: RunConfig, endpoint: str, demo: bool, app) -> None:
         print(f"operator token: {app.token}", flush=True)
 
 
+def _serve(
+    session: zenoh.Session,
+    node: WorldNode,
+    procs: list[subprocess.Popen],
+    config: RunConfig,
+    endpoint: str,
+    prefix: str | None,
+    host: str,
+    port: int,
+    operator_token: str,
+    demo: bool,
+) -> None:
+    """The world's thread and the dashboard beside it, watched until one fails or Ctrl-C;
+    then both stopped (the agents are the caller's)."""
+    from dashboard.app import DashboardApp
+
+    world, world_error = _world_thread(node)
+    app = None
+    try:
+        world.start()
+        try:
+            app = DashboardApp(
+                session, config.run_id, prefix=prefix, host=host, port=port, token=operator_token
+            )
+        except Exception as e:
+            raise PartFailed(f"the dashboard failed to start on {host}:{port}: {e}") from e
+        _print_banner(config, endpoint, demo, app)
+        _watch(world, world_error, node, procs)
+    finally:
+        node.stop()
+        world.join(timeout=5.0)
+        if app is not None:
+            app.stop()
+        node.close()
+
+
 def serve_up(
     config: RunConfig,
     *,
@@ -127,44 +164,30 @@ def serve_up(
     to it as clients, spawned before zenoh is opened here (a child forked after the parent
     opened a session hangs). ``demo`` lets the operator raise a robot's degradation. One unit:
     a part that fails stops every part (exit 1); an unusable address starts none (exit 2)."""
-    from dashboard.app import DashboardApp
-
     if (why := _unusable(host, port, listen)) is not None:  # before anything starts
         print(f"swarm-twin up: {why}", file=sys.stderr)
         return 2
     if not operator_token and not is_loopback(host):
         operator_token = secrets.token_urlsafe(12)  # the world and the dashboard share it
-    endpoint = listen or (DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT)
-                          else free_tcp_endpoint())
+    endpoint = listen or (
+        DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT) else free_tcp_endpoint()
+    )
     procs = spawn_agents(config, endpoint.replace("0.0.0.0", "127.0.0.1"), prefix, log_level)
     try:
         with zenoh.open(zenoh_config(mode="router", listen=[endpoint])) as session:
-            node = WorldNode(session, config, prefix=prefix, operator_token=operator_token,
-                             demo=demo)
-            world, world_error = _world_thread(node)
-            app = None
-            try:
-                world.start()
-                try:
-                    app = DashboardApp(session, config.run_id, prefix=prefix, host=host,
-                                       port=port, token=operator_token)
-                except Exception as e:
-                    raise PartFailed(f"the dashboard failed to start on {host}:{port}: {e}") \
-                        from e
-                _print_banner(config, endpoint, demo, app)
-                _watch(world, world_error, node, procs)
-            finally:
-                node.stop()
-                world.join(timeout=5.0)
-                if app is not None:
-                    app.stop()
-                node.close()
+            node = WorldNode(
+                session, config, prefix=prefix, operator_token=operator_token, demo=demo
+            )
+            _serve(session, node, procs, config, endpoint, prefix, host, port, operator_token, demo)
     except PartFailed as e:
         print(f"swarm-twin up: {e}; every part stopped", file=sys.stderr, flush=True)
         return 1
     except zenoh.ZError as e:
-        print(f"swarm-twin up: the world's router failed on {endpoint}: {e}; every part stopped",
-              file=sys.stderr, flush=True)
+        print(
+            f"swarm-twin up: the world's router failed on {endpoint}: {e}; every part stopped",
+            file=sys.stderr,
+            flush=True,
+        )
         return 1
     finally:
         stop_processes(procs)

@@ -47,42 +47,59 @@ _RULES: dict[str, tuple[str, Any]] = {
 #: What each field is, with its unit, for command-line help (the range is added from _RULES).
 FIELD_HELP: dict[str, str] = {
     "scenario": "which subsystem degrades: none (ideal), one in the first --faulty robots "
-                "(sensor, motor, excavation), or all of every robot (combined)",
+    "(sensor, motor, excavation), or all of every robot (combined)",
     "faulty": "robots whose subsystem degrades in the isolation scenarios, at most --robots",
     "pfddr": "predictive fault detection, diagnosis and recovery on the agents",
     "robots": "swarm size (the paper: 5)",
     "seed": "the run's seed: the world and every agent derive their generators from it",
     "duration": "simulated seconds (the paper: 900)",
     "maintenance": "auto: serviced on arrival at the charging zone, as in the paper; "
-                   "operator: serviced when a person says so (dashboard or swarm-twin maintain)",
+    "operator: serviced when a person says so (dashboard or swarm-twin maintain)",
     "clock": "lockstep: deterministic, as fast as the machine goes; realtime: paced to the "
-             "wall clock at --speed",
+    "wall clock at --speed",
     "speed": "real-time factor with --clock realtime (2: twice as fast as real time)",
     "tunnel_width_m": "corridor width in metres (the paper: 0.8)",
     "soil_length_m": "metres of soil beyond the start of the excavation zone",
     "fault_rate": "probability per simulated second that a faulty subsystem's degradation "
-                  "coefficient dc grows by --dc-step (the paper: 0.15)",
+    "coefficient dc grows by --dc-step (the paper: 0.15)",
     "combined_rate_min": "combined: lowest per-subsystem fault rate, per second",
     "combined_rate_max": "combined: highest per-subsystem fault rate, per second",
     "dc_step": "increment of a degradation coefficient dc (the paper: 0.01)",
     "threshold_dc": "dc at which PFDDR's power thresholds are set from the model "
-                    "(docs/model.md, section 5)",
+    "(docs/model.md, section 5)",
     "detector": "fault detector: median (the paper's PFDDR), reactive (faults seen once they "
-                "are failures) or trend (degradation and its trend, maintenance scheduled "
-                "from the prediction)",
+    "are failures) or trend (degradation and its trend, maintenance scheduled "
+    "from the prediction)",
     "run_id": "names this run on the bus (a key-expression chunk)",
     "diagnostics": "periodic: a robot regularly checks its dig tool while charging; off: as "
-                   "in the paper",
+    "in the paper",
     "spacing_patience_s": "no longer has any effect (kept for scripts): robots heading home "
-                          "never hold an outgoing one, by rule (docs/model.md, Traffic)",
+    "never hold an outgoing one, by rule (docs/model.md, Traffic)",
 }
 
 # The fields of the first release; any later field enters digests only when set (stable_dict).
-_FIRST_RELEASE_FIELDS = frozenset((
-    "scenario", "faulty", "pfddr", "robots", "seed", "duration", "maintenance", "clock", "speed",
-    "tunnel_width_m", "soil_length_m", "fault_rate", "combined_rate_min", "combined_rate_max",
-    "dc_step", "threshold_dc", "detector", "run_id",
-))
+_FIRST_RELEASE_FIELDS = frozenset(
+    (
+        "scenario",
+        "faulty",
+        "pfddr",
+        "robots",
+        "seed",
+        "duration",
+        "maintenance",
+        "clock",
+        "speed",
+        "tunnel_width_m",
+        "soil_length_m",
+        "fault_rate",
+        "combined_rate_min",
+        "combined_rate_max",
+        "dc_step",
+        "threshold_dc",
+        "detector",
+        "run_id",
+    )
+)
 
 
 @dataclass(frozen=True)

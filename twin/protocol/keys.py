@@ -100,7 +100,7 @@ class Keys:
         head = self.root + "/"
         if not key.startswith(head):
             return None
-        parts = key[len(head):].split("/")
+        parts = key[len(head) :].split("/")
         if len(parts) != 3:
             return None
         if parts[0] == "robot":

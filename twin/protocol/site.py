@@ -58,8 +58,10 @@ class Layout:
             # alternately either side: the agents let the lower id leave first on a tie, so the
             # first to go has the shortest way out of a long zone.
             n = self.n_robots
-            ys = sorted(((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
-                        key=lambda y: (round(abs(y), 9), y))
+            ys = sorted(
+                ((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
+                key=lambda y: (round(abs(y), 9), y),
+            )
             return (-0.4, ys[k])
         col, row = divmod(k, SLOTS_PER_COLUMN)
         y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING

@@ -47,28 +47,42 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "peer") 
     """Add the zenoh flags every swarm-twin process understands."""
     g = parser.add_argument_group("zenoh")
     g.add_argument(
-        "--mode", "-m", choices=MODES, default=None,
+        "--mode",
+        "-m",
+        choices=MODES,
+        default=None,
         help=f"zenoh session mode (default: {default_mode}, or the config file's)",
     )
     g.add_argument(
-        "--connect", "-e", action="append", default=[], metavar="ENDPOINT",
+        "--connect",
+        "-e",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
         help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
     )
     g.add_argument(
-        "--listen", "-l", action="append", default=[], metavar="ENDPOINT",
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
         help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)",
     )
     g.add_argument("--config", "-c", metavar="FILE.json5", help="zenoh JSON5 config file")
     g.add_argument(
-        "--multicast-scouting", action="store_true",
+        "--multicast-scouting",
+        action="store_true",
         help="enable multicast scouting (off by default: explicit endpoints only)",
     )
     g.add_argument(
-        "--user", metavar="NAME",
+        "--user",
+        metavar="NAME",
         help="log in to the router as NAME (zenoh user/password auth; deploy/README.md)",
     )
     g.add_argument(
-        "--password-file", metavar="FILE",
+        "--password-file",
+        metavar="FILE",
         help="file holding --user's password (kept off the command line, where ps shows it)",
     )
     parser.set_defaults(_default_mode=default_mode)

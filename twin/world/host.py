@@ -74,5 +74,6 @@ class WorldHost:
 
         def _event(self, kind: str, robot: int, detail: str) -> None: ...  # operations'
 
-        def _tool_contact(self, x: float, y: float, c: float, s: float) -> tuple[int, int]:
-            ...  # soil's
+        def _tool_contact(
+            self, x: float, y: float, c: float, s: float
+        ) -> tuple[int, int]: ...  # soil's

@@ -246,12 +246,16 @@ class WorldNode(CommandQueries, LockstepWait):
         s, k = self.session, self.keys
         # Commands (frames, run info) must arrive: BLOCK + RELIABLE. Telemetry must never slow the
         # world: a stalled dashboard loses samples (DROP) instead of back-pressuring the tick.
-        reliable: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.BLOCK,
-                                      reliability=zenoh.Reliability.RELIABLE)
+        reliable: PublisherQoS = dict(
+            congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+        )
         drop: PublisherQoS = dict(congestion_control=zenoh.CongestionControl.DROP)
-        self._pub_sense = {r: s.declare_publisher(k.sense(r), express=True,
-                                                  encoding=encoding(SenseFrame), **reliable)
-                           for r in self.robot_ids}
+        self._pub_sense = {
+            r: s.declare_publisher(
+                k.sense(r), express=True, encoding=encoding(SenseFrame), **reliable
+            )
+            for r in self.robot_ids
+        }
         self._pub_state = s.declare_publisher(k.world_state, encoding=encoding(WorldState), **drop)
         self._pub_events = s.declare_publisher(k.world_events, encoding=encoding(Event), **drop)
         self._pub_run = s.declare_publisher(k.world_run, encoding=encoding(RunInfo), **reliable)
@@ -363,9 +367,12 @@ class WorldNode(CommandQueries, LockstepWait):
         result = self.world.results()
         result["rejected_messages"] = self.rejects.snapshot()["total"]
         # on the bus too, so that a recording of the run holds its final metrics
-        self.session.put(self.keys.world_results, RunResults(results=result).to_msgpack(),
-                         encoding=encoding(RunResults),
-                         congestion_control=zenoh.CongestionControl.BLOCK)
+        self.session.put(
+            self.keys.world_results,
+            RunResults(results=result).to_msgpack(),
+            encoding=encoding(RunResults),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         return result
 
     def close(self) -> None:

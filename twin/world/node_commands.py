@@ -86,8 +86,11 @@ class CommandQueries:
                 # leaving the with-block finalises the query: the asker's get() ends now, not
                 # when the next query comes (or its timeout)
                 with query:
-                    query.reply(self.keys.world_config, self._run_info().to_msgpack(),
-                                encoding=encoding(RunInfo))
+                    query.reply(
+                        self.keys.world_config,
+                        self._run_info().to_msgpack(),
+                        encoding=encoding(RunInfo),
+                    )
             except Exception as e:  # a query from a vanished client
                 log.debug("config reply failed: %s", e)
 
@@ -104,8 +107,9 @@ class CommandQueries:
                 try:
                     # leaving the with-block finalises the query: the asker's get() ends now
                     with query:
-                        query.reply(key, handle(query).to_msgpack(),
-                                    encoding=encoding(CommandReply))
+                        query.reply(
+                            key, handle(query).to_msgpack(), encoding=encoding(CommandReply)
+                        )
                 except Exception as e:
                     log.debug("command reply failed: %s", e)
 
@@ -145,8 +149,9 @@ class CommandQueries:
             ok, reason = False, "not authorised: bad operator token"
         else:
             ok, reason = self._apply_control(cmd)
-        self._event("command_accepted" if ok else "command_refused", cmd.robot,
-                    f"{cmd.action}: {reason}")
+        self._event(
+            "command_accepted" if ok else "command_refused", cmd.robot, f"{cmd.action}: {reason}"
+        )
         return CommandReply(ok=ok, reason=reason)
 
     def _apply_control(self, cmd: ControlCommand) -> tuple[bool, str]:

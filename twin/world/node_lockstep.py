@@ -62,8 +62,9 @@ class LockstepWait:
         deadline = time.monotonic() + self.agent_wait_s
         last_note = 0.0
         with self._cond:
-            while (len(self._live | self._abandoned) < len(self.robot_ids)
-                   and not self._stop.is_set()):
+            while (
+                len(self._live | self._abandoned) < len(self.robot_ids) and not self._stop.is_set()
+            ):
                 now = time.monotonic()
                 if now >= deadline:
                     break
@@ -87,18 +88,26 @@ class LockstepWait:
             with self._cond:
                 unanswered = [r for r in self._sent if r not in self._acts]
                 waiting = [r for r in unanswered if r in self._live]
-                held = frozenset(r for r in unanswered if r not in self._live
-                                 and now - self._lost_at.get(r, 0.0) < LOST_HOLD_S)
-                done = (not waiting and not held) or self._stop.is_set() \
+                held = frozenset(
+                    r
+                    for r in unanswered
+                    if r not in self._live and now - self._lost_at.get(r, 0.0) < LOST_HOLD_S
+                )
+                done = (
+                    (not waiting and not held)
+                    or self._stop.is_set()
                     or self._pending_reset is not None
+                )
                 if done:
                     acts, self._acts = self._acts, {}
                     self._waiting_tick = tick + 1
                 else:
                     self._cond.wait(0.05)
-                changed = any(self._announced[r] != (r in self._live)
-                              or (r not in held and self._responsive[r] != (r in self._live))
-                              for r in self.robot_ids)
+                changed = any(
+                    self._announced[r] != (r in self._live)
+                    or (r not in held and self._responsive[r] != (r in self._live))
+                    for r in self.robot_ids
+                )
             if changed:  # (a hold that ran out: its robot holds still from this step on)
                 self._sync_liveliness(held)
             if done:

@@ -44,8 +44,9 @@ FRAME_FIELDS = (
     "waiting_operator", "recall", "peers_expected",
 )  # fmt: skip
 if tuple(f.name for f in dataclasses.fields(SenseFrame)) != FRAME_FIELDS:
-    raise ImportError("twin.protocol.wire.SenseFrame changed its fields: "
-                      "update twin.world.sensing.FRAME_FIELDS")
+    raise ImportError(
+        "twin.protocol.wire.SenseFrame changed its fields: update twin.world.sensing.FRAME_FIELDS"
+    )
 
 
 def dead_frame(tick: int, t: float, robot: int, payload: float) -> SenseFrame:

@@ -67,8 +67,10 @@ class Watches(WorldHost):
                 lost[i] = (self._x[i], self._y[i])
             elif wants:
                 dc, load = dcs[i], payload[i]
-                if min(_speed_factor(dc[MOTOR_LEFT], load),
-                       _speed_factor(dc[MOTOR_RIGHT], load)) < P.IMMOBILE_SHARE:
+                if (
+                    min(_speed_factor(dc[MOTOR_LEFT], load), _speed_factor(dc[MOTOR_RIGHT], load))
+                    < P.IMMOBILE_SHARE
+                ):
                     stuck[i] = (self._x[i], self._y[i])
                 else:
                     moving[i] = (self._x[i], self._y[i])

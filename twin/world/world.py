@@ -300,9 +300,7 @@ class World(Operations, Soil, Watches):
         self._waiting[i] = self._charging[i] = False
         self._event("robot_depleted", i + 1, f"at x={self._x[i]:.2f} y={self._y[i]:.2f}")
 
-
     # --- soil ---------------------------------------------------------------------------------
-
 
     # --- frames -------------------------------------------------------------------------------
 
@@ -348,7 +346,6 @@ class World(Operations, Soil, Watches):
         return frames
 
     # --- operator and transport hooks ---------------------------------------------------------
-
 
     # --- ground truth and results -------------------------------------------------------------
 

@@ -15,28 +15,60 @@ from twin.launch.commands import main as cli
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def _run(scenario="combined", pfddr=True, detector="median", diagnostics="off", seed=0,
-         blocks=20, power=1000.0, depleted=0, dets=(), robots=5, duration=900.0, width=0.8,
-         chain=None, loc=None, old=False):
+def _run(
+    scenario="combined",
+    pfddr=True,
+    detector="median",
+    diagnostics="off",
+    seed=0,
+    blocks=20,
+    power=1000.0,
+    depleted=0,
+    dets=(),
+    robots=5,
+    duration=900.0,
+    width=0.8,
+    chain=None,
+    loc=None,
+    old=False,
+):
     """A results file shaped like twin.world.metrics.results(); ``old``: as stored before the
     detector/diagnostics options and the repair, chain and localisation fields existed."""
-    config = {"scenario": scenario, "pfddr": pfddr, "robots": robots, "seed": seed,
-              "duration": duration, "tunnel_width_m": width, "faulty": 0, "run_id": "campaign"}
+    config = {
+        "scenario": scenario,
+        "pfddr": pfddr,
+        "robots": robots,
+        "seed": seed,
+        "duration": duration,
+        "tunnel_width_m": width,
+        "faulty": 0,
+        "run_id": "campaign",
+    }
     if not old:
         config |= {"detector": detector, "diagnostics": diagnostics}
     detections = []
     for k, (sub, dc, t, repaired) in enumerate(dets):
-        d = {"robot": 1 + k % robots, "subsystem": sub, "t": t, "dc": dc,
-             "false_alarm": dc < 0.05}
+        d = {"robot": 1 + k % robots, "subsystem": sub, "t": t, "dc": dc, "false_alarm": dc < 0.05}
         if not old:
             d["repaired_t"] = repaired
         detections.append(d)
-    out = {"version": "0.1.0", "config": config, "seed": seed, "sim_time_s": duration,
-           "blocks_excavated": blocks, "power_consumed_pct": power, "robots_depleted": depleted,
-           "detections": detections, "tunnel_depth_m": 1.0, "mass_deposited": float(blocks),
-           "robots": [{"id": i + 1, "blocks": 0, "depleted": False, "energy_pct": 0.0}
-                      | ({} if old else {"localisation_losses": 0, "chain_breaks": 0})
-                      for i in range(robots)]}
+    out = {
+        "version": "0.1.0",
+        "config": config,
+        "seed": seed,
+        "sim_time_s": duration,
+        "blocks_excavated": blocks,
+        "power_consumed_pct": power,
+        "robots_depleted": depleted,
+        "detections": detections,
+        "tunnel_depth_m": 1.0,
+        "mass_deposited": float(blocks),
+        "robots": [
+            {"id": i + 1, "blocks": 0, "depleted": False, "energy_pct": 0.0}
+            | ({} if old else {"localisation_losses": 0, "chain_breaks": 0})
+            for i in range(robots)
+        ],
+    }
     if not old:
         out["localisation_losses"] = loc if loc is not None else 0
         out["comm_chain_breaks"] = chain if chain is not None else 0
@@ -53,41 +85,96 @@ def _store(root: Path, part: str, runs: list[dict], model: int | None = None) ->
     for i, r in enumerate(runs):
         write_result(root / part / "runs" / f"{i:04d}{r['seed']:04d}.json", r)
     version = params.MODEL_VERSION if model is None else model
-    (root / part / "campaign.json").write_text(_json.dumps(
-        {"sessions": [{"executed": len(runs), "code": f"abc123, model version {version}"}]}))
+    (root / part / "campaign.json").write_text(
+        _json.dumps(
+            {"sessions": [{"executed": len(runs), "code": f"abc123, model version {version}"}]}
+        )
+    )
 
 
 def _good_dets(scale=1.0):
-    return [("sensor", 0.15 * scale, 100.0, 130.0), ("motor", 0.12 * scale, 200.0, 260.0),
-            ("excavation", 0.18 * scale, 300.0, 330.0)]
+    return [
+        ("sensor", 0.15 * scale, 100.0, 130.0),
+        ("motor", 0.12 * scale, 200.0, 260.0),
+        ("excavation", 0.18 * scale, 300.0, 330.0),
+    ]
 
 
 def _detectors_set(n=3):
     """Every arm of campaigns/detectors.toml, n seeds each; numbers chosen to decide targets."""
     runs = []
     for s in range(n):
-        runs += [_run("ideal", pfddr=False, seed=s, blocks=30, power=1000.0),
-                 _run("combined", pfddr=False, seed=s, blocks=18, power=1100.0, depleted=2)]
-        for det, diag in (("median", "off"), ("reactive", "off"), ("trend", "off"),
-                          ("median", "periodic"), ("trend", "periodic")):
+        runs += [
+            _run("ideal", pfddr=False, seed=s, blocks=30, power=1000.0),
+            _run("combined", pfddr=False, seed=s, blocks=18, power=1100.0, depleted=2),
+        ]
+        for det, diag in (
+            ("median", "off"),
+            ("reactive", "off"),
+            ("trend", "off"),
+            ("median", "periodic"),
+            ("trend", "periodic"),
+        ):
             fa = [("motor", 0.01, 50.0, 80.0)] if det == "reactive" and s == 0 else []
-            runs.append(_run("ideal", detector=det, diagnostics=diag, seed=s, blocks=30,
-                             power=1000.0, dets=fa))
-        runs.append(_run(detector="median", seed=s, blocks=20 + s, power=1400.0,
-                         dets=_good_dets(1.5) + [("excavation", 0.45, 400.0, None)]))
-        runs.append(_run(detector="reactive", seed=s, blocks=15, power=1500.0, depleted=1,
-                         dets=[("motor", 0.6, 500.0, 700.0), ("excavation", 0.7, 600.0, None)]))
+            runs.append(
+                _run(
+                    "ideal",
+                    detector=det,
+                    diagnostics=diag,
+                    seed=s,
+                    blocks=30,
+                    power=1000.0,
+                    dets=fa,
+                )
+            )
+        runs.append(
+            _run(
+                detector="median",
+                seed=s,
+                blocks=20 + s,
+                power=1400.0,
+                dets=_good_dets(1.5) + [("excavation", 0.45, 400.0, None)],
+            )
+        )
+        runs.append(
+            _run(
+                detector="reactive",
+                seed=s,
+                blocks=15,
+                power=1500.0,
+                depleted=1,
+                dets=[("motor", 0.6, 500.0, 700.0), ("excavation", 0.7, 600.0, None)],
+            )
+        )
         runs.append(_run(detector="trend", seed=s, blocks=28, power=1200.0, dets=_good_dets()))
-        runs.append(_run(detector="median", diagnostics="periodic", seed=s, blocks=21,
-                         power=1450.0, dets=_good_dets(1.5)))
-        runs.append(_run(detector="trend", diagnostics="periodic", seed=s, blocks=27,
-                         power=1250.0, dets=_good_dets()))
+        runs.append(
+            _run(
+                detector="median",
+                diagnostics="periodic",
+                seed=s,
+                blocks=21,
+                power=1450.0,
+                dets=_good_dets(1.5),
+            )
+        )
+        runs.append(
+            _run(
+                detector="trend",
+                diagnostics="periodic",
+                seed=s,
+                blocks=27,
+                power=1250.0,
+                dets=_good_dets(),
+            )
+        )
     return runs
 
 
 def _verdicts(targets):
-    return {t.name.split(",")[-1].strip() if "dc" in t.name else t.name.split(" (")[0]: t.met
-            for t in targets}
+    return {
+        t.name.split(",")[-1].strip() if "dc" in t.name else t.name.split(" (")[0]: t.met
+        for t in targets
+    }
 
 
 def test_targets_are_decided_against_the_ideal_control():
@@ -102,9 +189,15 @@ def test_targets_are_decided_against_the_ideal_control():
     assert blocks.value.startswith("93%")
     median = _verdicts(B.targets(comb[B.MEDIAN], ideal[B.MEDIAN], control))
     # power 1.4x, blocks 21/30 = 70%; dc sensor 0.225, motor 0.18, excavation (0.27+0.45)/2
-    assert median == {"0 robots depleted": True, "0 false alarms": True, "sensor": False,
-                      "motor": True, "excavation": False, "power ≤ 1.3× ideal control": False,
-                      "blocks ≥ 90% of ideal control": False}
+    assert median == {
+        "0 robots depleted": True,
+        "0 false alarms": True,
+        "sensor": False,
+        "motor": True,
+        "excavation": False,
+        "power ≤ 1.3× ideal control": False,
+        "blocks ≥ 90% of ideal control": False,
+    }
     reactive = _verdicts(B.targets(comb[B.REACTIVE], ideal[B.REACTIVE], control))
     assert reactive["0 robots depleted"] is False and reactive["0 false alarms"] is False
     assert reactive["sensor"] is False  # never detected in combined: a miss, not a pass
@@ -120,9 +213,17 @@ def test_targets_without_data_are_undecided():
 
 
 def test_shares_delays_and_false_alarms():
-    runs = [_run(dets=[("excavation", 0.1, 10.0, 20.0), ("excavation", 0.2, 10.0, 40.0),
-                       ("excavation", 0.35, 10.0, None), ("excavation", 0.25, 10.0, 30.0),
-                       ("excavation", 0.02, 10.0, 11.0)])]
+    runs = [
+        _run(
+            dets=[
+                ("excavation", 0.1, 10.0, 20.0),
+                ("excavation", 0.2, 10.0, 40.0),
+                ("excavation", 0.35, 10.0, None),
+                ("excavation", 0.25, 10.0, 30.0),
+                ("excavation", 0.02, 10.0, 11.0),
+            ]
+        )
+    ]
     share, n = B.share_below(runs, "excavation")
     assert (share, n) == (0.75, 4)  # the false alarm (dc 0.02) is counted apart
     assert B.false_alarms(runs) == 1
@@ -138,8 +239,14 @@ def test_the_page_from_a_full_detectors_set(tmp_path):
     out = tmp_path / "beyond.md"
     assert cli(["beyond", "--results", str(tmp_path), "--out", str(out)]) == 0
     page = out.read_text()
-    for head in ("## 1. Reactive", "## 2. Periodic", "## 3. Each detector", "## 4. Scaling",
-                 "## Headline", "## Missing"):
+    for head in (
+        "## 1. Reactive",
+        "## 2. Periodic",
+        "## 3. Each detector",
+        "## 4. Scaling",
+        "## Headline",
+        "## Missing",
+    ):
         assert head in page
     assert "swarm-twin campaign campaigns/detectors.toml --out" in page
     assert "swarm-twin beyond" in page
@@ -153,8 +260,10 @@ def test_the_page_from_a_full_detectors_set(tmp_path):
     # item 3: trend meets all seven
     assert "| targets met | 3 of 7 | 0 of 7 | 7 of 7 | 3 of 7 | 7 of 7 |" in page
     assert "**trend**: 7 of 7 targets met." in page
-    assert ("**PFDDR (median) + periodic diagnostics**: 100% of 3 excavation detections below "
-            "dc_E 0.3 (target ≥ 90%: met; without diagnostics 50% of 6)") in page
+    assert (
+        "**PFDDR (median) + periodic diagnostics**: 100% of 3 excavation detections below "
+        "dc_E 0.3 (target ≥ 90%: met; without diagnostics 50% of 6)"
+    ) in page
     # nothing of the detectors is missing; scaling and the real-time factor are
     missing = page.split("## Missing")[1].split("## 1.")[0]
     assert "detectors" not in missing
@@ -169,8 +278,12 @@ def test_the_page_from_a_full_detectors_set(tmp_path):
 
 
 def test_missing_configurations_are_named(tmp_path):
-    runs = [r for r in _detectors_set(2) if r["config"]["detector"] != "reactive"
-            and not (r["config"]["scenario"] == "ideal" and r["config"]["detector"] == "trend")]
+    runs = [
+        r
+        for r in _detectors_set(2)
+        if r["config"]["detector"] != "reactive"
+        and not (r["config"]["scenario"] == "ideal" and r["config"]["detector"] == "trend")
+    ]
     _store(tmp_path, "detectors", runs)
     text, missing = B.build(tmp_path, tmp_path / "beyond.md")
     (line,) = [m for m in missing if m.startswith("detectors")]
@@ -188,12 +301,23 @@ def test_nothing_stored_yet(tmp_path):
 
 
 def test_old_runs_without_the_new_fields(tmp_path):
-    old = [_run("combined", pfddr=p, seed=s, old=True, dets=_good_dets() if p else [])
-           for s in range(2) for p in (False, True)]
+    old = [
+        _run("combined", pfddr=p, seed=s, old=True, dets=_good_dets() if p else [])
+        for s in range(2)
+        for p in (False, True)
+    ]
     old += [_run("ideal", pfddr=False, seed=s, old=True) for s in range(2)]
     _store(tmp_path, "detectors", old)
-    _store(tmp_path, "scaling", [_run("combined", pfddr=p, robots=n, seed=s, old=True)
-                                 for n in (5, 10) for p in (False, True) for s in range(2)])
+    _store(
+        tmp_path,
+        "scaling",
+        [
+            _run("combined", pfddr=p, robots=n, seed=s, old=True)
+            for n in (5, 10)
+            for p in (False, True)
+            for s in range(2)
+        ],
+    )
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| detection to repair, s | - | - |" in text
     assert "| detections never repaired | 0 | - |" in text  # none to repair | not recorded
@@ -205,23 +329,72 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     for n in (5, 10, 20):
         for p in (False, True):
             for s in range(3):
-                runs.append(_run("combined", pfddr=p, robots=n, seed=s, duration=3600.0,
-                                 width=1.6, blocks=n * 4 + s + 10 * p, depleted=0 if p else 1,
-                                 chain=n + s, loc=2 * s))
+                runs.append(
+                    _run(
+                        "combined",
+                        pfddr=p,
+                        robots=n,
+                        seed=s,
+                        duration=3600.0,
+                        width=1.6,
+                        blocks=n * 4 + s + 10 * p,
+                        depleted=0 if p else 1,
+                        chain=n + s,
+                        loc=2 * s,
+                    )
+                )
     _store(tmp_path, "scaling", runs)
     (tmp_path / "scaling" / "runs" / "x.failed.json").write_text('{"error": "boom"}')
     (tmp_path / "scaling" / "runs" / "broken.json").write_text('{"config": ')
     # the shape bench.scaling --out writes (one run's rtf NaN: not measurable, shown "-")
-    (tmp_path / "rtf.json").write_text(json.dumps({"host": "x86_64, 2 cores", "runs": [
-        {"mode": "direct", "robots": 5, "clock": "lockstep", "rtf": 40.0, "speed": None},
-        {"mode": "lockstep", "robots": 5, "clock": "lockstep", "rtf": 12.5, "speed": None},
-        {"mode": "realtime", "robots": 5, "clock": "realtime", "rtf": 9.0, "speed": 100.0,
-         "keeps_up": False},
-        {"mode": "realtime-1x", "robots": 5, "clock": "realtime", "rtf": 1.0, "speed": 1.0,
-         "keeps_up": True},
-        {"mode": "direct", "robots": 50, "clock": "lockstep", "rtf": 3.25, "speed": None},
-        {"mode": "lockstep", "robots": 50, "clock": "lockstep", "rtf": float("nan")},
-        {"robots": "x", "mode": "direct"}]}))
+    (tmp_path / "rtf.json").write_text(
+        json.dumps(
+            {
+                "host": "x86_64, 2 cores",
+                "runs": [
+                    {
+                        "mode": "direct",
+                        "robots": 5,
+                        "clock": "lockstep",
+                        "rtf": 40.0,
+                        "speed": None,
+                    },
+                    {
+                        "mode": "lockstep",
+                        "robots": 5,
+                        "clock": "lockstep",
+                        "rtf": 12.5,
+                        "speed": None,
+                    },
+                    {
+                        "mode": "realtime",
+                        "robots": 5,
+                        "clock": "realtime",
+                        "rtf": 9.0,
+                        "speed": 100.0,
+                        "keeps_up": False,
+                    },
+                    {
+                        "mode": "realtime-1x",
+                        "robots": 5,
+                        "clock": "realtime",
+                        "rtf": 1.0,
+                        "speed": 1.0,
+                        "keeps_up": True,
+                    },
+                    {
+                        "mode": "direct",
+                        "robots": 50,
+                        "clock": "lockstep",
+                        "rtf": 3.25,
+                        "speed": None,
+                    },
+                    {"mode": "lockstep", "robots": 50, "clock": "lockstep", "rtf": float("nan")},
+                    {"robots": "x", "mode": "direct"},
+                ],
+            }
+        )
+    )
     text, missing = B.build(tmp_path, tmp_path / "beyond.md")
     assert "`combined`, 3600 s simulated, corridor 1.6 m" in text
     # 20 robots, PFDDR on: blocks 90, 91, 92; chain breaks 20, 21, 22; losses 0, 2, 4
@@ -242,8 +415,9 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "](rtf.png)" in text and "figures/rtf.png" not in text
     # an older shape: "rows" keyed by clock
-    (tmp_path / "rtf.json").write_text(json.dumps({"rows": [
-        {"robots": 10, "clock": "lockstep", "rtf": 7.0}]}))
+    (tmp_path / "rtf.json").write_text(
+        json.dumps({"rows": [{"robots": 10, "clock": "lockstep", "rtf": 7.0}]})
+    )
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| 10 | 7.00 |" in text
     (tmp_path / "rtf.json").write_text("not json")
@@ -253,9 +427,13 @@ def test_scaling_and_the_real_time_factor(tmp_path):
 
 
 def test_scaling_runs_of_several_variants_are_told_apart(tmp_path):
-    runs = [_run(scen, pfddr=p, robots=n, seed=s, blocks=n + (scen == "ideal") * 100)
-            for scen in ("combined", "ideal") for n in (5, 50) for p in (False, True)
-            for s in range(2)]
+    runs = [
+        _run(scen, pfddr=p, robots=n, seed=s, blocks=n + (scen == "ideal") * 100)
+        for scen in ("combined", "ideal")
+        for n in (5, 50)
+        for p in (False, True)
+        for s in range(2)
+    ]
     _store(tmp_path, "scaling", runs)
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| variant | robots | PFDDR |" in text
@@ -287,8 +465,7 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
     toml = tmp_path / "tiny.toml"
     toml.write_text(TINY)
     results = tmp_path / "beyond"
-    assert cli(["campaign", str(toml), "--out", str(results / "detectors"),
-                "--workers", "1"]) == 0
+    assert cli(["campaign", str(toml), "--out", str(results / "detectors"), "--workers", "1"]) == 0
     runs, bad = B.read_runs(results / "detectors" / "runs")
     assert len(runs) == 3 and not bad
     seeds = {(r["config"]["scenario"], r["config"]["pfddr"]): r["seed"] for r in runs}
@@ -300,8 +477,11 @@ def test_a_real_tiny_campaign_then_the_page(tmp_path):
     pf = next(r for r in runs if r["config"]["pfddr"] and r["config"]["scenario"] == "combined")
     motor = [d["dc"] for d in pf["detections"] if d["subsystem"] == "motor"]
     assert motor, "the fast-degrading tiny run detects motor faults"
-    cells = {line.split(" | ")[0]: line.split(" | ")[1:] for line in page.splitlines()
-             if line.startswith("| ")}
+    cells = {
+        line.split(" | ")[0]: line.split(" | ")[1:]
+        for line in page.splitlines()
+        if line.startswith("| ")
+    }
     assert cells["| dc at detection, motor"] == ["-", f"{sum(motor) / len(motor):.3f} |"]
     delays = B.repair_delays(pf)
     if delays:  # repairs recorded: the table shows their mean
@@ -321,8 +501,9 @@ def test_the_page_names_the_code_of_each_campaign_and_flags_an_older_model(tmp_p
     def camp(code):
         d = tmp_path / code.replace(" ", "_").replace(",", "")
         d.mkdir()
-        (d / "campaign.json").write_text(_json.dumps(
-            {"sessions": [{"executed": 3, "code": code}, {"executed": 0, "code": "x"}]}))
+        (d / "campaign.json").write_text(
+            _json.dumps({"sessions": [{"executed": 3, "code": code}, {"executed": 0, "code": "x"}]})
+        )
         return d
 
     now = f"abc123, model version {params.MODEL_VERSION}"

@@ -37,17 +37,20 @@ def test_grid_times_replicates_with_derived_seeds():
     assert all(c.robots == 2 and c.duration == 1.0 for c in camp.runs)
 
 
-@pytest.mark.parametrize("text, where", [
-    ("nonsense = 1", "nonsense"),
-    ("[grid]\nwarp = [1]", "grid.warp"),
-    ("[base]\nseed = 3", "base.seed"),
-    ("[grid]\nrobots = []", "grid.robots"),
-    ("[grid]\nrobots = [0]", "robots"),
-    ("replicates = 0", "replicates"),
-    ("[grid", "TOML"),
-    ("", "no runs"),  # an empty file once ran one default 900 s experiment
-    ("name = 'x'\nreplicates = 2", "no runs"),
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("nonsense = 1", "nonsense"),
+        ("[grid]\nwarp = [1]", "grid.warp"),
+        ("[base]\nseed = 3", "base.seed"),
+        ("[grid]\nrobots = []", "grid.robots"),
+        ("[grid]\nrobots = [0]", "robots"),
+        ("replicates = 0", "replicates"),
+        ("[grid", "TOML"),
+        ("", "no runs"),  # an empty file once ran one default 900 s experiment
+        ("name = 'x'\nreplicates = 2", "no runs"),
+    ],
+)
 def test_bad_campaign_files_name_the_key(text, where):
     with pytest.raises(C.CampaignError, match=where):
         C.load(text)

@@ -42,16 +42,23 @@ def test_array_of_grids_is_the_union_of_their_combinations_without_duplicates():
     camp = C.load(UNION)
     # 1 + 3 + 2 configurations; the last table's only point repeats the second table's first
     configs = sorted({_key(c) for c in camp.runs})
-    assert configs == sorted([(False, "median", "off"), (True, "median", "off"),
-                              (True, "reactive", "off"), (True, "trend", "off"),
-                              (True, "median", "periodic"), (True, "trend", "periodic")])
+    assert configs == sorted(
+        [
+            (False, "median", "off"),
+            (True, "median", "off"),
+            (True, "reactive", "off"),
+            (True, "trend", "off"),
+            (True, "median", "periodic"),
+            (True, "trend", "periodic"),
+        ]
+    )
     assert len(camp.runs) == 6 * 3
     assert len({c.digest() for c in camp.runs}) == len(camp.runs)
-    assert all(c.robots == 2 and c.scenario == "combined" and c.duration == 5.0
-               for c in camp.runs)
+    assert all(c.robots == 2 and c.scenario == "combined" and c.duration == 5.0 for c in camp.runs)
     # order: table by table, each configuration's replicates together
     assert [_key(c) for c in camp.runs[:4]] == [(False, "median", "off")] * 3 + [
-        (True, "median", "off")]
+        (True, "median", "off")
+    ]
 
 
 def test_a_single_grid_table_expands_as_before():
@@ -81,8 +88,10 @@ def test_paired_fields_share_the_world_seed_per_replicate():
     # digests still differ: each run is stored on its own
     assert len({c.digest() for c in camp.runs}) == len(camp.runs)
     # a field not paired still changes the seed
-    two = C.load('paired = ["pfddr"]\nreplicates = 1\n[[grid]]\nscenario = ["combined", "ideal"]'
-                 '\npfddr = [false, true]\n')
+    two = C.load(
+        'paired = ["pfddr"]\nreplicates = 1\n[[grid]]\nscenario = ["combined", "ideal"]'
+        "\npfddr = [false, true]\n"
+    )
     by = {(c.scenario, c.pfddr): c.seed for c in two.runs}
     assert by["combined", False] == by["combined", True]
     assert by["ideal", False] == by["ideal", True] != by["combined", True]
@@ -98,18 +107,21 @@ def test_paired_only_partly_pairs():
     assert seeds[True, "median", "periodic"] != seeds[True, "median", "off"]
 
 
-@pytest.mark.parametrize("text, where", [
-    ("grid = []", "grid"),
-    ("grid = 3", "grid"),
-    ("[[grid]]\npfddr = [true]\n[[grid]]\nwarp = [1]", r"grid\[2\]\.warp"),
-    ("[[grid]]\nrobots = []", r"grid\[1\]\.robots"),
-    ("[[grid]]\npfddr = [true]\n[[grid]]\ndetector = ['oracle']", r"grid\[2\] point.*detector"),
-    ("[[grid]]\nseed = [1]", r"grid\[1\]\.seed"),
-    ("paired = 'detector'", "paired"),
-    ("paired = ['warp']", "paired: 'warp'"),
-    ("paired = ['seed']", "paired: 'seed'"),
-    ("paired = [1]", "paired"),
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("grid = []", "grid"),
+        ("grid = 3", "grid"),
+        ("[[grid]]\npfddr = [true]\n[[grid]]\nwarp = [1]", r"grid\[2\]\.warp"),
+        ("[[grid]]\nrobots = []", r"grid\[1\]\.robots"),
+        ("[[grid]]\npfddr = [true]\n[[grid]]\ndetector = ['oracle']", r"grid\[2\] point.*detector"),
+        ("[[grid]]\nseed = [1]", r"grid\[1\]\.seed"),
+        ("paired = 'detector'", "paired"),
+        ("paired = ['warp']", "paired: 'warp'"),
+        ("paired = ['seed']", "paired: 'seed'"),
+        ("paired = [1]", "paired"),
+    ],
+)
 def test_bad_grids_and_pairs_name_the_key(text, where):
     with pytest.raises(C.CampaignError, match=where):
         C.load(text)
@@ -119,8 +131,13 @@ def test_the_detectors_campaign_file():
     camp = C.load((ROOT / "campaigns" / "detectors.toml").read_text())
     keys = {(c.scenario, c.pfddr, c.detector, c.diagnostics) for c in camp.runs}
     want = {(s, False, "median", "off") for s in ("combined", "ideal")}
-    for det, diag in (("median", "off"), ("reactive", "off"), ("trend", "off"),
-                      ("median", "periodic"), ("trend", "periodic")):
+    for det, diag in (
+        ("median", "off"),
+        ("reactive", "off"),
+        ("trend", "off"),
+        ("median", "periodic"),
+        ("trend", "periodic"),
+    ):
         want |= {(s, True, det, diag) for s in ("combined", "ideal")}
     assert keys == want
     assert len(camp.runs) == len(want) * 10

@@ -23,9 +23,26 @@ def test_a_faster_cruise_draws_more_power_per_second(tmp_path, capsys):
     runs.mkdir()
     config = RunConfig(scenario="ideal", pfddr=False, seed=3)
     (runs / "a.json").write_text(json.dumps({"config": config.to_dict()}))
-    assert cruise_trial.main(["--runs", str(runs), "--duration", "12", "--seeds", "1",
-                              "--workers", "1", "--cruise", "0.3", "1.0",
-                              "--experiments", "ideal:0:0"]) == 0
+    assert (
+        cruise_trial.main(
+            [
+                "--runs",
+                str(runs),
+                "--duration",
+                "12",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--cruise",
+                "0.3",
+                "1.0",
+                "--experiments",
+                "ideal:0:0",
+            ]
+        )
+        == 0
+    )
     power = _means(capsys.readouterr().out)
     # a wheel's draw is proportional to its commanded share; sensing's is not, and robots wait
     # their turn in the zone's aisle: at the same run, clearly more, not 3.3 times more

@@ -51,15 +51,46 @@ def test_a_terminal_gets_a_bar():
 
 def test_a_piped_campaign_and_run_write_no_carriage_return(tmp_path):
     (tmp_path / "c.toml").write_text(
-        'name = "t"\n[base]\nduration = 0.5\n[grid]\npfddr = [true, false]\n')
+        'name = "t"\n[base]\nduration = 0.5\n[grid]\npfddr = [true, false]\n'
+    )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    camp = subprocess.run([sys.executable, "-m", "twin.launch", "campaign", "c.toml", "--out",
-                           "out", "--workers", "1"], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300, env=env)
+    camp = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.launch",
+            "campaign",
+            "c.toml",
+            "--out",
+            "out",
+            "--workers",
+            "1",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert camp.returncode == 0, camp.stderr
     assert "2/2 runs  failed 0" in camp.stderr and "\r" not in camp.stderr
-    run = subprocess.run([sys.executable, "-m", "twin.launch", "run", "--in-process",
-                          "--transport", "direct", "--duration", "2"], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=300, env=env)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.launch",
+            "run",
+            "--in-process",
+            "--transport",
+            "direct",
+            "--duration",
+            "2",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert run.returncode == 0, run.stderr
     assert "100%" in run.stderr and "\r" not in run.stderr

@@ -44,16 +44,24 @@ def test_a_bad_dashboard_port_fails_before_anything_starts(port):
     assert r.returncode == 2 and "--port" in r.stderr and "[1, 65535]" in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("out, why", [
-    ("afile/x.json", "not a directory"),
-    (".", "is a directory"),
-    ("/proc/nope/x.json", "cannot create files in /proc"),  # even as root
-])
+@pytest.mark.parametrize(
+    "out, why",
+    [
+        ("afile/x.json", "not a directory"),
+        (".", "is a directory"),
+        ("/proc/nope/x.json", "cannot create files in /proc"),  # even as root
+    ],
+)
 def test_an_unusable_out_fails_before_the_run(tmp_path, out, why):
     (tmp_path / "afile").write_text("")
-    r = subprocess.run([*CLI, "run", "--in-process", "--transport", "direct", "--out", out],
-                       capture_output=True, text=True, timeout=60, cwd=tmp_path,
-                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[3])})
+    r = subprocess.run(
+        [*CLI, "run", "--in-process", "--transport", "direct", "--out", out],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[3])},
+    )
     assert r.returncode == 2 and "--out" in r.stderr and why in r.stderr, r.stderr
     assert "blocks_excavated" not in r.stdout  # nothing ran
 
@@ -72,14 +80,16 @@ def test_a_result_that_cannot_be_written_at_the_end_goes_to_a_fallback_file(tmp_
 def test_a_sigterm_as_a_process_ends_prints_no_traceback():
     # the signal lands while main is returning (seen from `up`: an agent's traceback from the
     # final flush); the process still exits 130, quietly
-    code = ("import os, signal, twin.launch.commands as c\n"
-            "from twin.protocol.process import terminate_as_interrupt\n"
-            "def main(argv=None):\n"
-            "    signal.signal(signal.SIGTERM, terminate_as_interrupt)\n"
-            "    os.kill(os.getpid(), signal.SIGTERM)\n"
-            "    return 0\n"
-            "c.main = main\n"
-            "c.entry([])\n")
+    code = (
+        "import os, signal, twin.launch.commands as c\n"
+        "from twin.protocol.process import terminate_as_interrupt\n"
+        "def main(argv=None):\n"
+        "    signal.signal(signal.SIGTERM, terminate_as_interrupt)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    return 0\n"
+        "c.main = main\n"
+        "c.entry([])\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 130 and "Traceback" not in r.stderr, r.stderr
 
@@ -96,12 +106,34 @@ def test_missing_zenoh_config_file_is_a_clear_error(tmp_path):
 
 def test_in_process_run_writes_results(tmp_path, run_id):
     out = tmp_path / "result.json"
-    r = _run("run", "--in-process", "--transport", "direct", "--duration", "5", "--seed", "1",
-             "--run-id", run_id, "--out", str(out), "-q")
+    r = _run(
+        "run",
+        "--in-process",
+        "--transport",
+        "direct",
+        "--duration",
+        "5",
+        "--seed",
+        "1",
+        "--run-id",
+        run_id,
+        "--out",
+        str(out),
+        "-q",
+    )
     assert r.returncode == 0, r.stderr
     result = json.loads(out.read_text())
-    for key in ("config", "seed", "blocks_excavated", "power_consumed_pct", "robots_depleted",
-                "detections", "robots", "tunnel_depth_m", "version"):
+    for key in (
+        "config",
+        "seed",
+        "blocks_excavated",
+        "power_consumed_pct",
+        "robots_depleted",
+        "detections",
+        "robots",
+        "tunnel_depth_m",
+        "version",
+    ):
         assert key in result
     assert result["config"]["duration"] == 5.0 and result["seed"] == 1
     assert [p.name for p in tmp_path.iterdir()] == ["result.json"]  # no temp file left
@@ -132,9 +164,12 @@ def test_multiprocess_run_leaves_no_process_behind(tmp_path, run_id):
 @pytest.mark.slow
 def test_ctrl_c_stops_everything(tmp_path, run_id):
     out = tmp_path / "r.json"
-    p = subprocess.Popen([*CLI, "run", "--duration", "900", "--run-id", run_id, "--out", str(out),
-                          "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         start_new_session=True)
+    p = subprocess.Popen(
+        [*CLI, "run", "--duration", "900", "--run-id", run_id, "--out", str(out), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 60
     while len(_agents_of(run_id)) < 5 and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -175,8 +210,9 @@ def test_every_flag_says_what_it_is():
     bare = []
     for name, parser in [("swarm-twin", p), *sub.items()]:
         for a in parser._actions:
-            if isinstance(a, argparse._HelpAction | argparse._VersionAction
-                          | argparse._SubParsersAction):
+            if isinstance(
+                a, argparse._HelpAction | argparse._VersionAction | argparse._SubParsersAction
+            ):
                 continue
             text = (a.help or "").strip()
             if not text or re.fullmatch(r"\(default:[^)]*\)|\[[^]]*\]( \(default:[^)]*\))?", text):
@@ -188,11 +224,11 @@ def test_every_flag_says_what_it_is():
 def test_a_runs_pace_leaves_out_the_wait_for_its_agents(monkeypatch, capsys):
     """Issue 12: after a long start-up the progress line read "0.0x real time, ETA 24179 s";
     the pace is measured from the run's first report."""
-    import twin.launch.commands as commands
+    import twin.launch.run_progress as run_progress
 
     wall = [0.0]
-    monkeypatch.setattr(commands.time, "monotonic", lambda: wall[0])
-    show = commands._progress_printer(quiet=False)
+    monkeypatch.setattr(run_progress.time, "monotonic", lambda: wall[0])
+    show = run_progress.run_progress(quiet=False)
     wall[0] = 120.0  # two minutes waiting for agents
     show(1.0, 900.0)
     wall[0] = 121.0
@@ -208,5 +244,4 @@ def test_up_services_robots_by_itself_unless_told_otherwise():
     from twin.launch.commands import build_parser
 
     assert build_parser().parse_args(["up"]).maintenance == "auto"
-    assert build_parser().parse_args(["up", "--maintenance", "operator"]).maintenance == \
-        "operator"
+    assert build_parser().parse_args(["up", "--maintenance", "operator"]).maintenance == "operator"

@@ -20,8 +20,9 @@ def test_a_dashboard_port_in_use_fails_before_anything_starts():
         held.bind(("127.0.0.1", 0))
         held.listen()
         port = held.getsockname()[1]
-        r = subprocess.run([*CLI, "up", "--port", str(port)], capture_output=True, text=True,
-                           timeout=60)
+        r = subprocess.run(
+            [*CLI, "up", "--port", str(port)], capture_output=True, text=True, timeout=60
+        )
     assert r.returncode == 2, r.stderr
     assert f"--port {port}" in r.stderr and "in use" in r.stderr, r.stderr
     assert "dashboard:" not in r.stdout  # nothing started
@@ -32,8 +33,9 @@ def test_a_listen_endpoint_in_use_fails_before_anything_starts():
         held.bind(("127.0.0.1", 0))
         held.listen()
         endpoint = f"tcp/127.0.0.1:{held.getsockname()[1]}"
-        r = subprocess.run([*CLI, "up", "--listen", endpoint], capture_output=True, text=True,
-                           timeout=60)
+        r = subprocess.run(
+            [*CLI, "up", "--listen", endpoint], capture_output=True, text=True, timeout=60
+        )
     assert r.returncode == 2 and f"--listen {endpoint}" in r.stderr, r.stderr
 
 
@@ -67,9 +69,14 @@ def _thread(alive: bool) -> threading.Thread:
     return t
 
 
-@pytest.mark.parametrize("rc, why", [(1, "agent 2 exited with code 1"),
-                                     (-9, "agent 2 killed by SIGKILL"),
-                                     (0, "agent 2 exited normally")])
+@pytest.mark.parametrize(
+    "rc, why",
+    [
+        (1, "agent 2 exited with code 1"),
+        (-9, "agent 2 killed by SIGKILL"),
+        (0, "agent 2 exited normally"),
+    ],
+)
 def test_an_agent_that_exits_before_the_run_ended_fails_the_whole(rc, why):
     world = _thread(alive=True)
     with pytest.raises(PartFailed, match=why + " before the run ended"):

@@ -17,18 +17,45 @@ from twin.world.metrics import Metrics, chain_connected
 from twin.world.world import World
 
 #: Every field a results body had before these metrics; each must keep its value.
-OLD_TOP = ("version", "config", "seed", "sim_time_s", "ticks", "blocks_excavated",
-           "power_consumed_pct", "robots_depleted", "tunnel_depth_m", "mass_deposited",
-           "tunnel_max_depth_m", "rejected_messages")
+OLD_TOP = (
+    "version",
+    "config",
+    "seed",
+    "sim_time_s",
+    "ticks",
+    "blocks_excavated",
+    "power_consumed_pct",
+    "robots_depleted",
+    "tunnel_depth_m",
+    "mass_deposited",
+    "tunnel_max_depth_m",
+    "rejected_messages",
+)
 OLD_DETECTION = ("robot", "subsystem", "t", "dc", "false_alarm")
-OLD_ROBOT = ("id", "blocks", "energy_pct", "maintenance_visits", "depleted", "final_dc",
-             "time_unlocalised_s", "recharges")
+OLD_ROBOT = (
+    "id",
+    "blocks",
+    "energy_pct",
+    "maintenance_visits",
+    "depleted",
+    "final_dc",
+    "time_unlocalised_s",
+    "recharges",
+)
 
 
 def act(robot, wl=0.0, *, request=(), localised=True):
-    return Act(tick=0, robot=robot, wheel_mps=[float(wl), float(wl)], excavate=False,
-               deposit=False, charge=False, maintenance_request=list(request),
-               localised=localised, state="test")
+    return Act(
+        tick=0,
+        robot=robot,
+        wheel_mps=[float(wl), float(wl)],
+        excavate=False,
+        deposit=False,
+        charge=False,
+        maintenance_request=list(request),
+        localised=localised,
+        state="test",
+    )
 
 
 def world(**kw) -> World:
@@ -163,8 +190,15 @@ def test_a_depleted_robot_leaves_the_chain_without_a_break():
 
 def test_new_metrics_leave_every_old_field_as_it_was(monkeypatch):
     # Fast wear, so that 40 s hold detections and repairs.
-    config = RunConfig(scenario="combined", seed=11, duration=40.0, combined_rate_min=0.8,
-                       combined_rate_max=1.0, dc_step=0.03, run_id="metrics-beyond")
+    config = RunConfig(
+        scenario="combined",
+        seed=11,
+        duration=40.0,
+        combined_rate_min=0.8,
+        combined_rate_max=1.0,
+        dc_step=0.03,
+        run_id="metrics-beyond",
+    )
     with_metrics = run_direct(config)
     repaired = [d for d in with_metrics["detections"] if d["repaired_t"] is not None]
     assert repaired, "the check needs a repair to mean something"
@@ -190,15 +224,22 @@ def test_fifty_robots_fit_the_zone_of_a_wide_corridor_and_step():
     for x, y in slots:
         assert lay.in_zone(x, y)
         assert lay.zone_x_min + r < x < -r and abs(y) + r < lay.zone_half_width
-    gaps = [math.dist(a, b) for k, a in enumerate(slots) for b in slots[k + 1:]]
+    gaps = [math.dist(a, b) for k, a in enumerate(slots) for b in slots[k + 1 :]]
     assert min(gaps) > 2 * r
     # Every slot has its own way out: the agents drive straight from the slot to the aisle in
     # front (+x), so no parked robot may stand across another's path (in columns, 10 robots
     # deadlocked in their zone).
     ys = sorted(y for _, y in slots)
     assert min(b - a for a, b in zip(ys, ys[1:], strict=False)) > 2 * r + 0.15
-    config = RunConfig(scenario="combined", robots=50, tunnel_width_m=1.6, soil_length_m=15.0,
-                       duration=3.0, seed=2, run_id="fifty")
+    config = RunConfig(
+        scenario="combined",
+        robots=50,
+        tunnel_width_m=1.6,
+        soil_length_m=15.0,
+        duration=3.0,
+        seed=2,
+        run_id="fifty",
+    )
     result = run_direct(config)
     assert result["ticks"] == 300 and len(result["robots"]) == 50
     assert result["robots_depleted"] == 0 and result["comm_chain_breaks"] == 0
@@ -212,5 +253,9 @@ def test_default_site_is_unchanged():
     lay = layout()
     assert (lay.n_rows, lay.n_cols, lay.zone_x_min, lay.zone_half_width) == (4, 25, -1.2, 1.0)
     assert [lay.home_slot(r) for r in range(1, 6)] == [
-        (-0.4, -0.8), (-0.4, pytest.approx(-0.4)), (-0.4, 0.0), (-0.4, pytest.approx(0.4)),
-        (-0.4, 0.8)]
+        (-0.4, -0.8),
+        (-0.4, pytest.approx(-0.4)),
+        (-0.4, 0.0),
+        (-0.4, pytest.approx(0.4)),
+        (-0.4, 0.8),
+    ]

@@ -335,8 +335,14 @@ def test_false_alarm_is_recorded():
     w = world(robots=1)
     w.step({1: act(1, 0.1, request=["excavation"])})
     (d,) = w.results()["detections"]
-    assert d == {"robot": 1, "subsystem": "excavation", "t": 0.0, "dc": 0.0, "false_alarm": True,
-                 "repaired_t": None}
+    assert d == {
+        "robot": 1,
+        "subsystem": "excavation",
+        "t": 0.0,
+        "dc": 0.0,
+        "false_alarm": True,
+        "repaired_t": None,
+    }
 
 
 def test_operator_mode_waits_for_service_and_refusals_have_reasons():

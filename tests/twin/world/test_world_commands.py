@@ -223,8 +223,9 @@ def test_a_session_closed_under_the_running_world_ends_its_loop_quietly():
     """The owner closes the bus without waiting for ``close()`` (a fixture's teardown, a
     process shutting down): the stepping thread ends with the results so far, no traceback."""
     session = zenoh.open(in_memory_config())
-    node = WorldNode(session, RunConfig(robots=1, duration=600.0, clock="realtime",
-                                        speed=1.0), agent_wait_s=0.0)
+    node = WorldNode(
+        session, RunConfig(robots=1, duration=600.0, clock="realtime", speed=1.0), agent_wait_s=0.0
+    )
     caught: list[BaseException] = []
     out: dict = {}
 

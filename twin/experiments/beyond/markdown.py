@@ -99,8 +99,7 @@ def arm_rows(
     for sub in SUBSYSTEMS:  # (no cell(): mypy cannot type a lambda's s=sub, mypy#15459)
         dc_of = partial(run_mean_dc, subsystem=sub)
         rows.append(
-            [f"dc at detection, {sub}"]
-            + [fmt(values(combined.get(a, []), dc_of), 3) for a in arms]
+            [f"dc at detection, {sub}"] + [fmt(values(combined.get(a, []), dc_of), 3) for a in arms]
         )
         rows.append(
             [f"{sub} detections with dc < {LATE_DC} (n)"]

@@ -53,8 +53,13 @@ def made_by(campaign_dir: Path) -> tuple[str, bool]:
     from twin.experiments.runs import recorded_sessions
     from twin.protocol import params
 
-    codes = sorted({str(x["code"]) for x in recorded_sessions(campaign_dir)
-                    if x.get("executed") and x.get("code")})
+    codes = sorted(
+        {
+            str(x["code"])
+            for x in recorded_sessions(campaign_dir)
+            if x.get("executed") and x.get("code")
+        }
+    )
     if not codes:
         return "code not recorded (before model version 2)", False
     current = f"model version {params.MODEL_VERSION}"
@@ -82,8 +87,11 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
     rerun = {"detectors": DETECTORS_CMD, "scaling": SCALING_CMD}
     for name, (code, current) in made.items():
         if not current and (det_runs if name == "detectors" else sc_runs):
-            page.missing.insert(0, f"**{name}: stale**, its runs were made by {code}, not the "
-                                   f"current model: rerun it (`{page.cmd(rerun[name])}`)")
+            page.missing.insert(
+                0,
+                f"**{name}: stale**, its runs were made by {code}, not the "
+                f"current model: rerun it (`{page.cmd(rerun[name])}`)",
+            )
     for name, bad in (("detectors", det_bad), ("scaling", sc_bad)):
         if bad:
             page.missing.append(

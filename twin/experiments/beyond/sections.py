@@ -78,10 +78,14 @@ def _item_reactive(page: Page, combined: dict, ideal: dict) -> None:
     ]
     arms1 = [a for a in (CONTROL, MEDIAN, REACTIVE) if a in combined or a in ideal]
     if REACTIVE in combined and MEDIAN in combined:
-        b = {a: _known(mean_sd(values(combined[a], METRIC_GETTERS["blocks"])))
-             for a in (MEDIAN, REACTIVE)}
-        p = {a: _known(mean_sd(values(combined[a], METRIC_GETTERS["power"])))
-             for a in (MEDIAN, REACTIVE)}
+        b = {
+            a: _known(mean_sd(values(combined[a], METRIC_GETTERS["blocks"])))
+            for a in (MEDIAN, REACTIVE)
+        }
+        p = {
+            a: _known(mean_sd(values(combined[a], METRIC_GETTERS["power"])))
+            for a in (MEDIAN, REACTIVE)
+        }
         d = {a: sum(values(combined[a], METRIC_GETTERS["depleted"])) for a in (MEDIAN, REACTIVE)}
         page.headline.append(
             f"**Reactive vs PFDDR** (combined, {len(combined[REACTIVE])} / "
@@ -112,11 +116,7 @@ def _diagnosis_row(page: Page, a, pair: tuple, combined: dict, ideal: dict) -> l
         str(n),
         fmt(m, 3),
         pct(share),
-        "no data"
-        if share is None
-        else "met"
-        if share >= TARGET_EXCAVATION_SHARE
-        else "not met",
+        "no data" if share is None else "met" if share >= TARGET_EXCAVATION_SHARE else "not met",
         "-" if fa is None else str(fa),
         "no data" if fa is None else "met" if fa == 0 else "not met",
     ]
@@ -253,10 +253,7 @@ def _scaling_headline(page: Page, groups: dict[tuple[str, int, bool], list[dict]
         if (want, pf) not in have
     ]
     if absent:
-        page.missing.append(
-            f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)"
-        )
-
+        page.missing.append(f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)")
 
 
 def _scaling_table(page: Page, runs: list[dict]) -> None:
