@@ -43,6 +43,9 @@ _RULES: dict[str, tuple[str, Any]] = {
     "spacing_patience_s": ("float", (0.0, 3600.0)),
 }
 
+#: each field's rule, for the wire's description of a config (twin.protocol.wire_records)
+FIELD_RULES = _RULES
+
 
 #: What each field is, with its unit, for command-line help (the range is added from _RULES).
 FIELD_HELP: dict[str, str] = {

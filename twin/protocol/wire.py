@@ -60,7 +60,6 @@ from twin.protocol.message import (
 )
 from twin.protocol.wire_fields import (
     MAX_PAYLOAD_BYTES,
-    Any_,
     Bool,
     Float,
     Int,
@@ -74,6 +73,7 @@ from twin.protocol.wire_fields import (
     unpack,
     wrap_angle,
 )
+from twin.protocol.wire_records import RESULTS, ROBOT_TRUTH, RUN_CONFIG, RUNNING_METRICS
 
 __all__ = [
     "DEFAULT_PREFIX",
@@ -290,10 +290,10 @@ class WorldState(Message):
     SCHEMA: ClassVar[dict[str, Any]] = {
         "tick": TICK,
         "t": TIME,
-        "robots": ListOf(MapOf(Any_), MAX_ROBOT_ID),
+        "robots": ListOf(ROBOT_TRUTH, MAX_ROBOT_ID),
         "soil_face_x": ListOf(COORD, 64),
         "soil_face_mass": ListOf(Float(0.0, 1.0), 64),
-        "metrics": MapOf(Any_),
+        "metrics": RUNNING_METRICS,
     }
 
 
@@ -350,7 +350,7 @@ class RunInfo(Message):
         "status": Str(16, STATUSES),
         "tick": TICK,
         "t": TIME,
-        "config": MapOf(Any_),
+        "config": RUN_CONFIG,
         "version": Str(32),
         "demo": Bool,
         "recalled": ListOf(ROBOT, MAX_ROBOT_ID),
@@ -364,4 +364,4 @@ class RunResults(Message):
 
     results: dict
 
-    SCHEMA: ClassVar[dict[str, Any]] = {"results": MapOf(Any_)}
+    SCHEMA: ClassVar[dict[str, Any]] = {"results": RESULTS}

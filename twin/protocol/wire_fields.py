@@ -1,7 +1,9 @@
 """Field validators and the bounded msgpack decoder behind ``twin.protocol.wire``'s schemas.
 
 Each validator takes a decoded value and returns it normalised, or raises :class:`WireError`
-saying what was expected; ``twin.protocol.wire`` prefixes the message and field name.
+saying what was expected; ``twin.protocol.wire`` prefixes the message and field name. Each also
+carries the JSON Schema of what it accepts (:func:`describe`), from which
+``twin.protocol.json_schema`` writes the messages' schemas: one definition, two uses.
 """
 
 from __future__ import annotations
@@ -34,13 +36,26 @@ def _fail(what: str) -> None:
     raise WireError(what)
 
 
+def _described(check: Any, schema: dict[str, Any]) -> Any:
+    check.json_schema = schema  # (a function with an attribute)
+    return check
+
+
+def describe(check: Any) -> dict[str, Any]:
+    """The JSON Schema of the values ``check`` accepts (a validator of this module)."""
+    schema = getattr(check, "json_schema", None)
+    if schema is None:
+        raise TypeError(f"{check!r} is not a wire field validator")
+    return schema
+
+
 def Int(lo: int, hi: int):
     def check(v: Any) -> int:
         if type(v) is not int or not lo <= v <= hi:
             _fail(f"must be an integer in [{lo}, {hi}]")
         return v
 
-    return check
+    return _described(check, {"type": "integer", "minimum": lo, "maximum": hi})
 
 
 class FloatCheck(Protocol):
@@ -61,13 +76,16 @@ def Float(lo: float, hi: float) -> FloatCheck:
 
     checker = cast(FloatCheck, check)  # (a function with an attribute)
     checker.float_range = (lo, hi)  # lets ListOf check float lists inline (hot path)
-    return checker
+    return _described(checker, {"type": "number", "minimum": lo, "maximum": hi})
 
 
 def Bool(v: Any) -> bool:
     if type(v) is not bool:
         _fail("must be a boolean")
     return v
+
+
+_described(Bool, {"type": "boolean"})
 
 
 def Str(max_len: int = 64, choices: tuple[str, ...] | None = None):
@@ -78,7 +96,10 @@ def Str(max_len: int = 64, choices: tuple[str, ...] | None = None):
             _fail(f"must be one of {', '.join(choices)}")
         return v
 
-    return check
+    schema: dict[str, Any] = {"type": "string", "maxLength": max_len}
+    if choices is not None:
+        schema["enum"] = list(choices)
+    return _described(check, schema)
 
 
 def ListOf(item, max_len: int, exact: int | None = None):
@@ -99,7 +120,10 @@ def ListOf(item, max_len: int, exact: int | None = None):
             return v
         return [item(x) for x in v]
 
-    return check
+    schema = {"type": "array", "items": describe(item), "maxItems": max_len}
+    if exact is not None:
+        schema["minItems"] = exact
+    return _described(check, schema)
 
 
 def Tuple(*items):
@@ -108,32 +132,87 @@ def Tuple(*items):
             _fail(f"must be a list of {len(items)} items")
         return [f(x) for f, x in zip(items, v, strict=True)]
 
-    return check
+    # JSON Schema 2020-12's tuple; ``items`` (every item a number here) for readers without it
+    kinds = {describe(f)["type"] for f in items}
+    common = "number" if kinds <= {"integer", "number"} else sorted(kinds)
+    return _described(
+        check,
+        {
+            "type": "array",
+            "prefixItems": [describe(f) for f in items],
+            "items": {"type": common},
+            "minItems": len(items),
+            "maxItems": len(items),
+        },
+    )
+
+
+def _check_map(v: Any, max_len: int) -> None:
+    if type(v) is not dict or len(v) > max_len:
+        _fail(f"must be a map of at most {max_len} entries")
+    for k in v:
+        if type(k) is not str or len(k) > 64:
+            _fail("keys must be short strings")
 
 
 def MapOf(value, max_len: int = 64):
+    """A map of short string keys (any) to values that ``value`` checks."""
+
     def check(v: Any) -> dict:
-        if type(v) is not dict or len(v) > max_len:
-            _fail(f"must be a map of at most {max_len} entries")
-        out = {}
-        for k, x in v.items():
-            if type(k) is not str or len(k) > 64:
-                _fail("keys must be short strings")
-            out[k] = value(x)
+        _check_map(v, max_len)
+        return {k: value(x) for k, x in v.items()}
+
+    return _described(
+        check,
+        {
+            "type": "object",
+            "additionalProperties": describe(value),
+            "propertyNames": {"maxLength": 64},
+            "maxProperties": max_len,
+        },
+    )
+
+
+def Record(fields: dict[str, Any], *, required: tuple[str, ...] = (), max_len: int = 64):
+    """A map with named fields, each checked by its validator where present; ``required`` must
+    be. Other keys pass unchecked, as unknown message fields do (a newer sender's additions)."""
+    missing_ok = frozenset(fields) - frozenset(required)
+
+    def check(v: Any) -> dict:
+        _check_map(v, max_len)
+        out = dict(v)
+        for name, field_check in fields.items():
+            if name in v:
+                try:
+                    out[name] = field_check(v[name])
+                except WireError as e:
+                    raise WireError(f"{name}: {e}") from None
+            elif name not in missing_ok:
+                _fail(f"{name}: missing")
         return out
 
-    return check
+    schema: dict[str, Any] = {
+        "type": "object",
+        "properties": {name: describe(f) for name, f in fields.items()},
+    }
+    if required:
+        schema["required"] = list(required)
+    return _described(check, schema)
 
 
 def Optional(inner):
     def check(v: Any):
         return None if v is None else inner(v)
 
-    return check
+    return _described(check, {"anyOf": [describe(inner), {"type": "null"}]})
 
 
 def Any_(v: Any) -> Any:
     return v
+
+
+# no types to give: a schema with it is incomplete (twin.protocol.json_schema refuses it)
+_described(Any_, {})
 
 
 def unpack(payload: bytes | bytearray | memoryview) -> Any:
