@@ -39,6 +39,7 @@ from dashboard.event_log import (
     robot_options,
 )
 from dashboard.inspect import InspectPanel
+from dashboard.layout import DC_SEP, ROBOT_KEY, place_panel
 from dashboard.legend import add_scene_folder
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
@@ -111,7 +112,7 @@ class DashboardApp:
 
     def _build_gui(self) -> None:
         gui = self.server.gui
-        gui.configure_theme(control_width="large")
+        place_panel(gui)
         # orders: the operator's own folders (dashboard.operator.ORDER) go after the queue
         with gui.add_folder("Run", order=0):
             self._run_md = gui.add_markdown("waiting for the world…")
@@ -120,6 +121,7 @@ class DashboardApp:
             self._reply_md = gui.add_markdown("")
         with gui.add_folder("Robots", order=2):
             self._robots_md = gui.add_markdown("")
+            gui.add_markdown(ROBOT_KEY)
         with gui.add_folder("PFDDR: median / threshold", expand_by_default=False, order=3):
             self._pfddr_md = gui.add_markdown("")
         with gui.add_folder("Event log", order=4):
@@ -301,7 +303,7 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
     truth = _robot_truth(snap)
     running = snap.run is None or snap.run.status == "running"  # (paused: nobody is late)
     rows = [
-        "| R | state | batt | load | hops | flags | dc s/m/e true | PFDDR |",
+        "| R | state | batt | load | hops | flags | true dc | PFDDR dc |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in range(1, n + 1):
@@ -311,7 +313,7 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
         true = [float(dc.get("sensor", 0.0)),
                 max(float(dc.get("motor_left", 0.0)), float(dc.get("motor_right", 0.0))),
                 float(dc.get("excavation", 0.0))]  # fmt: skip
-        dcs = "/".join(f"{v:.2f}" for v in true)
+        dcs = DC_SEP.join(f"{v:.2f}" for v in true)
         battery = float(w.get("battery", a.battery if a else 0.0))
         alive = bool(w.get("alive", True))
         # the world's word on its agent: one lost (killed, frozen, cut off) is not "normal"
@@ -327,8 +329,8 @@ def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
             state = f"**agent lost** (last: {a.state}, {age:.0f} s ago)"
         elif age > LATE_S and running:
             state = f"**late** {age:.1f} s (last: {a.state})"  # alive, but not keeping up
-        flags = ",".join(a.flags) or "–"
-        believed = "/".join(
+        flags = ", ".join(a.flags) or "–"  # (a space: a narrow column wraps)
+        believed = DC_SEP.join(
             f"{believed_dc(a, s, threshold_dc):.2f}" for s in ("sensor", "motor", "excavation")
         ) if a.pfddr else "off"  # fmt: skip
         hops = str(a.hops) if a.localised else "**lost**"
