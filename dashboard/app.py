@@ -174,7 +174,7 @@ class DashboardApp:
             on_select=self._refresh,
         )
         self.scene.robots.on_click(self.inspect.on_scene_click)
-        with self.server.gui.add_folder("Charts", expand_by_default=False, order=5):
+        with self.server.gui.add_folder("Charts", order=3.5):  # (open: before the event log)
             self.plots = RunPlots(self.server, config.robots, config.threshold_dc)
         return True
 

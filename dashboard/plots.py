@@ -32,6 +32,9 @@ REDRAW_EVERY_S = 1.0  # wall-clock seconds between chart rewrites
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
            "#7f7f7f", "#bcbd22", "#17becf")  # fmt: skip
 DC_KEYS = ("sensor", "motor_left", "motor_right", "excavation")
+THRESHOLD_COLOUR = "#999999"
+ASPECT = 2.0  # a chart's width / height
+NO_LEGEND: uplot.Legend = {"show": False}  # (the charts' shared legend says which line is whose)
 #: chart subsystem -> the true dc coefficients it shows (motor: the worse wheel)
 SUBSYSTEM_DC = {"sensor": ("sensor",), "motor": ("motor_left", "motor_right"),
                 "excavation": ("excavation",)}  # fmt: skip
@@ -50,6 +53,37 @@ def _series(
 
 def _scales(**scales: uplot.Scale) -> dict[str, uplot.Scale]:
     return dict(scales)
+
+
+def robot_colours(n: int) -> list[str]:
+    """Robot r's line colour is the ``r - 1``-th (the palette cycles past ten robots)."""
+    return [PALETTE[i % len(PALETTE)] for i in range(n)]
+
+
+def _line(colour: str, dash: str = "", width: float = 2) -> str:
+    dashes = f' stroke-dasharray="{dash}"' if dash else ""
+    return (
+        '<svg width="22" height="8" style="vertical-align:middle;margin-right:4px">'
+        f'<line x1="0" y1="4" x2="22" y2="4" stroke="{colour}" stroke-width="{width}"{dashes}/>'
+        "</svg>"
+    )
+
+
+def chart_legend_html(colours: list[str]) -> str:
+    """The legend the charts share: one entry per robot (its colour), then what the dc charts'
+    line styles mean."""
+    span = '<span style="display:inline-block;margin:0 10px 2px 0">'
+    robot = '<span class="robot" style="display:inline-block;margin:0 10px 2px 0">'
+    robots = "".join(f"{robot}{_line(c)}R{i + 1}</span>" for i, c in enumerate(colours))
+    styles = (
+        f"{span}{_line('#555')}true dc (the world's)</span>"
+        f"{span}{_line('#555', '5 4', 1.5)}dc PFDDR infers</span>"
+        f"{span}{_line(THRESHOLD_COLOUR, '2 3', 1)}threshold</span>"
+    )
+    return (
+        '<div class="chart-legend" style="font-size:0.8em;line-height:1.5;padding:0 8px">'
+        f"<div>{robots}</div><div>{styles}</div></div>"
+    )
 
 
 def believed_dc(agent: AgentState | None, subsystem: str, threshold_dc: float) -> float:
@@ -99,10 +133,15 @@ class RunPlots:
         }
         self._last_t = -1e18
         self._last_draw = 0.0
-        colours = [PALETTE[(r - 1) % len(PALETTE)] for r in range(1, n_robots + 1)]
+        self._add_charts(server.gui)
+
+    def _add_charts(self, gui: viser.GuiApi) -> None:
+        """The legend the charts share, then the charts (their own legends off, but the swarm
+        chart's two entries: eleven entries a chart took as much room as the chart)."""
+        colours = robot_colours(self.n)
+        gui.add_html(chart_legend_html(colours))
         robots = [_series(f"R{i + 1}", c) for i, c in enumerate(colours)]
         empty = (np.zeros(1), np.zeros(1))
-        gui = server.gui
         x: uplot.Series = {"label": "t (s)"}
         self.swarm = gui.add_uplot(
             empty + (np.zeros(1),),
@@ -110,27 +149,30 @@ class RunPlots:
             title="blocks excavated, swarm power (% of one battery)",
             scales=_scales(x={"time": False}, y={"auto": True}, pct={"auto": True}),
             axes=({}, {"label": "blocks"}, {"side": 1, "scale": "pct", "label": "%"}),
-            aspect=1.6,
+            legend={"live": False},  # (its labels only: one short line)
+            aspect=ASPECT,
         )
         self.battery = gui.add_uplot(
-            (np.zeros(1),) + tuple(np.zeros(1) for _ in range(n_robots)),
+            (np.zeros(1),) + tuple(np.zeros(1) for _ in range(self.n)),
             (x, *robots),
             title="battery per robot",
             scales=_scales(x={"time": False}, y={"auto": False, "range": (0.0, 1.0)}),
-            aspect=1.6,
+            legend=NO_LEGEND,
+            aspect=ASPECT,
         )
         dc_series = [x]
         for i, c in enumerate(colours):
             dc_series.append(_series(f"R{i + 1} true", c))
             dc_series.append(_series(f"R{i + 1} PFDDR", c, dash=(5, 4), width=1.5))
-        dc_series.append(_series("threshold", "#999999", dash=(2, 3), width=1))
+        dc_series.append(_series("threshold", THRESHOLD_COLOUR, dash=(2, 3), width=1))
         self.dc = {
             s: gui.add_uplot(
                 tuple(np.zeros(1) for _ in range(len(dc_series))),
                 tuple(dc_series),
                 title=f"{s} dc: true (solid) vs PFDDR (dashed)",
                 scales=_scales(x={"time": False}, y={"auto": True}),
-                aspect=1.6,
+                legend=NO_LEGEND,
+                aspect=ASPECT,
             )
             for s in SUBSYSTEM_DC
         }

@@ -1,5 +1,6 @@
 """The layout's text (issue 17): the robot table's cells wrap in a narrow panel, its short headers
-have a key. How the page lays them out at 1280 × 800 is tests/system/test_browser_layout.py's."""
+have a key, and the charts share one legend with an entry per robot. How the page lays them out
+at 1280 × 800 is tests/system/test_browser_layout.py's."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import re
 from dashboard.app import robot_table
 from dashboard.bus import Snapshot
 from dashboard.layout import DC_SEP, ROBOT_KEY
+from dashboard.plots import chart_legend_html, robot_colours
 from dashboard.scene import STATE_COLOURS
 from twin.protocol.wire import AgentState, WorldState
 
@@ -49,3 +51,12 @@ def test_no_cell_of_the_widest_row_is_longer_unbroken_than_a_state_name():
     for cell in cells:
         runs = re.split(r"\s+|<wbr>", cell.replace("**", ""))
         assert max(len(r) for r in runs) <= LONGEST_STATE, (cell, runs)
+
+
+def test_the_charts_share_one_legend_with_an_entry_per_robot():
+    html = chart_legend_html(robot_colours(12))
+    entries = re.findall(r'<span class="robot"[^>]*>.*?</svg>(R\d+)</span>', html)
+    assert entries == [f"R{r}" for r in range(1, 13)]
+    assert robot_colours(12)[10] == robot_colours(12)[0]  # (the palette cycles past ten)
+    for line in ("true dc", "PFDDR", "threshold"):
+        assert line in html

@@ -240,9 +240,7 @@ def test_overview_with_the_charts(twin, browser, shots):
     page.set_default_timeout(60_000)
     page.goto(twin.url)
     expect(page.get_by_text(re.compile(r"remaining \d+ of \d+"))).to_be_visible(timeout=60_000)
-    page.get_by_text("Charts", exact=True).click(no_wait_after=True)
-    expect(page.get_by_text("battery per robot")).to_be_visible()
-    page.get_by_text("Event log", exact=True).click(no_wait_after=True)  # folded: room for charts
+    expect(page.get_by_text("battery per robot")).to_be_visible()  # (the charts open by default)
     assert twin.wait(lambda: _remaining(page) < 99, 420.0), "no blocks dug for the picture"
     page.wait_for_timeout(3_000)  # (charts redraw once a second)
     _screenshot(page, shots / "dashboard.png")
