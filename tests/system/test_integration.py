@@ -306,7 +306,7 @@ def test_an_agent_that_dies_during_start_up_is_not_waited_for(short_config, monk
 def test_every_sample_says_what_it_holds(short_config):
     """Issue 16: every publisher sets its zenoh Encoding, msgpack with the message's schema
     name, so a recorder or a foreign client need not guess the type from the key."""
-    from twin.launch.record import wire_class
+    from twin.launch.record_channels import wire_class
 
     keys = Keys(short_config.run_id)
     seen: dict[str, set[str]] = {}

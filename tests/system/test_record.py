@@ -19,11 +19,13 @@ import zenoh
 from mcap.reader import make_reader
 
 import twin.launch.replay
+from tests.json_schema_check import violations
 from twin.experiments.files import dumps_result
-from twin.launch.record import LIVELINESS, wire_class
+from twin.launch.record_channels import FOXGLOVE, LIVELINESS, wire_class
 from twin.launch.recording import Recording, ReplayError
 from twin.launch.replay import Replay
 from twin.protocol import wire
+from twin.protocol.json_schema import incomplete
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 
 # one worker runs the whole module: its tests share module fixtures
@@ -48,16 +50,28 @@ def _summary(path: Path):
         return make_reader(f).get_summary()
 
 
+def _bus_messages(path: Path) -> int:
+    summary = _summary(path)
+    counts = summary.statistics.channel_message_counts
+    return sum(
+        counts.get(cid, 0)
+        for cid, c in summary.channels.items()
+        if c.metadata.get("kind") != FOXGLOVE
+    )
+
+
 def _recorded(path: Path) -> tuple[dict[str, list[bytes]], list[tuple[str, int, str]]]:
-    """Payloads per data topic in order, and the liveliness records (topic, time, data)."""
+    """Payloads per data topic in order (as they were on the bus: JSON back to msgpack), and
+    the liveliness records (topic, time, data); the Foxglove scene's channels left out."""
     data: dict[str, list[bytes]] = defaultdict(list)
     alive = []
     with open(path, "rb") as f:
         for _s, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            if channel.metadata.get("kind") == LIVELINESS:
+            kind = channel.metadata.get("kind")
+            if kind == LIVELINESS:
                 alive.append((channel.topic, message.log_time, message.data.decode()))
-            else:
-                data[channel.topic].append(message.data)
+            elif kind != FOXGLOVE:
+                data[channel.topic].append(Recording.payload(channel, message.data))
     return data, alive
 
 
@@ -165,12 +179,9 @@ def test_recording_has_every_channel_and_the_results(recorded):
             ("state", "AgentState"),
         ):
             c = topics[f"{root}/robot/{r}/{leaf}"]
-            assert c.message_encoding == "msgpack"
+            assert c.message_encoding == "json"
             assert summary.schemas[c.schema_id].name == cls
             assert summary.schemas[c.schema_id].encoding == "jsonschema"
-        # lockstep: one frame and one answer per tick
-        assert counts[f"{root}/robot/{r}/sense"] == results["ticks"]
-        assert counts[f"{root}/robot/{r}/act"] == results["ticks"]
         assert topics[f"{root}/alive/robot/{r}"].metadata["kind"] == LIVELINESS
     for leaf, cls in (
         ("world/state", "WorldState"),
@@ -183,6 +194,12 @@ def test_recording_has_every_channel_and_the_results(recorded):
     assert counts[f"{root}/world/state"] == results["ticks"] // 10
 
     data, alive = _recorded(mcap)
+    for r in range(1, ROBOTS + 1):
+        # lockstep: a frame and an answer for every tick (a frame an agent was slow to answer
+        # is sent again after 0.1 s, and answered again: node_lockstep's resend)
+        for leaf, cls in (("sense", wire.SenseFrame), ("act", wire.Act)):
+            ticks = [wire.decode(cls, p).tick for p in data[f"{root}/robot/{r}/{leaf}"]]
+            assert set(ticks) == set(range(results["ticks"])) and ticks == sorted(ticks), leaf
     got = wire.decode(wire.RunResults, data[f"{root}/world/results"][0])
     assert _normal(got.results) == results
     for payload in data[f"{root}/robot/2/sense"][:50]:  # the payloads are the wire's own
@@ -190,10 +207,74 @@ def test_recording_has_every_channel_and_the_results(recorded):
     assert (f"{root}/alive/world", json.dumps({"alive": True})) in [(k, d) for k, _, d in alive]
     with open(mcap, "rb") as f:
         reader = make_reader(f)
-        times = [m.log_time for _s, _c, m in reader.iter_messages(log_time_order=False)]
+        times = defaultdict(list)
+        for _s, c, m in reader.iter_messages(log_time_order=False):
+            times[c.topic].append(m.log_time)
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert times == sorted(times), "log times must never go back"
+    for topic, ts in times.items():  # each topic's messages in simulated time, never back
+        assert ts == sorted(ts), topic
     assert meta["swarm-twin"]["root"] == root and meta["swarm-twin"]["run"] == run_id
+
+
+def test_foxglove_opens_and_decodes_the_recording(recorded):
+    """Issue 16: every channel JSON with a complete JSON Schema, times in simulated time, the
+    scene in Foxglove's schemas; a generic reader (no decoder of ours) decodes every message,
+    and each satisfies its channel's schema (strictly: no field the schema leaves out)."""
+    mcap, results, run_id = recorded
+    summary = _summary(mcap)
+    assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+    schemas = {}
+    for sid, schema in summary.schemas.items():
+        assert schema.encoding == "jsonschema"
+        schemas[sid] = json.loads(schema.data)
+        assert incomplete(schemas[sid]) == [], schema.name
+        assert schemas[sid]["title"] == schema.name
+    stats = summary.statistics
+    assert stats.message_end_time - stats.message_start_time >= 9.9e9  # 10 simulated s
+    assert stats.message_end_time == round(results["sim_time_s"] * 1e9)
+    names = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert names["/scene/robots"] == names["/scene/soil"] == names["/scene/site"]
+    assert names["/scene/robots"] == "foxglove.SceneUpdate"
+    assert names["/tf"] == "foxglove.FrameTransforms" and names["/log"] == "foxglove.Log"
+    seen: dict[str, int] = defaultdict(int)
+    bad: list[str] = []
+    with open(mcap, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            value = json.loads(message.data)
+            seen[channel.topic] += 1
+            if seen[channel.topic] <= 50:  # (the strict check is slow; 50 of each topic)
+                bad += violations(value, schemas[schema.id], channel.topic)
+    assert bad == []
+    assert sum(seen.values()) == stats.message_count
+    root = wire.Keys(run_id).root
+    assert seen["/scene/robots"] == seen["/tf"] == seen[f"{root}/world/state"]
+    assert seen["/log"] == seen[f"{root}/world/events"]
+
+
+def test_a_msgpack_recording_of_before_json_still_replays_exactly():
+    """A recording made before Foxglove-readable ones (msgpack channels, wall-clock times)
+    replays as it did: every payload on its key, byte for byte, and the recorded results."""
+    old = Path(__file__).parents[1] / "twin" / "launch" / "data" / "msgpack-recording.mcap"
+    results = json.loads(old.with_suffix(".json").read_text())
+    summary = _summary(old)
+    assert {c.message_encoding for c in summary.channels.values()} == {"msgpack", "json"}
+    data, _ = _recorded(old)
+    with _replaying(old, speed=0.0, paused=True) as (recording, _, replay, thread, listener):
+        assert recording.total == summary.statistics.message_count
+        listener.command("status")  # answered: our subscriptions are in place
+        listener.command("resume")
+        thread.join(timeout=120)
+        expected = sum(len(v) for v in data.values())
+        listener.wait_for(expected, timeout=60)
+        with listener.lock:
+            got: dict[str, list[bytes]] = defaultdict(list)
+            for key, payload in listener.samples:
+                got[key].append(payload)
+    assert replay.sent == recording.total
+    assert {k: got[k] for k in data} == dict(data)
+    root = wire.Keys("oldrec").root
+    replayed = wire.decode(wire.RunResults, got[f"{root}/world/results"][-1]).results
+    assert _normal(replayed) == results
 
 
 def test_replayed_run_has_the_recorded_final_metrics(recorded):
@@ -226,7 +307,7 @@ def test_replayed_run_has_the_recorded_final_metrics(recorded):
         listener = Listener(endpoint, root)
         status = listener.command("status")  # answered: our subscriptions are in place
         assert status.paused and status.messages == 0
-        assert status.total == _summary(mcap).statistics.message_count
+        assert status.total == _bus_messages(mcap)  # (the Foxglove scene's are not replayed)
         time.sleep(0.3)
         assert listener.count() == 0, "a paused replay published"
         assert not listener.command("resume").paused

@@ -1,16 +1,10 @@
-"""Recording the bus: every sample under a run's root, with its receive time, into an MCAP file.
+"""Recording the bus: every sample under a run's root into an MCAP file that Foxglove opens and
+decodes as it is, and that ``swarm-twin replay`` puts back on the bus byte for byte.
 
-The file has one MCAP channel per key expression (topic = the key, e.g.
-``swarm/@v1/default/robot/3/sense``) whose messages are the payload bytes exactly as they were on
-the wire (message encoding ``msgpack``), and one schema per wire message (schema name = the class
-in ``twin.protocol.wire``, a JSON schema of its fields). Liveliness tokens are recorded too, on
-channels with ``metadata["kind"] == "liveliness"`` (message encoding ``json``, ``{"alive":
-true|false}``), so that a replay brings the same tokens up and down. The file's ``swarm-twin``
-metadata record names the recorded prefix and run.
-
-``log_time`` is the receive time (ns since the Unix epoch, taken from a monotonic clock so that
-it never goes back); ``publish_time`` is the sender's zenoh timestamp where the sample has one,
-else the receive time.
+What the channels hold (JSON, with the wire's JSON Schemas; the scene in Foxglove's well-known
+schemas; times in simulated time): ``twin.launch.record_channels`` and ``twin.launch.foxglove``.
+Liveliness tokens are recorded too, so that a replay brings the same tokens up and down. The
+file's ``swarm-twin`` metadata record names the recorded prefix and run.
 
 The file is written under a temporary name in the target's directory and renamed into place when
 the recorder closes, so FILE.mcap is either absent or a complete recording (a SIGKILLed recorder
@@ -22,7 +16,6 @@ disk.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import queue
@@ -30,7 +23,6 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +30,7 @@ import zenoh
 from mcap.writer import CompressionType, Writer
 
 from twin import __version__
+from twin.launch.record_channels import Channels
 from twin.protocol import wire
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import undeclare_all
@@ -47,66 +40,6 @@ log = logging.getLogger("twin.record")
 QUEUE_SIZE = 8192  # samples between zenoh and the disk (a few MiB at most)
 FLUSH_TIMEOUT_S = 30.0
 METADATA_NAME = "swarm-twin"
-LIVELINESS = "liveliness"
-
-#: Wire class of each key under ``<root>/``: ``robot/*/<leaf>`` by leaf, the rest by path.
-ROBOT_LEAVES: dict[str, type[wire.Message]] = {
-    "sense": wire.SenseFrame,
-    "act": wire.Act,
-    "peer": wire.Peer,
-    "state": wire.AgentState,
-}
-WORLD_KEYS: dict[str, type[wire.Message]] = {
-    "world/state": wire.WorldState,
-    "world/events": wire.Event,
-    "world/run": wire.RunInfo,
-    "world/results": wire.RunResults,
-    "replay/status": wire.ReplayStatus,
-}
-
-_JSON_TYPES = {
-    "int": "integer",
-    "float": "number",
-    "bool": "boolean",
-    "str": "string",
-    "list": "array",
-    "dict": "object",
-}
-
-
-def wire_class(root: str, key: str) -> type[wire.Message] | None:
-    """The message class published on ``key`` (under ``root``), or None for an unknown key."""
-    if not key.startswith(root + "/"):
-        return None
-    rest = key[len(root) + 1 :]
-    parts = rest.split("/")
-    if len(parts) == 3 and parts[0] == "robot":
-        return ROBOT_LEAVES.get(parts[2])
-    return WORLD_KEYS.get(rest)
-
-
-def _encoded_class(enc: str) -> type[wire.Message] | None:
-    """The wire class an encoding names (``application/msgpack;Act``), or None."""
-    mime, _, schema = enc.partition(";")
-    cls = getattr(wire, schema, None) if mime == "application/msgpack" and schema else None
-    return cls if isinstance(cls, type) and issubclass(cls, wire.Message) else None
-
-
-def json_schema(cls: type[wire.Message]) -> bytes:
-    """A JSON schema of ``cls``'s fields, for tools that show a channel's structure."""
-    props: dict[str, Any] = {"v": {"type": "integer", "const": wire.SCHEMA_VERSION}}
-    for f in fields(cls):
-        props[f.name] = {"type": _JSON_TYPES.get(str(f.type), "object")}
-    doc = (cls.__doc__ or "").strip().splitlines()
-    return json.dumps(
-        {
-            "title": cls.__name__,
-            "description": doc[0] if doc else "",
-            "type": "object",
-            "properties": props,
-            "required": ["v", *(f.name for f in fields(cls))],
-        }
-    ).encode()
 
 
 class Recorder:
@@ -153,11 +86,10 @@ class Recorder:
                 "run": keys.run,
                 "root": keys.root,
                 "started_unix_ns": str(self._t0_wall),
+                "log_time": "simulated",  # (older recordings: receive time; docs/protocol.md)
             },
         )
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[tuple[str, str], int] = {}
-        self._sequence: dict[int, int] = {}
+        self._channels = Channels(self._writer, keys.root)
         self._q: queue.Queue = queue.Queue(maxsize=queue_size)
         self._flush_key = f"{keys.root}/record/flush"
         self._flush_token = os.urandom(16)
@@ -183,63 +115,19 @@ class Recorder:
             if sample.payload.to_bytes() == self._flush_token:
                 self._flushed.set()
             return  # a recorder's barrier, never recorded
-        log_time = self._now()
-        publish_time = log_time
+        publish_time = self._now()
         ts = sample.timestamp
         if ts is not None:
             with contextlib.suppress(Exception):
                 publish_time = int(ts.get_time().timestamp() * 1e9)
-        self._q.put(
-            (
-                log_time,
-                publish_time,
-                str(sample.key_expr),
-                False,
-                sample.payload.to_bytes(),
-                str(sample.encoding),
-            )
-        )
+        key, data = str(sample.key_expr), sample.payload.to_bytes()
+        self._q.put((publish_time, key, None, data, str(sample.encoding)))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         alive = sample.kind == zenoh.SampleKind.PUT
-        now = self._now()
-        self._q.put(
-            (now, now, str(sample.key_expr), True, json.dumps({"alive": alive}).encode(), "")
-        )
+        self._q.put((self._now(), str(sample.key_expr), alive, b"", ""))
 
     # --- the writer thread -------------------------------------------------------------------
-
-    def _channel(self, key: str, liveliness: bool, enc: str = "") -> int:
-        kind = LIVELINESS if liveliness else "put"
-        cid = self._channels.get((key, kind))
-        if cid is not None:
-            return cid
-        if liveliness:
-            sid = self._schema(
-                "Liveliness",
-                json.dumps(
-                    {
-                        "title": "Liveliness",
-                        "type": "object",
-                        "properties": {"alive": {"type": "boolean"}},
-                        "required": ["alive"],
-                    }
-                ).encode(),
-            )
-            cid = self._writer.register_channel(key, "json", sid, {"kind": kind})
-        else:
-            # what the sample says it is (its encoding's schema), else what its key implies
-            cls = _encoded_class(enc) or wire_class(self.keys.root, key)
-            sid = self._schema(cls.__name__, json_schema(cls)) if cls is not None else 0
-            cid = self._writer.register_channel(key, "msgpack", sid, {"kind": kind})
-        self._channels[(key, kind)] = cid
-        return cid
-
-    def _schema(self, name: str, data: bytes) -> int:
-        sid = self._schemas.get(name)
-        if sid is None:
-            sid = self._schemas[name] = self._writer.register_schema(name, "jsonschema", data)
-        return sid
 
     def _drain(self) -> None:
         while True:
@@ -248,14 +136,12 @@ class Recorder:
                 return
             if self._error is not None:
                 continue  # keep draining so that no zenoh thread waits on a dead recorder
-            log_time, publish_time, key, liveliness, data, enc = item
+            publish_time, key, alive, data, enc = item
             try:
-                cid = self._channel(key, liveliness, enc)
-                seq = self._sequence.get(cid, 0)
-                self._sequence[cid] = seq + 1
-                self._writer.add_message(
-                    cid, log_time=log_time, data=data, publish_time=publish_time, sequence=seq
-                )
+                if alive is None:
+                    self._channels.sample(key, data, enc, publish_time)
+                else:
+                    self._channels.liveliness(key, alive, publish_time)
                 self.messages += 1
                 self.bytes += len(data)
             except BaseException as e:  # disk full, ...: reported by close()

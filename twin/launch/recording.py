@@ -1,5 +1,11 @@
 """A recording to replay: an MCAP file made by ``twin.launch.record``, opened and checked, its
-messages read back in order (:mod:`twin.launch.replay` publishes them)."""
+bus messages read back in order as the wire's bytes (:mod:`twin.launch.replay` publishes them).
+
+Both layouts read: JSON channels (recordings since Foxglove-readable ones, issue 16: turned back
+into the msgpack they were) and msgpack channels (older recordings, and payloads JSON could not
+hold exactly: their bytes as they are). The Foxglove scene's channels are not the bus's: left
+out.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +16,8 @@ from typing import Any
 from mcap.reader import make_reader
 
 from twin.launch.record import METADATA_NAME
+from twin.launch.record_channels import FOXGLOVE, LIVELINESS
+from twin.launch.transcode import to_msgpack
 from twin.protocol import wire
 
 
@@ -54,7 +62,9 @@ class Recording:
         self.run = self.meta.get("run", "default")
         self.summary = summary
         stats = summary.statistics
-        self.total = stats.message_count
+        bus = [c for c in summary.channels.values() if c.metadata.get("kind") != FOXGLOVE]
+        self.topics = sorted({c.topic for c in bus})  # the bus's, to replay
+        self.total = sum(stats.channel_message_counts.get(c.id, 0) for c in bus)
         self.start_ns = stats.message_start_time
         self.end_ns = stats.message_end_time
 
@@ -63,18 +73,31 @@ class Recording:
         return max(0, self.end_ns - self.start_ns) / 1e9
 
     def messages(self, topics: list[str] | None = None) -> Iterator[tuple[Any, Any]]:
-        """``(channel, message)`` in recorded order."""
+        """``(channel, message)`` of the bus (of ``topics`` only, if given) in recorded order."""
         try:
             for _schema, channel, message in self._reader.iter_messages(
-                topics=topics, log_time_order=False
+                topics=self.topics if topics is None else topics, log_time_order=False
             ):
-                yield channel, message
+                if channel.metadata.get("kind") != FOXGLOVE:
+                    yield channel, message
         except Exception as e:  # McapError, and the zstd, struct and EOF errors of a damaged file
             raise ReplayError(f"{self.path}: corrupt MCAP data ({_why(e)})") from None
 
+    @staticmethod
+    def payload(channel: Any, data: bytes) -> bytes:
+        """What was on the bus: a JSON message as the msgpack it was, other bytes as they are
+        (a liveliness record stays its JSON ``{"alive": ...}``)."""
+        if channel.message_encoding == "json" and channel.metadata.get("kind") != LIVELINESS:
+            try:
+                return to_msgpack(data)
+            except ValueError as e:  # (json's errors are ValueErrors)
+                raise ReplayError(f"{channel.topic}: a message is not JSON ({_why(e)})") from None
+        return data
+
     def first(self, topic: str) -> bytes | None:
-        for _channel, message in self.messages([topic]):
-            return message.data
+        """The first payload on ``topic`` as it was on the bus, or None."""
+        for channel, message in self.messages([topic]):
+            return self.payload(channel, message.data)
         return None
 
     def close(self) -> None:

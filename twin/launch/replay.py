@@ -26,8 +26,8 @@ from typing import Any
 import msgpack
 import zenoh
 
-from twin.launch.record import LIVELINESS, wire_class
-from twin.launch.recording import Recording
+from twin.launch.record_channels import LIVELINESS, wire_class
+from twin.launch.recording import Recording, ReplayError
 from twin.protocol import wire
 from twin.protocol.transport import encoding, undeclare_all
 
@@ -288,6 +288,11 @@ class Replay:
                 token.undeclare()
             if alive:
                 self._tokens[key] = self.session.liveliness().declare_token(key)
+            return
+        try:
+            data = self.rec.payload(channel, data)
+        except ReplayError as e:
+            log.warning("skipping %s", e)
             return
         leaf = key[len(self.keys.root) + 1 :]
         if leaf == "world/run":
