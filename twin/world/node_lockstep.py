@@ -79,7 +79,7 @@ class LockstepWait:
 
     def _collect(self, tick: int) -> dict[int, Act]:
         """Lockstep: wait for tick's Act from every live agent, and from every agent lost
-        less than ``LOST_HOLD_S`` ago."""
+        less than ``LOST_HOLD_S`` ago (whose robot keeps its state in the world meanwhile)."""
         stall_note = time.monotonic() + 5.0
         delay = resend_delay()
         resend = time.monotonic() + delay
@@ -88,13 +88,16 @@ class LockstepWait:
             with self._cond:
                 unanswered = [r for r in self._sent if r not in self._acts]
                 waiting = [r for r in unanswered if r in self._live]
+                # held: lost less than LOST_HOLD_S ago, whether or not it answered this tick
+                # (a lease that ran out just after its Act came): its robot keeps its state in
+                # the world, and the next tick waits for it as for one that did not answer
                 held = frozenset(
                     r
-                    for r in unanswered
+                    for r in self._sent
                     if r not in self._live and now - self._lost_at.get(r, 0.0) < LOST_HOLD_S
                 )
                 done = (
-                    (not waiting and not held)
+                    (not waiting and held.isdisjoint(unanswered))
                     or self._stop.is_set()
                     or self._pending_reset is not None
                 )
