@@ -19,6 +19,7 @@ import pytest
 import zenoh
 
 from twin.launch.runner import spawn_agents, stop_processes
+from twin.protocol import params as P
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
 from twin.protocol.wire import AgentState, Event, Keys, RunInfo, WorldState, decode
@@ -196,8 +197,11 @@ def test_frozen_agent_is_lost_within_the_lease_and_rejoins(run_id):
 def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
     """SIGKILL robot 1's agent, start a new ``swarm-twin agent --id 1``: the world announces it
     rejoined, its AgentState says localised again and its robot moves again."""
-    # robot 1 leaves the zone first, so it has work to resume at once; a minute is plenty
-    config = RunConfig(scenario="ideal", duration=60.0, seed=2, run_id=run_id)
+    # robot 1 leaves the zone first, so it has work to resume at once; half a minute is plenty
+    # (it moves again within 3 simulated seconds of rejoining) and on a starved machine, where
+    # lockstep with agent processes runs below real time, the run still ends within the test
+    config = RunConfig(scenario="ideal", duration=30.0, seed=2, run_id=run_id)
+    ticks = round(config.duration / P.DT)
     with live_run(config, start_tick=500) as live:
         killed_at = time.monotonic()
         os.kill(live.procs[0].pid, signal.SIGKILL)
@@ -240,8 +244,8 @@ def test_restarted_agent_rejoins_relocalises_and_resumes_work(run_id):
     )
     assert localised is not None, "the restarted agent never reported itself localised"
     assert moved is not None, "robot 1 never moved after its agent rejoined"
-    assert result is not None and result["ticks"] == 6000
-    assert tick_rejoined < 6000
+    assert result is not None and result["ticks"] == ticks
+    assert tick_rejoined < ticks
     assert set(states_after) - {"lost", "dead"}  # it works again, not just stands
 
 
