@@ -595,7 +595,8 @@ def test_multiprocess_run_records_the_agents_too(tmp_path, run_id):
     data, _ = _recorded(mcap)
     root = wire.Keys(run_id).root
     for robot in (1, 2):  # published by the agent processes, heard on the world's router
-        assert len(data[f"{root}/robot/{robot}/act"]) == results["ticks"]
+        acts = [wire.decode(wire.Act, p).tick for p in data[f"{root}/robot/{robot}/act"]]
+        assert set(acts) == set(range(results["ticks"]))  # (a resent frame: answered twice)
         assert len(data[f"{root}/robot/{robot}/peer"]) > 0
     got = wire.decode(wire.RunResults, data[f"{root}/world/results"][0]).results
     assert _normal(got) == results

@@ -17,6 +17,7 @@ import json
 from collections.abc import Callable
 from typing import Any
 
+import msgspec
 from mcap.writer import Writer
 
 from twin.launch import foxglove
@@ -25,6 +26,7 @@ from twin.protocol import wire
 from twin.protocol.json_schema import json_schema
 
 PUT, LIVELINESS, FOXGLOVE = "put", "liveliness", "foxglove"
+_ENCODE = msgspec.json.Encoder().encode
 
 #: Wire class of each key under ``<root>/``: ``robot/*/<leaf>`` by leaf, the rest by path.
 ROBOT_LEAVES: dict[str, type[wire.Message]] = {
@@ -80,10 +82,13 @@ class Channels:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str, str], int] = {}
         self._sequence: dict[int, int] = {}
+        self._classes: dict[tuple[str, str], Any] = {}  # (key, encoding) -> wire class or None
 
     def sample(self, key: str, data: bytes, enc: str, publish_time: int) -> None:
         """A put on ``key``: its payload ``data`` (zenoh encoding ``enc``) and what it shows."""
-        cls = encoded_class(enc) or wire_class(self.root, key)
+        cls = self._classes.get((key, enc), False)
+        if cls is False:  # what the sample says it is (its encoding), else what its key implies
+            cls = self._classes[(key, enc)] = encoded_class(enc) or wire_class(self.root, key)
         converted = to_json(data)
         if converted is None:  # kept as it came: its time is the latest instant
             self._add(key, PUT, "msgpack", cls, data, self.clock.latest_ns, publish_time)
@@ -95,7 +100,7 @@ class Channels:
             for topic, schema_name, message in self.scene.views(cls.__name__, value, log_time):
                 sid = self._schema(schema_name, foxglove.schema, schema_name)
                 cid = self._channel(topic, FOXGLOVE, "json", sid)
-                self._write(cid, json.dumps(message).encode(), log_time, publish_time)
+                self._write(cid, _ENCODE(message), log_time, publish_time)
 
     def liveliness(self, key: str, alive: bool, publish_time: int) -> None:
         """A liveliness token on ``key`` came up (``alive``) or went down."""

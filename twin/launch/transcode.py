@@ -3,15 +3,15 @@ simulated time.
 
 **Exactly.** A recording holds JSON (which Foxglove and any JSON reader decode) but a replay
 must put the wire's msgpack bytes back on the bus. :func:`to_json` gives the JSON text of a
-payload only if :func:`to_msgpack` of that text gives the payload again, byte for byte. Two
-steps make sure of it: msgpack must write the decoded value as the very bytes it came in (a
-float32, a non-minimal integer or a str8 header where msgpack writes another fails that, and
-the recorder keeps such bytes as they are); and JSON keeps the value as it is: Python's
-``json`` writes a float as its shortest repr, which reads back to the same double (-0.0
-included), ints of any size stay ints, bools, None, strings and nested lists and maps keep
-their type and order; a bin value (no JSON type), NaN and infinities are refused
-(``allow_nan=False``; the wire refuses them too). ``tests/twin/launch/test_foxglove.py`` checks
-both on arbitrary msgpack values.
+payload only if :func:`to_msgpack` of that text gives the payload again, byte for byte, and it
+checks that on every payload (it costs about 5 us of a message's 20 in the recorder). It holds
+for what the wire's senders write: msgspec writes a float as its shortest repr, which reads back
+to the same double (-0.0 included), ints stay ints (1.0 stays a float), bools, None, strings and
+nested lists and maps keep their type and order. It fails, and the recorder keeps the bytes as
+they are, for a float32, a non-minimal integer or a str8 header where msgpack writes another, a
+bin value (JSON has no bytes: msgspec writes base64 text), and NaN or an infinity (msgspec writes
+null; the wire refuses them anyway). ``tests/twin/launch/test_foxglove.py`` checks both on
+arbitrary msgpack values.
 
 **Simulated time.** :class:`SimClock` stamps each message with the simulated instant it is
 about: ``tick`` x 10 ms (every message with a ``t`` has its ``tick``); one without (results,
@@ -20,10 +20,10 @@ liveliness, a replay's status) gets the latest instant seen.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import msgpack
+import msgspec
 
 from twin.protocol import params as P
 from twin.protocol.wire_fields import WireError, unpack
@@ -34,7 +34,8 @@ DT_NS = round(P.DT * 1e9)
 RESET_TICKS = 100
 #: A message of an agent this far ahead of the world is of the world before a reset
 AHEAD_NS = 1_000_000_000
-_JSON = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+_ENCODE = msgspec.json.Encoder().encode
+_DECODE = msgspec.json.Decoder().decode
 
 
 def to_json(data: bytes) -> tuple[bytes, Any] | None:
@@ -42,16 +43,17 @@ def to_json(data: bytes) -> tuple[bytes, Any] | None:
     not give ``data`` back exactly (or ``data`` is no msgpack the wire would take)."""
     try:
         value = unpack(data)
-        if msgpack.packb(value, use_bin_type=True) != data:
-            return None  # msgpack itself would not write these bytes again
-        return _JSON.encode(value).encode(), value
-    except (WireError, TypeError, ValueError, RecursionError):
-        return None  # not msgpack, a bin value (no JSON type), NaN or infinity, too deep
+        text = _ENCODE(value)
+        if msgpack.packb(_DECODE(text), use_bin_type=True) != data:
+            return None
+    except (WireError, msgspec.EncodeError, TypeError, ValueError, RecursionError):
+        return None  # not msgpack the wire takes, or too deep
+    return text, value
 
 
 def to_msgpack(text: bytes) -> bytes:
     """The wire payload of a JSON text :func:`to_json` made."""
-    return msgpack.packb(json.loads(text), use_bin_type=True)
+    return msgpack.packb(_DECODE(text), use_bin_type=True)
 
 
 class SimClock:
