@@ -109,8 +109,9 @@ class ReplayCommand(Message):
 class ReplayStatus(Message):
     """Replay -> anyone: where a replay is (reply to ``replay/cmd``; also on ``replay/status``).
 
-    ``position_s`` and ``duration_s`` are wall seconds of the recording; ``t`` is the simulated
-    time of the newest replayed ``RunInfo``/``WorldState``.
+    ``position_s`` and ``duration_s`` are seconds of the recording's time (simulated time; the
+    recorder's wall clock in msgpack recordings of before); ``t`` is the simulated time of the
+    newest replayed ``RunInfo``/``WorldState``.
     """
 
     paused: bool
