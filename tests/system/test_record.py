@@ -697,6 +697,8 @@ def test_a_dashboard_bus_attaches_to_a_replay_and_pauses_it(recorded):
 def test_recorder_gets_every_message_put_before_it_closes(tmp_path, mode):
     """Zenoh hands samples to callbacks on its own threads, even on the publishing session:
     whatever was put before close() must still be in the file (the world's RunResults is)."""
+    import msgpack
+
     from twin.launch.record import Recorder
     from twin.protocol.transport import in_memory_config
 
@@ -707,14 +709,25 @@ def test_recorder_gets_every_message_put_before_it_closes(tmp_path, mode):
         if mode == "in-memory"
         else zenoh_config(mode="router", listen=[free_tcp_endpoint()])
     )
+    sent = []
     with zenoh.open(conf) as session:
         rec = Recorder(session, path, keys)
         for i in range(3000):
             ev = wire.Event(tick=i, t=i * 0.01, kind="block_excavated", robot=1, detail="")
-            session.put(keys.world_events, ev.to_msgpack())
-        session.put(keys.world_results, wire.RunResults(results={"n": 3000}).to_msgpack())
+            sent.append(ev.to_msgpack())
+            session.put(keys.world_events, sent[-1])
+        # a payload JSON cannot give back exactly (a float32) is kept as it came
+        results = wire.RunResults(results={"n": 3000}).to_msgpack()
+        odd32 = msgpack.packb({"v": 1, "results": {"x": 0.5}}, use_single_float=True)
+        session.put(keys.world_results, results)
+        session.put(keys.world_results, odd32)
         rec.close()
     data, _ = _recorded(path)
-    assert len(data[keys.world_events]) == 3000
-    assert wire.decode(wire.RunResults, data[keys.world_results][0]).results == {"n": 3000}
+    assert data[keys.world_events] == sent  # byte for byte, from JSON
+    assert data[keys.world_results] == [results, odd32]
+    summary = _summary(path)
+    encodings = {
+        c.message_encoding for c in summary.channels.values() if c.topic == keys.world_results
+    }
+    assert encodings == {"json", "msgpack"}
     assert f"{keys.root}/record/flush" not in data
