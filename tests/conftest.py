@@ -16,18 +16,6 @@ from twin.protocol.transport import free_tcp_endpoint, unix_endpoint, zenoh_conf
 _counter = itertools.count()
 
 
-def pytest_xdist_auto_num_workers(config):
-    """``-n auto``: a worker per core and one more (3 on 2 cores, 1 on 1; ``--maxprocesses``
-    caps it). Much of a whole-run test's time is waiting, not computing: on a realtime clock, a
-    partition, a lease, a browser, processes starting, so a third worker fills the cores' idle
-    time. The extra contention costs no flake: every system test passes beside 8 CPU hogs
-    (``SWARM_TWIN_TEST_LOAD``). ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still overrides."""
-    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
-        return None
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return cores + 1 if (cores or 1) > 1 else 1
-
-
 @pytest.fixture(scope="session")
 def _machine_lock(tmp_path_factory):
     """One lock file for every test process of this run (xdist workers share the parent of
