@@ -13,7 +13,8 @@ What it shows:
   the zone with what they flagged, service / service-all / recall buttons, automatic
   maintenance, run control (pause, resume, speed, reset with a seed), the demo-mode degradation
   control, and the world's answers to the operator's commands;
-- live charts (:mod:`dashboard.plots`) and the event log.
+- live charts (:mod:`dashboard.plots`) and the event log;
+- on a replay, its timeline (:mod:`dashboard.timeline`): seek, play, pause, speed.
 
 One update thread at 12 Hz reads the latest store and only sets positions, colours, visibility
 and text. Button callbacks (viser's thread pool) only queue commands for the bus's worker.
@@ -44,6 +45,7 @@ from dashboard.legend import add_scene_folder
 from dashboard.operator import OperatorPanel, PanelState, is_loopback
 from dashboard.plots import RunPlots, believed_dc
 from dashboard.scene import SwarmScene
+from dashboard.timeline import Timeline
 from twin.protocol.config import ConfigError, RunConfig
 from twin.protocol.site import layout
 
@@ -89,6 +91,7 @@ class DashboardApp:
         self.token = token
         self.operator: OperatorPanel | None = None
         self.inspect: InspectPanel | None = None
+        self.timeline: Timeline | None = None
         self.bus = Bus(session, run_id, prefix=prefix, token=token)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.host = host
@@ -174,6 +177,7 @@ class DashboardApp:
             on_select=self._refresh,
         )
         self.scene.robots.on_click(self.inspect.on_scene_click)
+        self.timeline = Timeline(self.server, self.bus, self.operator.may_act)
         with self.server.gui.add_folder("Charts", order=3.5):  # (open: before the event log)
             self.plots = RunPlots(self.server, config.robots, config.threshold_dc)
         return True
@@ -204,6 +208,8 @@ class DashboardApp:
             scene.update(snap.world, snap.agents)
             plots.update(snap.world, snap.agents)
             self._update_panels(snap)
+            if self.timeline is not None:
+                self.timeline.update(snap)
 
     def _update_panels(self, snap: Snapshot) -> None:
         config, operator, inspect = self.config, self.operator, self.inspect

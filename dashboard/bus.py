@@ -1,7 +1,9 @@
 """The dashboard's side of the bus: subscribers that decode into a latest-state store.
 
 The dashboard reads only what the twin publishes: ``WorldState`` (ground truth, 10 Hz), each
-agent's ``AgentState`` (what it believes, 10 Hz), the ``Event`` log and ``RunInfo``. Zenoh
+agent's ``AgentState`` (what it believes, 10 Hz), the ``Event`` log and ``RunInfo``; on a
+replay, also its ``ReplayStatus`` (a seek there starts the event log again: the replay sends
+the latest events before the instant it goes to). Zenoh
 callbacks here only decode, validate and store under a lock; they never block and never call
 zenoh. Operator commands (``MaintainCommand`` and ``ControlCommand`` queries) are sent from the
 bus's own worker thread, one at a time, in the order they were asked for.
@@ -28,6 +30,8 @@ from twin.protocol.wire import (
     Keys,
     MaintainCommand,
     RejectCounter,
+    ReplayCommand,
+    ReplayStatus,
     RunInfo,
     WireError,
     WorldState,
@@ -54,6 +58,8 @@ class Snapshot:
     commands: list[tuple[str, CommandReply]] = field(default_factory=list)  # (what, answer)
     achieved_speed: float | None = None  # simulated seconds per wall second, lately
     agent_age_s: dict[int, float] = field(default_factory=dict)  # since each agent's last state
+    replay: ReplayStatus | None = None  # a replay's newest status (None: a live world)
+    replay_age_s: float = 0.0  # since it came
 
 
 @dataclass
@@ -71,6 +77,8 @@ class Store:
     #: (wall clock, simulated time) of the latest world states: the speed the run reaches
     pace: deque = field(default_factory=lambda: deque(maxlen=PACE_SAMPLES))
     heard_at: dict[int, float] = field(default_factory=dict)  # each agent's last state, wall
+    replay: ReplayStatus | None = None
+    replay_at: float = 0.0  # (wall clock, monotonic)
 
     def achieved_speed(self) -> float | None:
         """Simulated seconds per wall second over the latest world states (at least 1 s of
@@ -93,6 +101,8 @@ class Store:
                 list(self.commands),
                 self.achieved_speed(),
                 {r: time.monotonic() - t for r, t in self.heard_at.items()},
+                self.replay,
+                time.monotonic() - self.replay_at,
             )
 
 
@@ -129,6 +139,7 @@ class Bus:
             session.declare_subscriber(k.all_robots("state"), self._on_agent),
             session.declare_subscriber(k.world_events, self._on_event),
             session.declare_subscriber(k.world_run, self._on_run),
+            session.declare_subscriber(k.replay_status, self._on_replay),
             session.liveliness().declare_token(k.alive_dashboard(name)),
         ]
         self._worker = threading.Thread(target=self._serve, name="dashboard-bus", daemon=True)
@@ -184,6 +195,21 @@ class Bus:
                 self.store.run = msg
                 self.store.version += 1
 
+    def _on_replay(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(ReplayStatus, sample)
+        if msg is not None:
+            self._store_replay(msg)
+
+    def _store_replay(self, msg: ReplayStatus) -> None:
+        with self.store.lock:
+            prev = self.store.replay
+            if prev is not None and msg.seeks != prev.seeks:
+                self.store.events.clear()  # the replay sends the log as it was there
+                self.store.pace.clear()
+            self.store.replay = msg
+            self.store.replay_at = time.monotonic()
+            self.store.version += 1
+
     # --- queries, from our own threads ---------------------------------------------------------
 
     def fetch_run_info(self, timeout_s: float = 1.0) -> RunInfo | None:
@@ -226,6 +252,31 @@ class Bus:
             return
         self._commands.put((cmd, on_reply))
 
+    def request_replay(
+        self, action: str, on_reply: Callable[[CommandReply], None] | None = None, **fields
+    ) -> None:
+        """Queue a ``ReplayCommand`` (``speed``, ``position_s`` as keywords); the replay's
+        status lands in ``store.replay``, and ``on_reply`` gets whether it was obeyed."""
+        self._commands.put((ReplayCommand(action=action, **fields), on_reply))
+
+    def replay_command(self, cmd: ReplayCommand, timeout_s: float = 5.0) -> CommandReply:
+        """Send one ``ReplayCommand``; its ``ReplayStatus`` is stored, its gist returned."""
+        for reply in self.session.get(
+            self.keys.replay_cmd,
+            payload=cmd.to_msgpack(),
+            encoding=encoding(ReplayCommand),
+            timeout=timeout_s,
+        ):
+            if reply.ok is None:
+                continue
+            try:
+                status = decode(ReplayStatus, reply.ok.payload.to_bytes())
+            except WireError as e:
+                return CommandReply(ok=False, reason=f"invalid reply from the replay: {e}")
+            self._store_replay(status)
+            return CommandReply(ok=not status.reason, reason=status.reason or "ok")
+        return CommandReply(ok=False, reason=f"no replay answered within {timeout_s:.0f} s")
+
     def maintain(self, cmd: MaintainCommand, timeout_s: float = 5.0) -> CommandReply:
         """Send one ``MaintainCommand`` and wait for the world's ``CommandReply``."""
         return self._ask(self.keys.cmd_maintain, cmd, timeout_s)
@@ -254,7 +305,10 @@ class Bus:
                 continue
             maintain = isinstance(cmd, MaintainCommand)
             try:
-                answer = self.maintain(cmd) if maintain else self.control(cmd)
+                if isinstance(cmd, ReplayCommand):
+                    answer = self.replay_command(cmd)
+                else:
+                    answer = self.maintain(cmd) if maintain else self.control(cmd)
             except Exception as e:  # a closed session while stopping
                 answer = CommandReply(ok=False, reason=f"command failed: {e}")
             what = f"service robot {cmd.robot}" if maintain else command_name(cmd)
@@ -285,9 +339,13 @@ class Bus:
         undeclare_all(self._entities)
 
 
-def command_name(cmd: ControlCommand) -> str:
+def command_name(cmd: ControlCommand | ReplayCommand) -> str:
     """A short human name of a control command, for the operator's log."""
     a = cmd.action
+    if isinstance(cmd, ReplayCommand):
+        if a == "seek":
+            return f"replay seek {cmd.position_s:.1f} s"
+        return f"replay speed {cmd.speed:g}x" if a == "speed" else f"replay {a}"
     if a == "speed":
         return f"speed {cmd.value:g}x"
     if a == "reset":

@@ -181,15 +181,22 @@ class RunPlots:
         """Sample ``world`` (once per simulated second) and redraw (once per wall second)."""
         if world is None:
             return
-        if world.t < self._last_t:  # a new run on the same keys: start the history again
-            self._t.clear()
-            self._last_t = -1e18
+        if world.t < self._last_t:  # a reset, or a replay sought back: keep what came before
+            self._truncate(world.t)
         if world.t - self._last_t >= SAMPLE_EVERY_S:
             self._sample(world, agents or {})
         now = time.monotonic()
         if now - self._last_draw >= REDRAW_EVERY_S and len(self._t) >= 2:
             self._last_draw = now
             self._draw()
+
+    def _truncate(self, t: float) -> None:
+        """Drop the samples at ``t`` and after (a reset world starts again from none)."""
+        keep = sum(1 for x in self._t if x < t)
+        for buf in (self._t, *self._buffers()):
+            while len(buf) > keep:
+                buf.pop()
+        self._last_t = self._t[-1] if self._t else -1e18
 
     def _buffers(self):
         yield from (self._blocks, self._power, *self._battery)

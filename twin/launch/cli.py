@@ -101,6 +101,8 @@ def _add_run(sub) -> None:
 
 def _add_replay(sub) -> None:
     """A recorded run published back onto the bus."""
+    from dashboard.serve import add_dashboard_args
+
     rep = sub.add_parser(
         "replay",
         help="publish a recorded run (swarm-twin run --record) back onto the bus, as if live",
@@ -133,6 +135,19 @@ def _add_replay(sub) -> None:
         help="stay up this long after the end (or until a stop command), so slow "
         "subscribers get the last messages (default: 5)",
     )
+    rep.add_argument(
+        "--stay",
+        action="store_true",
+        help="stay up after the end, until Ctrl-C or a stop command, so a dashboard's "
+        "timeline can seek back (instead of --linger)",
+    )
+    rep.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="also serve the dashboard, with a timeline to seek, play and pause "
+        "(implies --stay; see --host, --port)",
+    )
+    add_dashboard_args(rep)
     rep.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     add_bus_args(rep, "router")
 

@@ -6,7 +6,9 @@ The parser is :mod:`twin.launch.cli`; a run's progress line, :mod:`twin.launch.r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import math
 import os
 import signal
 import sys
@@ -142,7 +144,9 @@ def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                     f"control: {replay.keys.replay_cmd}",
                     file=sys.stderr,
                 )
-            status = replay.run(linger_s=args.linger)
+            linger = math.inf if args.stay or args.dashboard else args.linger
+            with _replay_dashboard(args, session, replay):
+                status = replay.run(linger_s=linger)
     except ReplayError as e:
         print(f"swarm-twin replay: {e}", file=sys.stderr)
         return 2
@@ -150,6 +154,29 @@ def cmd_replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         recording.close()
     print(f"replayed {status.messages} of {status.total} messages")
     return 0
+
+
+@contextlib.contextmanager
+def _replay_dashboard(args: argparse.Namespace, session, replay):
+    """With ``--dashboard``: a dashboard on the replay's own session while it runs."""
+    if not args.dashboard:
+        yield None
+        return
+    from dashboard.app import DashboardApp
+
+    app = DashboardApp(
+        session,
+        replay.keys.run,
+        prefix=replay.keys.prefix,
+        host=args.host,
+        port=args.port,
+        token=args.token,
+    )
+    print(f"dashboard: {app.url} (replay of run {replay.keys.run})", flush=True)
+    try:
+        yield app
+    finally:
+        app.stop()
 
 
 def _replay_progress(s) -> None:

@@ -72,11 +72,20 @@ class Recording:
     def duration_s(self) -> float:
         return max(0, self.end_ns - self.start_ns) / 1e9
 
-    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[Any, Any]]:
-        """``(channel, message)`` of the bus (of ``topics`` only, if given) in recorded order."""
+    def messages(
+        self,
+        topics: list[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[tuple[Any, Any]]:
+        """``(channel, message)`` of the bus (of ``topics`` only, if given) in recorded order;
+        only those logged at ``start_ns`` or later and before ``end_ns``, if given."""
         try:
             for _schema, channel, message in self._reader.iter_messages(
-                topics=self.topics if topics is None else topics, log_time_order=False
+                topics=self.topics if topics is None else topics,
+                starting_at=start_ns,
+                ending_before=end_ns,
+                log_time_order=False,
             ):
                 if channel.metadata.get("kind") != FOXGLOVE:
                     yield channel, message
@@ -93,6 +102,14 @@ class Recording:
             except ValueError as e:  # (json's errors are ValueErrors)
                 raise ReplayError(f"{channel.topic}: a message is not JSON ({_why(e)})") from None
         return data
+
+    def latest(self, topics: list[str], before_ns: int, since_ns: int | None = None) -> dict:
+        """The last ``(channel, message)`` of each of ``topics`` logged before ``before_ns``
+        (and at ``since_ns`` or later, if given): what a subscriber had seen at that instant."""
+        last: dict[str, tuple[Any, Any]] = {}
+        for channel, message in self.messages(topics, since_ns, before_ns):
+            last[channel.topic] = (channel, message)
+        return last
 
     def first(self, topic: str) -> bytes | None:
         """The first payload on ``topic`` as it was on the bus, or None."""

@@ -9,8 +9,14 @@ tokens come up and go down as they did. While it runs, the replay serves, under 
 - ``world/cmd/maintain``: refuses (a recorded run cannot be serviced);
 - ``world/cmd/control``: ``pause``, ``resume`` and ``speed`` steer the replay (so a dashboard's
   run controls work on it); the other actions are refused;
-- ``replay/cmd``: a ``ReplayCommand`` (pause, resume, toggle, speed, status) answered with a
-  ``ReplayStatus``, which is also published on ``replay/status`` at 1 Hz and on each change.
+- ``replay/cmd``: a ``ReplayCommand`` (pause, resume, toggle, speed, seek, stop, status)
+  answered with a ``ReplayStatus``, which is also published on ``replay/status`` at 1 Hz and
+  on each change.
+
+A seek goes on from the instant asked for, after sending what a subscriber had seen there
+(``twin.launch.replay_seek``): the newest state of each topic, the latest events, the
+liveliness tokens up at that instant. A seek after the end plays from there again, while the
+replay lingers (``swarm-twin replay --stay``: until stopped).
 """
 
 from __future__ import annotations
@@ -28,17 +34,18 @@ import zenoh
 
 from twin.launch.record_channels import LIVELINESS, wire_class
 from twin.launch.recording import Recording, ReplayError
+from twin.launch.replay_queries import ReplayQueries
+from twin.launch.replay_seek import instant
 from twin.protocol import wire
 from twin.protocol.transport import encoding, undeclare_all
 
 log = logging.getLogger("twin.replay")
 
 STATUS_EVERY_S = 1.0
-MAX_WAIT_S = 0.25  # longest sleep between checks for pause, speed and stop
-SERVE_POLL_S = 0.02  # queryables are polled this often (a command waits at most this long)
+MAX_WAIT_S = 0.25  # longest sleep between checks for pause, speed, seek and stop
 
 
-class Replay:
+class Replay(ReplayQueries):
     """Publishes a :class:`Recording` on ``session``.
 
     Args:
@@ -75,6 +82,8 @@ class Replay:
         self._rec_anchor = recording.start_ns  # recording time at wall time _wall_anchor
         self._wall_anchor = time.monotonic_ns()
         self._stop = threading.Event()
+        self._seek_ns: int | None = None  # a seek asked for, not yet taken by the run loop
+        self.seeks = 0
         self._done = False
         self.sent = 0
         self._t = 0.0
@@ -98,7 +107,7 @@ class Replay:
 
     def _wait_until(self, log_time: int) -> None:
         with self._cv:
-            while not self._stop.is_set():
+            while not self._stop.is_set() and self._seek_ns is None:
                 if self._paused:
                     self._cv.wait(MAX_WAIT_S)
                     continue
@@ -122,6 +131,9 @@ class Replay:
     def set_speed(self, speed: float) -> None:
         self.command(wire.ReplayCommand(action="speed", speed=speed))
 
+    def seek(self, position_s: float) -> None:
+        self.command(wire.ReplayCommand(action="seek", position_s=position_s))
+
     def stop(self) -> None:
         self._stop.set()
         with self._cv:
@@ -141,6 +153,15 @@ class Replay:
             elif action == "speed":
                 self._reanchor()
                 self._speed = float(cmd.speed)
+            elif action == "seek":
+                at = self.rec.start_ns + round(min(cmd.position_s, self.rec.duration_s) * 1e9)
+                self._seek_ns = self._rec_anchor = at
+                self._wall_anchor = time.monotonic_ns()
+                self._done = False
+                self.seeks += 1
+                # on the bus before what the seek sends (the run loop waits for this lock): a
+                # client that sees ``seeks`` change knows that the state of another instant follows
+                self._publish_status(self.status())
             elif action == "stop":
                 self._stop.set()
             self._cv.notify_all()
@@ -163,6 +184,7 @@ class Replay:
                 loop=self.loop,
                 done=self._done,
                 reason=reason,
+                seeks=self.seeks,
             )
 
     def _publish_status(self, status: wire.ReplayStatus) -> None:
@@ -170,83 +192,6 @@ class Replay:
             self.session.put(
                 self.keys.replay_status, status.to_msgpack(), encoding=encoding(wire.ReplayStatus)
             )
-
-    # --- queryables (each served from its own thread, never from a zenoh callback) ------------
-
-    def _serve(self, queryable: zenoh.Queryable, answer: Callable[[zenoh.Query], bytes]) -> None:
-        while not self._stop.is_set():
-            # polled, not ``recv()``: a blocked ``recv()`` outlives ``undeclare()``, and each
-            # of four threads then held up close() for its whole 5 s join
-            try:
-                query = queryable.try_recv()
-            except Exception:
-                return  # undeclared
-            if query is None:
-                self._stop.wait(SERVE_POLL_S)
-                continue
-            with query:  # leaving it sends the query's final reply: the client's get ends
-                try:
-                    query.reply(str(queryable.key_expr), answer(query))
-                except Exception as e:  # a query from a vanished client
-                    log.debug("reply on %s failed: %s", queryable.key_expr, e)
-
-    def _answer_cmd(self, query: zenoh.Query) -> bytes:
-        try:
-            if query.payload is None:
-                raise wire.WireError("ReplayCommand: empty query payload")
-            cmd = wire.decode(wire.ReplayCommand, query.payload.to_bytes())
-        except wire.WireError as e:
-            log.warning("replay command refused: %s", e)
-            return self.status(reason=str(e)).to_msgpack()
-        return self.command(cmd).to_msgpack()
-
-    def _answer_config(self, query: zenoh.Query) -> bytes:
-        return self._run_info or b""
-
-    def _answer_maintain(self, query: zenoh.Query) -> bytes:
-        return wire.CommandReply(
-            ok=False, reason="this is a replay of a recorded run: nothing to service"
-        ).to_msgpack()
-
-    def _answer_control(self, query: zenoh.Query) -> bytes:
-        """The world's run controls, applied to the replay where they mean something."""
-        try:
-            if query.payload is None:
-                raise wire.WireError("ControlCommand: empty query payload")
-            cmd = wire.decode(wire.ControlCommand, query.payload.to_bytes())
-        except wire.WireError as e:
-            return wire.CommandReply(ok=False, reason=str(e)).to_msgpack()
-        if cmd.action in ("pause", "resume"):
-            self.command(wire.ReplayCommand(action=cmd.action))
-            return wire.CommandReply(ok=True, reason=f"replay {cmd.action}d").to_msgpack()
-        lo, hi = wire.SPEED_RANGE
-        if cmd.action == "speed" and lo <= cmd.value <= hi:
-            self.command(wire.ReplayCommand(action="speed", speed=cmd.value))
-            return wire.CommandReply(ok=True, reason=f"replay speed {cmd.value:g}x").to_msgpack()
-        if cmd.action == "speed":
-            reason = f"speed must be in [{lo:g}, {hi:g}], got {cmd.value:g}"
-        else:
-            reason = f"this is a replay of a recorded run: {cmd.action} does not apply"
-        return wire.CommandReply(ok=False, reason=reason).to_msgpack()
-
-    def _declare(self) -> None:
-        k = self.keys
-        for key, answer in (
-            (k.replay_cmd, self._answer_cmd),
-            (k.world_config, self._answer_config),
-            (k.cmd_maintain, self._answer_maintain),
-            (k.cmd_control, self._answer_control),
-        ):
-            q = self.session.declare_queryable(key)
-            self._entities.append(q)
-            t = threading.Thread(
-                target=self._serve,
-                args=(q, answer),
-                daemon=True,
-                name=f"replay-{key.rsplit('/', 1)[-1]}",
-            )
-            t.start()
-            self._threads.append(t)
 
     # --- publishing ------------------------------------------------------------------------------
 
@@ -321,43 +266,100 @@ class Replay:
     def run(self, linger_s: float = 0.0) -> wire.ReplayStatus:
         """Replay to the end (every pass with ``loop``) or until :meth:`stop`; the last status.
 
-        ``linger_s``: then stay up that long (or until a ``stop`` command), still answering
-        queries, so that what is still in flight to slow subscribers gets there before the
-        session closes (zenoh drops what a closing session has not sent yet).
+        ``linger_s``: then stay up that long (``math.inf``: until a ``stop`` command or
+        :meth:`stop`), still answering queries, so that what is still in flight to slow
+        subscribers gets there before the session closes (zenoh drops what a closing session
+        has not sent yet), and so that a seek can play the recording again from there.
         """
         self._declare()
-        last_status = 0.0
+        beat = threading.Thread(target=self._heartbeat, daemon=True, name="replay-status")
+        beat.start()
+        self._threads.append(beat)
         try:
+            start: int | None = None  # (None: a pass from the recording's start)
             while not self._stop.is_set():
-                with self._cv:
-                    self._rec_anchor = self.rec.start_ns
-                    self._wall_anchor = time.monotonic_ns()
-                for channel, message in self.rec.messages():
-                    self._wait_until(message.log_time)
-                    if self._stop.is_set():
-                        break
-                    self._publish(channel, message.data)
-                    self.sent += 1
-                    now = time.monotonic()
-                    if now - last_status >= STATUS_EVERY_S:
-                        last_status = now
-                        status = self.status()
-                        self._publish_status(status)
-                        if self.progress is not None:
-                            self.progress(status)
-                self._drop_tokens()  # the recorded processes are gone at the end
-                if not self.loop:
+                if start is None:
+                    with self._cv:
+                        self._rec_anchor = self.rec.start_ns
+                        self._wall_anchor = time.monotonic_ns()
+                seek = self._pass(start)
+                if seek is None:
+                    self._drop_tokens()  # the recorded processes are gone at the end
+                    if self.loop and not self._stop.is_set():
+                        start = None
+                        continue
+                    seek = self._end(linger_s)
+                if seek is None:
                     break
-            with self._cv:
-                self._done = not self._stop.is_set()
-            status = self.status()
-            self._publish_status(status)
-            if self.progress is not None:
-                self.progress(status)
-            self._stop.wait(linger_s)
-            return status
+                self._jump(seek)
+                start = seek
+            return self.status()
         finally:
             self.close()
+
+    def _heartbeat(self) -> None:
+        """The status on ``replay/status`` once a second, playing, paused or lingering (a
+        dashboard shows its timeline from the first it hears)."""
+        while not self._stop.wait(STATUS_EVERY_S):
+            self._publish_status(self.status())
+
+    def _pass(self, start_ns: int | None) -> int | None:
+        """Publish from ``start_ns`` (the start: None) to the end, or until a stop (None) or a
+        seek (its instant)."""
+        last_status = 0.0
+        for channel, message in self.rec.messages(start_ns=start_ns):
+            self._wait_until(message.log_time)
+            if self._stop.is_set():
+                return None
+            if (seek := self._take_seek()) is not None:
+                return seek
+            self._publish(channel, message.data)
+            self.sent += 1
+            now = time.monotonic()
+            if now - last_status >= STATUS_EVERY_S and self.progress is not None:
+                last_status = now
+                self.progress(self.status())
+        return self._take_seek()
+
+    def _end(self, linger_s: float) -> int | None:
+        """At the end: say so, then linger ``linger_s``; a seek meanwhile (its instant)."""
+        with self._cv:
+            self._done = not self._stop.is_set()
+        self._report(self.status())
+        deadline = time.monotonic() + linger_s
+        with self._cv:
+            while not self._stop.is_set() and self._seek_ns is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cv.wait(min(left, MAX_WAIT_S))
+        return self._take_seek()
+
+    def _take_seek(self) -> int | None:
+        with self._cv:
+            at, self._seek_ns = self._seek_ns, None
+            return at
+
+    def _jump(self, at_ns: int) -> None:
+        """Make the bus as it was at ``at_ns``: the tokens up there, the newest states, the
+        latest events."""
+        now = instant(self.rec, at_ns)
+        for key in list(self._tokens):
+            rec_key = self.rec.root + key[len(self.keys.root) :]
+            if rec_key not in now.alive:
+                with contextlib.suppress(Exception):
+                    self._tokens.pop(key).undeclare()
+        for rec_key in sorted(now.alive):
+            up = self._remap_key(rec_key)
+            if up is not None and up not in self._tokens:
+                self._tokens[up] = self.session.liveliness().declare_token(up)
+        for channel, message in now.messages:
+            self._publish(channel, message.data)
+
+    def _report(self, status: wire.ReplayStatus) -> None:
+        self._publish_status(status)
+        if self.progress is not None:
+            self.progress(status)
 
     def close(self) -> None:
         self.stop()

@@ -91,17 +91,28 @@ class CommandReply(Message):
 @dataclass(slots=True)
 class ReplayCommand(Message):
     """Anyone -> replay (query payload on ``replay/cmd``): ``pause``, ``resume``, ``toggle``,
-    ``speed`` (set ``speed``; 0 = as fast as possible), ``stop`` (end the replay now) or
-    ``status`` (change nothing)."""
+    ``speed`` (set ``speed``; 0 = as fast as possible), ``seek`` (go to ``position_s``, seconds
+    into the recording, clamped to its length; paused or playing as before), ``stop`` (end the
+    replay now) or ``status`` (change nothing)."""
 
-    ACTIONS: ClassVar[tuple[str, ...]] = ("pause", "resume", "toggle", "speed", "stop", "status")
+    ACTIONS: ClassVar[tuple[str, ...]] = (
+        "pause",
+        "resume",
+        "toggle",
+        "speed",
+        "seek",
+        "stop",
+        "status",
+    )
 
     action: str
     speed: float = 1.0
+    position_s: float = 0.0
 
     SCHEMA: ClassVar[dict[str, Any]] = {
         "action": Str(16, ACTIONS),
         "speed": Float(0.0, 1000.0),
+        "position_s": Float(0.0, 1e9),
     }
 
 
@@ -111,7 +122,10 @@ class ReplayStatus(Message):
 
     ``position_s`` and ``duration_s`` are seconds of the recording's time (simulated time; the
     recorder's wall clock in msgpack recordings of before); ``t`` is the simulated time of the
-    newest replayed ``RunInfo``/``WorldState``.
+    newest replayed ``RunInfo``/``WorldState``; ``seeks`` counts the seeks so far (a client
+    that sees it change knows that what follows is the recording from another instant: the
+    replay sends, before going on, the newest state of each topic and the latest events
+    before that instant).
     """
 
     paused: bool
@@ -124,6 +138,7 @@ class ReplayStatus(Message):
     loop: bool
     done: bool
     reason: str = ""
+    seeks: int = 0
 
     SCHEMA: ClassVar[dict[str, Any]] = {
         "paused": Bool,
@@ -136,4 +151,5 @@ class ReplayStatus(Message):
         "loop": Bool,
         "done": Bool,
         "reason": Str(256),
+        "seeks": Int(0, 2**53),
     }
