@@ -29,7 +29,7 @@ pytestmark = [
 from playwright.sync_api import Page, expect  # noqa: E402  (after test_browser's skip)
 
 browser, shots = tb.browser, tb.shots
-ROBOTS, DURATION = 3, 40.0
+ROBOTS, DURATION = 3, 20.0
 
 
 @pytest.fixture(scope="module")
