@@ -60,8 +60,11 @@ class _Clock:
         return (self.last[0] - self.first[0]) / (self.last[1] - self.first[1])
 
 
-def measure(mode: str, robots: int, duration: float, speed: float, seed: int) -> dict[str, Any]:
-    """One run; returns its real-time factor, wall time and a few outcomes."""
+def measure(
+    mode: str, robots: int, duration: float, speed: float, seed: int, agents_per_process: int = 1
+) -> dict[str, Any]:
+    """One run; returns its real-time factor, wall time and a few outcomes (agent processes
+    of ``agents_per_process`` robots each, in the multi-process modes)."""
     clock = "realtime" if mode.startswith("realtime") else "lockstep"
     config = RunConfig(
         **SITE,
@@ -75,7 +78,8 @@ def measure(mode: str, robots: int, duration: float, speed: float, seed: int) ->
     progress = _Clock()
     runner: Callable[..., dict[str, Any]] = run_direct if mode == "direct" else run_multiprocess
     t0, c0 = time.perf_counter(), time.process_time()
-    result = runner(config, progress=progress)
+    kw = {} if mode == "direct" else {"agents_per_process": agents_per_process}
+    result = runner(config, progress=progress, **kw)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = {
         "mode": mode, "robots": robots, "clock": clock, "duration_s": duration,

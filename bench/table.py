@@ -12,6 +12,8 @@ combined, PFDDR, the paper's site, unless the row says otherwise):
 * ``lockstep``: the world and one agent OS process per robot over zenoh on loopback;
 * ``realtime-N``: the realtime clock at 1x with N robots, one process per agent: does it keep
   up (at least 95 % of the wall clock)?
+* ``realtime-50-hosted``: the same with 50 robots, 10 agents per agent process
+  (``--agents-per-process 10``), each agent still on its own zenoh session;
 * ``campaign``: the paper's 390 runs of 900 s on every core, estimated from the ``direct``
   row (each core runs one run at a time; process start-up left out), beside the wall time the
   stored campaign (docs/results/paper/campaign.json) took.
@@ -47,6 +49,7 @@ class Row:
     robots: int
     duration: float  # simulated seconds (--quick: a fifth)
     transport: str  # direct, in-memory, lockstep, realtime
+    agents_per_process: int = 1
 
 
 ROWS = [
@@ -57,6 +60,15 @@ ROWS = [
     Row("realtime-20", "realtime at 1x, 20 robots, a process each", 1.0, 20, 10.0, "realtime"),
     Row("realtime-30", "realtime at 1x, 30 robots, a process each", 1.0, 30, 10.0, "realtime"),
     Row("realtime-50", "realtime at 1x, 50 robots, a process each", 1.0, 50, 10.0, "realtime"),
+    Row(
+        "realtime-50-hosted",
+        "realtime at 1x, 50 robots, 10 agents per process",
+        1.0,
+        50,
+        10.0,
+        "realtime",
+        10,
+    ),  # fmt: skip
 ]
 BY_NAME = {r.name: r for r in ROWS}
 
@@ -70,7 +82,7 @@ def measure(row: Row, duration: float) -> dict[str, Any]:
     from twin.protocol.config import RunConfig
 
     if row.transport == "realtime":
-        r = scaling_measure("realtime-1x", row.robots, duration, 1.0, 1)
+        r = scaling_measure("realtime-1x", row.robots, duration, 1.0, 1, row.agents_per_process)
         factor, ok = r["rtf"], bool(r["rtf"] >= KEEPS_UP)
     else:
         site = SITE if row.robots > 5 else {"scenario": "combined", "pfddr": True}

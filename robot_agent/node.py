@@ -25,12 +25,11 @@ import zenoh
 
 from robot_agent.agent import RobotAgent
 from twin.protocol import params as P
-from twin.protocol.args import robot_id, typed
+from twin.protocol.args import robot_id, robot_ids, typed
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import (
     PublisherQoS,
     add_zenoh_args,
-    config_from_args,
     encoding,
     resend_delay,
     undeclare_all,
@@ -50,7 +49,6 @@ from twin.protocol.wire import (
 log = logging.getLogger("robot_agent")
 
 RESTART_TICKS = 10 * P.PEER_EVERY  # a peer's tick this far back: its world started again
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PEER_TICKS_KEPT = 16  # peer ticks whose messages are kept (lockstep needs the last one or two)
 PEER_WAIT_S = 5.0  # lockstep: how long to wait for an expected peer message before going on
 
@@ -336,7 +334,16 @@ class AgentNode:
 
 def add_agent_args(p: argparse.ArgumentParser) -> None:
     """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
-    p.add_argument("--id", type=robot_id, required=True, help="robot id, 1..N")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--id", type=robot_id, help="robot id, 1..N")
+    which.add_argument(
+        "--ids",
+        type=robot_ids,
+        metavar="SPEC",
+        help="several robots' agents in this one process, each with its own zenoh session, "
+        "keys and liveliness token, e.g. 1-10 or 1,3,5-7 (for swarms larger than the "
+        "machine's cores; needs --connect, not --listen)",
+    )
     p.add_argument(
         "--run-id",
         default="default",
@@ -345,16 +352,3 @@ def add_agent_args(p: argparse.ArgumentParser) -> None:
     )
     add_zenoh_args(p, "client")
     p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
-
-
-def run_agent(args: argparse.Namespace) -> int:
-    """One agent process: connect (to the default world if nothing else is said), run, close."""
-    if not args.connect and not args.listen and not args.config:
-        args.connect = [DEFAULT_ENDPOINT]
-    with zenoh.open(config_from_args(args)) as session:
-        node = AgentNode(session, args.id, run_id=args.run_id, prefix=args.prefix)
-        try:
-            node.run()
-        finally:
-            node.close()
-    return 0

@@ -83,6 +83,37 @@ def test_separate_processes_match_direct_and_each_other(short_config):
     assert dumps_result(first) == dumps_result(second) == dumps_result(direct)
 
 
+def test_several_agents_in_one_process_give_the_same_results(short_config):
+    """Issue 14, item 4: robots 1-3 in one agent process, 4-5 in another, each agent on its
+    own session: the same lockstep results as a process each, and as the direct run."""
+    grouped = run_multiprocess(short_config, agents_per_process=3)
+    assert dumps_result(grouped) == dumps_result(run_direct(short_config))
+
+
+def test_an_agent_process_that_dies_before_joining_abandons_all_its_robots(
+    short_config, monkeypatch, caplog
+):
+    """A process of several agents that ends before they joined: the world starts without
+    any of them at once, and says so for each."""
+    import twin.launch.runner as runner
+
+    real = runner.agents_command
+
+    def command(robots, *args):
+        if robots[0] == 1:
+            return [sys.executable, "-c", "raise SystemExit(4)"]
+        return real(robots, *args)
+
+    monkeypatch.setattr(runner, "agents_command", command)
+    with caplog.at_level("WARNING", logger="twin.world"):
+        result = run_multiprocess(short_config, agent_wait_s=3600.0, agents_per_process=2)
+    assert result["sim_time_s"] == pytest.approx(short_config.duration)
+    said = [r.getMessage() for r in caplog.records]
+    for robot in (1, 2):
+        assert any(f"robot {robot} agent exited with code 4 before it joined" in m for m in said)
+    assert not any("robot 3 agent exited" in m for m in said)
+
+
 def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     """Malformed messages for every key the world and the agents listen to."""
     good_act = Act(

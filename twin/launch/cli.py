@@ -16,6 +16,7 @@ import os
 
 from twin import __version__
 from twin.launch.cli_args import (
+    add_agents_per_process,
     add_bus_args,
     add_config_args,
     add_deploy_arg,
@@ -96,6 +97,7 @@ def _add_run(sub) -> None:
         help="record every message of the run's bus into this MCAP file "
         "(written atomically; replay it with swarm-twin replay)",
     )
+    add_agents_per_process(run)
     add_bus_args(run, "router")
 
 
@@ -317,6 +319,7 @@ def _add_up(sub) -> None:
         action="store_true",
         help="demo mode: the operator may raise a robot's degradation (default: off)",
     )
+    add_agents_per_process(up)
     add_dashboard_args(up)
     add_deploy_arg(up)
 

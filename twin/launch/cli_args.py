@@ -58,6 +58,25 @@ def add_bus_args(p: argparse.ArgumentParser, default_mode: str) -> None:
     p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")
 
 
+def add_agents_per_process(p: argparse.ArgumentParser) -> None:
+    """``--agents-per-process``: how many robots' agents share an OS process (issue 14)."""
+    p.add_argument(
+        "--agents-per-process",
+        type=agents_per_process,
+        default=1,
+        metavar="K",
+        help="host K robots' agents in each agent process, each with its own zenoh session, "
+        "keys and liveliness token: for swarms larger than the machine's cores; an integer "
+        "in [1, 1000] (default: 1, a process per robot)",
+    )
+
+
+def agents_per_process(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 1000:
+        raise argparse.ArgumentTypeError(f"must be an integer in [1, 1000], got {text!r}")
+    return int(text)
+
+
 def replay_speed(text: str) -> float:
     try:
         value = float(text)

@@ -73,6 +73,11 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             "argument --record: --transport direct has no bus to record; use --in-process "
             "alone (records its in-memory zenoh session) or the default multi-process run"
         )
+    if args.in_process and args.agents_per_process != 1:
+        p.error(
+            "argument --agents-per-process: for agent processes; --in-process runs every "
+            "agent in this one process already"
+        )
     if args.in_process and args.transport == "direct":
         result = run_direct(config, progress=progress)
     elif args.in_process and args.record:
@@ -104,6 +109,7 @@ def cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             prefix=args.prefix,
             progress=progress,
             log_level=args.log_level,
+            agents_per_process=args.agents_per_process,
         )
     rc = _write_out(args, result)
     print(_summary(result))
@@ -216,7 +222,7 @@ def cmd_world(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 
 def cmd_agent(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from robot_agent.node import run_agent
+    from robot_agent.host import run_agent
 
     return run_agent(args)
 
@@ -327,6 +333,7 @@ def cmd_up(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         operator_token=args.token,
         log_level=args.log_level,
         demo=args.demo,
+        agents_per_process=args.agents_per_process,
     )
 
 

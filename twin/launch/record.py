@@ -253,6 +253,7 @@ def record_multiprocess(
     prefix: str | None = None,
     progress: Progress | None = None,
     log_level: str = "WARNING",
+    agents_per_process: int = 1,
 ) -> dict[str, Any]:
     """``runner.run_multiprocess`` with a recorder on the world's router session.
 
@@ -271,4 +272,5 @@ def record_multiprocess(
         progress=progress,
         log_level=log_level,
         attach=lambda session: Recorder(session, path, keys),
+        agents_per_process=agents_per_process,
     )

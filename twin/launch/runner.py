@@ -89,16 +89,41 @@ def agent_command(robot: int, config: RunConfig, endpoint: str, prefix: str | No
     return cmd
 
 
+def agents_command(
+    robots: list[int], config: RunConfig, endpoint: str, prefix: str | None
+) -> list[str]:
+    """The command of one agent process serving ``robots`` (``--ids`` when several)."""
+    if len(robots) == 1:
+        return agent_command(robots[0], config, endpoint, prefix)
+    cmd = agent_command(robots[0], config, endpoint, prefix)
+    i = cmd.index("--id")
+    cmd[i : i + 2] = ["--ids", ",".join(map(str, robots))]
+    return cmd
+
+
+def agent_groups(robots: int, per_process: int = 1) -> list[list[int]]:
+    """The robots each agent process serves: ``per_process`` consecutive ids a process."""
+    if per_process < 1:
+        raise ValueError(f"agents per process: must be at least 1, got {per_process}")
+    ids = list(range(1, robots + 1))
+    return [ids[i : i + per_process] for i in range(0, robots, per_process)]
+
+
 def spawn_agents(
-    config: RunConfig, endpoint: str, prefix: str | None = None, log_level: str = "WARNING"
+    config: RunConfig,
+    endpoint: str,
+    prefix: str | None = None,
+    log_level: str = "WARNING",
+    per_process: int = 1,
 ) -> list[subprocess.Popen]:
-    """Start one agent process per robot. Call before opening zenoh in this process."""
+    """Start the agent processes: one per robot, or one per ``per_process`` robots (their
+    robots: :func:`agent_groups`). Call before opening zenoh in this process."""
     env = dict(os.environ, SWARM_TWIN_LOG=log_level)
     procs = []
-    for r in range(1, config.robots + 1):
+    for robots in agent_groups(config.robots, per_process):
         procs.append(
             subprocess.Popen(
-                agent_command(r, config, endpoint, prefix),
+                agents_command(robots, config, endpoint, prefix),
                 stdin=subprocess.DEVNULL,
                 env=env,
                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
@@ -123,16 +148,20 @@ def stop_processes(procs: Sequence[subprocess.Popen], grace_s: float = 5.0) -> N
 
 
 def _watch_start_up(
-    node: WorldNode, procs: Sequence[subprocess.Popen], done: threading.Event
+    node: WorldNode,
+    procs: Sequence[subprocess.Popen],
+    groups: list[list[int]],
+    done: threading.Event,
 ) -> None:
-    """While the world waits for its agents: one whose process ended will not come."""
+    """While the world waits for its agents: those whose process ended will not come."""
     from twin.launch.supervisor import describe_exit
 
     while node.status == "waiting" and not done.is_set():
-        for robot, p in enumerate(procs, 1):
+        for robots, p in zip(groups, procs, strict=True):
             rc = p.poll()
             if rc is not None:
-                node.abandon(robot, describe_exit(rc))
+                for robot in robots:
+                    node.abandon(robot, describe_exit(rc))
         time.sleep(0.05)
 
 
@@ -147,8 +176,10 @@ def run_multiprocess(
     log_level: str = "WARNING",
     attach: Callable[[zenoh.Session], contextlib.AbstractContextManager] | None = None,
     agent_wait_s: float = 120.0,
+    agents_per_process: int = 1,
 ) -> dict[str, Any]:
-    """World here, one agent OS process per robot, over zenoh on loopback.
+    """World here, one agent OS process per robot (or per ``agents_per_process`` robots),
+    over zenoh on loopback.
 
     ``attach(session)``: a context manager entered on the world's router session before the
     world declares anything (a recorder that must miss nothing) and left after the run.
@@ -157,7 +188,8 @@ def run_multiprocess(
     """
     endpoints = list(listen) or [free_tcp_endpoint()]
     agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
-    procs = spawn_agents(config, agent_endpoint, prefix, log_level)
+    groups = agent_groups(config.robots, agents_per_process)
+    procs = spawn_agents(config, agent_endpoint, prefix, log_level, agents_per_process)
     try:
         conf = zenoh_config(
             mode="router", listen=endpoints, connect=connect, config_file=config_file
@@ -168,7 +200,7 @@ def run_multiprocess(
             )
             started = threading.Event()
             threading.Thread(
-                target=_watch_start_up, args=(node, procs, started), daemon=True
+                target=_watch_start_up, args=(node, procs, groups, started), daemon=True
             ).start()
             try:
                 result = node.run()

@@ -14,7 +14,7 @@ import time
 import zenoh
 
 from dashboard.operator import is_loopback
-from twin.launch.runner import spawn_agents, stop_processes
+from twin.launch.runner import agent_groups, spawn_agents, stop_processes
 from twin.launch.supervisor import describe_exit
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
@@ -73,15 +73,16 @@ def _world_thread(node: WorldNode) -> tuple[threading.Thread, list[BaseException
     return threading.Thread(target=run_world, name="world", daemon=True), errors
 
 
-def _watch(world: threading.Thread, world_error: list, node, procs) -> None:
+def _watch(world: threading.Thread, world_error: list, node, agents) -> None:
     """Until the run ends: raise :class:`PartFailed` naming the first part that failed (the
     world's loop raised, an agent process exited before the run ended, or an agent never
     joined and the world started without it)."""
     while world.is_alive():
-        for robot, p in enumerate(procs, 1):
+        for robots, p in agents:
             rc = p.poll()
             if rc is not None and not (rc == 0 and node.status == "ended"):  # (its run ended)
-                raise PartFailed(f"agent {robot} {describe_exit(rc)} before the run ended")
+                which = f"agent {robots[0]}" if len(robots) == 1 else f"the agents {_ids(robots)}"
+                raise PartFailed(f"{which} {describe_exit(rc)} before the run ended")
         if node.status == "running":
             absent = node.never_joined()
             if absent:
@@ -110,10 +111,18 @@ def _print_banner(config: RunConfig, endpoint: str, demo: bool, app) -> None:
         print(f"operator token: {app.token}", flush=True)
 
 
+def _ids(robots: list[int]) -> str:
+    return (
+        f"{robots[0]}-{robots[-1]}"
+        if robots == list(range(robots[0], robots[-1] + 1))
+        else (", ".join(map(str, robots)))
+    )
+
+
 def _serve(
     session: zenoh.Session,
     node: WorldNode,
-    procs: list[subprocess.Popen],
+    agents: list[tuple[list[int], subprocess.Popen]],
     config: RunConfig,
     endpoint: str,
     prefix: str | None,
@@ -137,7 +146,7 @@ def _serve(
         except Exception as e:
             raise PartFailed(f"the dashboard failed to start on {host}:{port}: {e}") from e
         _print_banner(config, endpoint, demo, app)
-        _watch(world, world_error, node, procs)
+        _watch(world, world_error, node, agents)
     finally:
         node.stop()
         world.join(timeout=5.0)
@@ -156,8 +165,10 @@ def serve_up(
     operator_token: str = "",
     log_level: str = "WARNING",
     demo: bool = False,
+    agents_per_process: int = 1,
 ) -> int:
-    """World (realtime), one agent process per robot and the dashboard; until Ctrl-C.
+    """World (realtime), one agent process per robot (or per ``agents_per_process`` robots)
+    and the dashboard; until Ctrl-C.
 
     The world and the dashboard share this process's zenoh session, a router listening on
     ``listen`` (``tcp/127.0.0.1:7447`` if free, else a free loopback port); the agents connect
@@ -172,13 +183,17 @@ def serve_up(
     endpoint = listen or (
         DEFAULT_ENDPOINT if _endpoint_free(DEFAULT_ENDPOINT) else free_tcp_endpoint()
     )
-    procs = spawn_agents(config, endpoint.replace("0.0.0.0", "127.0.0.1"), prefix, log_level)
+    agent_host = endpoint.replace("0.0.0.0", "127.0.0.1")
+    procs = spawn_agents(config, agent_host, prefix, log_level, agents_per_process)
+    agents = list(zip(agent_groups(config.robots, agents_per_process), procs, strict=True))
     try:
         with zenoh.open(zenoh_config(mode="router", listen=[endpoint])) as session:
             node = WorldNode(
                 session, config, prefix=prefix, operator_token=operator_token, demo=demo
             )
-            _serve(session, node, procs, config, endpoint, prefix, host, port, operator_token, demo)
+            _serve(
+                session, node, agents, config, endpoint, prefix, host, port, operator_token, demo
+            )
     except PartFailed as e:
         print(f"swarm-twin up: {e}; every part stopped", file=sys.stderr, flush=True)
         return 1

@@ -245,3 +245,50 @@ def test_up_services_robots_by_itself_unless_told_otherwise():
 
     assert build_parser().parse_args(["up"]).maintenance == "auto"
     assert build_parser().parse_args(["up", "--maintenance", "operator"]).maintenance == "operator"
+
+
+def test_agents_are_grouped_into_processes_of_consecutive_robots():
+    from twin.launch.runner import agent_groups, agents_command
+    from twin.protocol.config import RunConfig
+
+    assert agent_groups(5) == [[1], [2], [3], [4], [5]]
+    assert agent_groups(5, 3) == [[1, 2, 3], [4, 5]]
+    assert agent_groups(4, 10) == [[1, 2, 3, 4]]
+    with pytest.raises(ValueError, match="at least 1"):
+        agent_groups(5, 0)
+    config = RunConfig(run_id="g")
+    one = agents_command([2], config, "tcp/127.0.0.1:1", None)
+    assert one[one.index("--id") + 1] == "2" and "--ids" not in one
+    many = agents_command([4, 5], config, "tcp/127.0.0.1:1", "p/@v1")
+    assert many[many.index("--ids") + 1] == "4,5" and "--id" not in many
+    assert many[many.index("--prefix") + 1] == "p/@v1"
+
+
+@pytest.mark.parametrize(
+    "text, ids",
+    [("3", [3]), ("1-4", [1, 2, 3, 4]), ("5,1-2,2", [1, 2, 5]), (" 7 , 9-9", [7, 9])],
+)
+def test_robot_id_lists(text, ids):
+    from twin.protocol.args import robot_ids
+
+    assert robot_ids(text) == ids
+
+
+@pytest.mark.parametrize("text", ["", "0", "3-1", "1-", "a", "1,,2", "1-1001", "-3"])
+def test_bad_robot_id_lists_say_the_form_and_the_range(text):
+    import argparse
+
+    from twin.protocol.args import robot_ids
+
+    with pytest.raises(argparse.ArgumentTypeError, match=r"robot ids in \[1, \d+\] like 1-10,12"):
+        robot_ids(text)
+
+
+def test_agents_per_process_flag_range():
+    from twin.launch.cli import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["run"]).agents_per_process == 1
+    assert p.parse_args(["up", "--agents-per-process", "10"]).agents_per_process == 10
+    with pytest.raises(SystemExit):
+        p.parse_args(["run", "--agents-per-process", "0"])
