@@ -1,8 +1,9 @@
 """The house's layout (docs/architecture.md): what may import what.
 
 - the contract (twin.protocol, but transport), the world (twin.world, but its node), the agent
-  (robot_agent, but its node) and the experiments (twin.experiments) import with no zenoh, viser,
-  matplotlib or mcap: those are the shells' (and a figure's, at the moment it is drawn);
+  (robot_agent, but its node and its process shell, host) and the experiments
+  (twin.experiments) import with no zenoh, viser, matplotlib or mcap: those are the shells'
+  (and a figure's, at the moment it is drawn);
 - no import cycle, between files or between the packages, function-level imports included; the
   contract imports nothing else of ours;
 - no module is over 400 lines, no function over 60 unless it is a table.
@@ -29,6 +30,7 @@ SHELLS = (
     "twin.world.node_commands",
     "twin.world.node_lockstep",
     "robot_agent.node",
+    "robot_agent.host",
     "robot_agent.__main__",
 )
 
