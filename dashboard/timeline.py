@@ -85,6 +85,9 @@ class Timeline:
         self._in_flight = False
         self._shown = ""
         self.seeks_sent = 0
+        self._slider_set = 0.0  # the slider's value as this side last wrote it
+        self._speed_set = "1"  # the dropdown's, likewise
+        self._speed_seen = 1.0  # the replay's speed when the dropdown last followed it
 
     # --- a person's input (viser's threads) ---------------------------------------------------
 
@@ -93,10 +96,12 @@ class Timeline:
         return event.client_id is not None and self.may_act(event.client_id)
 
     def _on_slider(self, event: viser.GuiEvent) -> None:
+        value = float(self.slider.value)
+        self._slider_set = value  # (taken: update() follows the replay again from here)
         if not self._allowed(event):
-            return
+            return  # a viewer's move: the next update puts the slider back
         self._held_until = time.monotonic() + HOLD_S
-        self._pending = float(self.slider.value)
+        self._pending = value
         self._send_seek()
 
     def _send_seek(self) -> None:
@@ -118,9 +123,11 @@ class Timeline:
             self.bus.request_replay("toggle")
 
     def _on_speed(self, event: viser.GuiEvent) -> None:
+        label = self._speed_set = self.speed.value
         if self._allowed(event):
-            label = self.speed.value
             self.bus.request_replay("speed", speed=0.0 if label == "max" else float(label))
+        else:
+            self._speed_seen = -1.0  # a viewer's choice: the next update puts it back
 
     # --- following the replay (the dashboard's update thread) ---------------------------------
 
@@ -135,10 +142,14 @@ class Timeline:
             self._text.content = self._shown = text
         if self.slider.max != status.duration_s and status.duration_s > 0:
             self.slider.max = status.duration_s
-        if time.monotonic() >= self._held_until and not self._in_flight:
+        # a value other than the one written here is a person's, its callback not run yet:
+        # left alone (overwritten, the callback would read this thread's value, not theirs)
+        mine = self.slider.value == self._slider_set
+        if mine and time.monotonic() >= self._held_until and not self._in_flight:
             pos = round(position_s(status, snap.replay_age_s), 1)
             if abs(self.slider.value - pos) >= 0.05:
                 set_value(self.slider, pos)
+                self._slider_set = pos
         label, icon = (
             ("Play replay", viser.Icon.PLAYER_PLAY)
             if status.paused or status.done
@@ -146,5 +157,11 @@ class Timeline:
         )
         if self.play.label != label:
             self.play.label, self.play.icon = label, icon
-        if self.speed.value != speed_label(status.speed) and speed_label(status.speed) in SPEEDS:
-            set_value(self.speed, speed_label(status.speed))
+        # the dropdown follows the replay's speed when that changes (the operator panel's
+        # speed control, another client), never a person's pick that is still on its way
+        want = speed_label(status.speed)
+        if status.speed != self._speed_seen and self.speed.value == self._speed_set:
+            self._speed_seen = status.speed
+            if want in SPEEDS and self.speed.value != want:
+                set_value(self.speed, want)
+                self._speed_set = want
