@@ -12,11 +12,15 @@ COUNT_JS = """() => {
   window.__updates = 0; window.__frames = 0; let el = null, last = "";
   const frame = () => { window.__frames += 1; requestAnimationFrame(frame); };
   requestAnimationFrame(frame);
-  setInterval(() => {
+  const look = () => {
     if (!el || !el.isConnected) el = find();
     const text = el ? el.textContent.slice(0, 16) : "";
     if (text !== last) { last = text; window.__updates += 1; }
-  }, 5);
+  };
+  // every DOM change is looked at as it happens (a poll alone misses two changes within it)
+  new MutationObserver(look).observe(document.body,
+    { subtree: true, childList: true, characterData: true });
+  setInterval(look, 5);
 }"""
 
 

@@ -12,8 +12,9 @@ combined, PFDDR, the paper's site, unless the row says otherwise):
 * ``lockstep``: the world and one agent OS process per robot over zenoh on loopback;
 * ``realtime-N``: the realtime clock at 1x with N robots, one process per agent: does it keep
   up (at least 95 % of the wall clock)?
-* ``realtime-50-hosted``: the same with 50 robots, 10 agents per agent process
-  (``--agents-per-process 10``), each agent still on its own zenoh session;
+* ``realtime-50-hosted``: the same with 50 robots, all their agents in one agent process
+  (``--agents-per-process 50``), each agent still on its own zenoh session (on 2 cores the
+  fewer agent processes the better: docs/performance.md);
 * ``campaign``: the paper's 390 runs of 900 s on every core, estimated from the ``direct``
   row (each core runs one run at a time; process start-up left out), beside the wall time the
   stored campaign (docs/results/paper/campaign.json) took.
@@ -118,7 +119,7 @@ def _line(row: Row, r: dict[str, Any]) -> str:
     unit = "x" if row.transport != "realtime" else "x of 1x"
     verdict = "met" if r["met"] else "MISSED"
     rss = f"{r['rss_mib']:6.0f} MiB" + (
-        f" (+ {r['child_rss_mib']:.0f} MiB per agent)" if r["child_rss_mib"] > 1 else ""
+        f" (+ {r['child_rss_mib']:.0f} MiB per agent process)" if r["child_rss_mib"] > 1 else ""
     )
     return f"{row.what:<46} {r['factor']:8.2f}{unit:<8} target {row.target:g}  {verdict:<6}  {rss}"
 
