@@ -11,7 +11,8 @@ import html
 
 import viser
 
-from dashboard.scene import LINK_BROKEN, LINK_OK, STATE_COLOURS, UNKNOWN_COLOUR, SwarmScene
+from dashboard.chain import LINK_BROKEN, LINK_OK
+from dashboard.scene import STATE_COLOURS, UNKNOWN_COLOUR, SwarmScene
 
 #: what a state name means where the controller's name does not say it
 STATE_NOTES = {

@@ -16,11 +16,14 @@ import math
 import numpy as np
 import viser
 
+from dashboard.chain import DASHES, LINK_BROKEN, LINK_OK, comm_chain_segments, dashed
+from dashboard.labels import LABEL_HEIGHT_M, label_size, label_text, place_labels
 from twin.protocol import params as P
 from twin.protocol.site import Layout
 from twin.protocol.wire import AgentState, WorldState
 
 Z_FLOOR = 0.0
+BEACON_TEXT = "beacon"
 ROBOT_HEIGHT = 0.08
 BLOCK_HEIGHT = 0.12
 CIRCLE_SEGMENTS = 48
@@ -44,8 +47,6 @@ STATE_COLOURS: dict[str, tuple[int, int, int]] = {
     "immobile": (120, 70, 40),
 }
 UNKNOWN_COLOUR = (200, 200, 200)
-LINK_OK = (40, 200, 90)
-LINK_BROKEN = (230, 40, 40)
 SOIL_COLOUR = (150, 105, 60)
 
 
@@ -127,6 +128,9 @@ class SwarmScene:
         self.n = n_robots
         self._faces: tuple[float, ...] | None = None
         self._labels: list[str] = [""] * n_robots
+        bw, bh = label_size(BEACON_TEXT)
+        bx, by = P.BEACON_XY
+        self._beacon_box = (bx - bw / 2, by - 0.08 - bh, bx + bw / 2, by - 0.08)
         self._draw_site()
         self._draw_soil()
         self._draw_robots()
@@ -168,7 +172,12 @@ class SwarmScene:
         bx, by = P.BEACON_XY
         s.add_icosphere("/site/beacon", radius=0.05, color=(255, 200, 0), position=(bx, by, 0.05))
         s.add_label(
-            "/site/beacon_label", "beacon", position=(bx, by - 0.08, 0.1), anchor="top-center"
+            "/site/beacon_label",
+            BEACON_TEXT,
+            position=(bx, by - 0.08, 0.1),
+            anchor="top-center",
+            font_size_mode="scene",
+            font_scene_height=LABEL_HEIGHT_M,
         )
 
     def _draw_soil(self) -> None:
@@ -242,13 +251,18 @@ class SwarmScene:
         self.ranges.visible = False
         self.comm_chain = s.add_line_segments(
             "/comm_chain",
-            np.zeros((n, 2, 3), dtype=np.float32),
-            np.tile(LINK_OK, (n, 2, 1)).astype(np.uint8),
+            np.zeros((n * DASHES, 2, 3), dtype=np.float32),
+            np.tile(LINK_OK, (n * DASHES, 2, 1)).astype(np.uint8),
             thickness=0.035,
         )
         self.labels = [
             s.add_label(
-                f"/labels/robot_{r}", f"R{r}", position=(0.0, 0.0, 0.2), anchor="bottom-center"
+                f"/labels/robot_{r}",
+                f"R{r}",
+                position=(0.0, 0.0, 0.2),
+                anchor="center-center",  # (placed by their boxes' centres: dashboard.labels)
+                font_size_mode="scene",
+                font_scene_height=LABEL_HEIGHT_M,
             )
             for r in range(1, n + 1)
         ]
@@ -281,24 +295,19 @@ class SwarmScene:
         self.robots.batched_colors = np.array(colours, dtype=np.uint8)
         self._update_beliefs(xy, agents)
         self._update_ranges(xy, range_m, alive)
-        self.comm_chain.points, self.comm_chain.colors = comm_chain_segments(
-            xy, range_m, alive, agents
+        self.comm_chain.points, self.comm_chain.colors = dashed(
+            *comm_chain_segments(xy, range_m, alive, agents)
         )
-        for i, r in enumerate(robots):
-            a = agents.get(i + 1)
-            text = f"R{i + 1}"
-            if not alive[i]:
-                text += " ✝ dead"
-            elif not responsive[i]:
-                text += " ? agent lost"
-            elif a is not None and a.flags:
-                text += " ⚑ " + ",".join(a.flags)
-            if r.get("waiting_operator"):
-                text += " (waiting)"
+        texts = [
+            label_text(i + 1, r, agents.get(i + 1), bool(alive[i]), responsive[i])
+            for i, r in enumerate(robots)
+        ]
+        boxes = place_labels([(float(x), float(y)) for x, y in xy], texts, [self._beacon_box])
+        for i, (text, box) in enumerate(zip(texts, boxes, strict=True)):
             if text != self._labels[i]:
                 self.labels[i].text = text
                 self._labels[i] = text
-            self.labels[i].position = (xy[i, 0], xy[i, 1], 0.2)
+            self.labels[i].position = (0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3]), 0.2)
 
     def _update_soil(self, face_x: list, face_mass: list) -> None:
         key = tuple(face_x) + tuple(face_mass)
@@ -339,46 +348,3 @@ class SwarmScene:
             np.float32
         )
         self.ranges.batched_scales = np.column_stack([r, r, np.ones(self.n)]).astype(np.float32)
-
-
-def comm_chain_segments(
-    xy: np.ndarray, range_m: np.ndarray, alive: np.ndarray, agents: dict[int, AgentState]
-) -> tuple[np.ndarray, np.ndarray]:
-    """One link per robot towards the beacon: points (n, 2, 3) and colours (n, 2, 3).
-
-    A robot with ``hops`` h links to the beacon (h = 1) or to the nearest live robot within
-    sensing range whose ``hops`` is h - 1; a robot that is not localised links red to its
-    nearest neighbour in range (if any). Robots with no link get a zero-length segment.
-    """
-    n = len(xy)
-    beacon = np.array(P.BEACON_XY, dtype=np.float64)
-    pts = np.zeros((n, 2, 3), dtype=np.float32)
-    cols = np.tile(LINK_OK, (n, 2, 1)).astype(np.uint8)
-    for i in range(n):
-        pts[i, :, :2] = xy[i]
-        a = agents.get(i + 1)
-        if a is None or not alive[i]:
-            continue
-        reach = float(range_m[i])
-        target = None
-        if a.localised and a.hops == 1:
-            target = beacon
-        else:
-            best = math.inf
-            for j in range(n):
-                b = agents.get(j + 1)
-                if j == i or not alive[j] or b is None:
-                    continue
-                if a.localised and not (b.localised and b.hops == a.hops - 1):
-                    continue
-                d = float(np.hypot(*(xy[j] - xy[i])))
-                if d <= min(reach, float(range_m[j])) and d < best:
-                    best, target = d, xy[j]
-            if not a.localised and np.hypot(*(beacon - xy[i])) <= reach:
-                target = beacon
-        if target is not None:
-            pts[i, 1, :2] = target
-        if not a.localised:
-            cols[i] = LINK_BROKEN
-    pts[:, :, 2] = 0.1
-    return pts, cols

@@ -1,0 +1,105 @@
+"""Where the scene's robot labels go, so that none hides another (issue 17, item 3).
+
+The labels are sized in scene units (viser's ``font_size_mode="scene"``), so a label's box on
+the floor is known from its text whatever the camera's zoom: its height is
+:data:`LABEL_HEIGHT_M` and its width about :data:`CHAR_WIDTH` of that per character. Each
+robot's label takes the first of a few places around the robot (above it, below, right, left,
+then the same further out) whose box meets no box already placed (the beacon's label, the
+labels placed before it) and covers no robot's body; robots are placed in id order, so the same
+scene always gets the same labels. Where every place is taken (robots packed tighter than
+their labels), the label goes where it overlaps least.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from twin.protocol import params as P
+from twin.protocol.wire import AgentState
+
+LABEL_HEIGHT_M = 0.12  # font height on the floor: about 14 px at the dashboard's first view
+CHAR_WIDTH = 0.62  # average glyph width, as a share of the height (a sans-serif font)
+GAP_M = 0.02  # between a robot's body and its label
+#: A box on the floor: (x0, y0, x1, y1)
+Box = tuple[float, float, float, float]
+
+
+def label_size(text: str) -> tuple[float, float]:
+    """Width and height (m) of ``text``'s box on the floor."""
+    return max(1, len(text)) * CHAR_WIDTH * LABEL_HEIGHT_M, LABEL_HEIGHT_M
+
+
+def _candidates(x: float, y: float, w: float, h: float) -> list[Box]:
+    """The places tried around a robot at (x, y), nearest first."""
+    r = P.ROBOT_RADIUS + GAP_M
+    out: list[Box] = []
+    for far in (0.0, h + GAP_M):
+        d = r + far
+        out += [
+            (x - w / 2, y + d, x + w / 2, y + d + h),  # above (+y is up the screen)
+            (x - w / 2, y - d - h, x + w / 2, y - d),  # below
+            (x + d, y - h / 2, x + d + w, y + h / 2),  # right
+            (x - d - w, y - h / 2, x - d, y + h / 2),  # left
+        ]
+    return out
+
+
+def _overlap(a: Box, b: Box) -> float:
+    dx = min(a[2], b[2]) - max(a[0], b[0])
+    dy = min(a[3], b[3]) - max(a[1], b[1])
+    return dx * dy if dx > 0.0 and dy > 0.0 else 0.0
+
+
+def _body(x: float, y: float) -> Box:
+    r = P.ROBOT_RADIUS
+    return (x - r, y - r, x + r, y + r)
+
+
+def place_labels(
+    xy: Sequence[tuple[float, float]], texts: Sequence[str], fixed: Sequence[Box] = ()
+) -> list[Box]:
+    """A box for each robot's label (robots at ``xy``, in order), meeting none of ``fixed``,
+    of the labels before it, nor any robot's body, where there is such a place."""
+    bodies = [_body(x, y) for x, y in xy]
+    taken: list[Box] = list(fixed)
+    placed: list[Box] = []
+    for i, ((x, y), text) in enumerate(zip(xy, texts, strict=True)):
+        w, h = label_size(text)
+        others = taken + [b for j, b in enumerate(bodies) if j != i]
+        best, cost = None, float("inf")
+        for box in _candidates(x, y, w, h):
+            c = sum(_overlap(box, o) for o in others)
+            if c < cost:
+                best, cost = box, c
+            if c == 0.0:
+                break
+        assert best is not None
+        placed.append(best)
+        taken.append(best)
+    return placed
+
+
+def overlaps(boxes: Sequence[Box]) -> list[tuple[int, int]]:
+    """The pairs of boxes that overlap (for tests and for the dashboard's own check)."""
+    return [
+        (i, j)
+        for i in range(len(boxes))
+        for j in range(i + 1, len(boxes))
+        if _overlap(boxes[i], boxes[j]) > 0.0
+    ]
+
+
+def label_text(
+    robot: int, truth: dict, agent: AgentState | None, alive: bool, responsive: bool
+) -> str:
+    """A robot's label: its id, and dead, lost, its flags, waiting for the operator."""
+    text = f"R{robot}"
+    if not alive:
+        text += " ✝ dead"
+    elif not responsive:
+        text += " ? agent lost"
+    elif agent is not None and agent.flags:
+        text += " ⚑ " + ",".join(agent.flags)
+    if truth.get("waiting_operator"):
+        text += " (waiting)"
+    return text
