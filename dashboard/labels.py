@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from twin.protocol import params as P
 from twin.protocol.wire import AgentState
 
@@ -44,7 +46,7 @@ def _candidates(x: float, y: float, w: float, h: float) -> list[Box]:
     return out
 
 
-def _overlap(a: Box, b: Box) -> float:
+def _overlap(a: Box, b: Box) -> float:  # (one pair: tests, and overlaps())
     dx = min(a[2], b[2]) - max(a[0], b[0])
     dy = min(a[3], b[3]) - max(a[1], b[1])
     return dx * dy if dx > 0.0 and dy > 0.0 else 0.0
@@ -60,22 +62,28 @@ def place_labels(
 ) -> list[Box]:
     """A box for each robot's label (robots at ``xy``, in order), meeting none of ``fixed``,
     of the labels before it, nor any robot's body, where there is such a place."""
-    bodies = [_body(x, y) for x, y in xy]
-    taken: list[Box] = list(fixed)
+    n = len(xy)
+    bodies = np.array([_body(x, y) for x, y in xy], dtype=np.float64).reshape(n, 4)
+    taken = np.array(list(fixed), dtype=np.float64).reshape(len(fixed), 4)
     placed: list[Box] = []
     for i, ((x, y), text) in enumerate(zip(xy, texts, strict=True)):
         w, h = label_size(text)
-        others = taken + [b for j, b in enumerate(bodies) if j != i]
-        best, cost = None, float("inf")
-        for box in _candidates(x, y, w, h):
-            c = sum(_overlap(box, o) for o in others)
-            if c < cost:
-                best, cost = box, c
-            if c == 0.0:
-                break
-        assert best is not None
-        placed.append(best)
-        taken.append(best)
+        cands = np.array(_candidates(x, y, w, h))  # (k, 4)
+        others = np.concatenate([taken, np.delete(bodies, i, axis=0)])  # (m, 4)
+        # the area each candidate shares with each other box, summed: the first at 0 wins,
+        # else the least (argmin: the first of equals, the order of _candidates)
+        dx = np.minimum(cands[:, None, 2], others[None, :, 2]) - np.maximum(
+            cands[:, None, 0], others[None, :, 0]
+        )
+        dy = np.minimum(cands[:, None, 3], others[None, :, 3]) - np.maximum(
+            cands[:, None, 1], others[None, :, 1]
+        )
+        cost = (np.clip(dx, 0.0, None) * np.clip(dy, 0.0, None)).sum(axis=1)
+        free = np.flatnonzero(cost == 0.0)
+        k = int(free[0]) if len(free) else int(np.argmin(cost))
+        c = cands[k]
+        placed.append((float(c[0]), float(c[1]), float(c[2]), float(c[3])))
+        taken = np.vstack([taken, cands[k]])
     return placed
 
 
