@@ -255,12 +255,16 @@ class SwarmScene:
             np.tile(LINK_OK, (n * DASHES, 2, 1)).astype(np.uint8),
             thickness=0.035,
         )
-        self.labels = [
-            s.add_label(
+        self.labels = self._draw_labels(n)
+
+    def _draw_labels(self, n: int) -> list:
+        """A label per robot, sized on the floor and placed each tick (dashboard.labels)."""
+        return [
+            self.server.scene.add_label(
                 f"/labels/robot_{r}",
                 f"R{r}",
                 position=(0.0, 0.0, 0.2),
-                anchor="center-center",  # (placed by their boxes' centres: dashboard.labels)
+                anchor="center-center",  # (placed by their boxes' centres)
                 font_size_mode="scene",
                 font_scene_height=LABEL_HEIGHT_M,
             )

@@ -66,14 +66,20 @@ def run_agents(args: argparse.Namespace, ids: list[int]) -> int:
                 t.join(JOIN_POLL_S)
         return 0
     finally:
-        for node in nodes:
-            node.stop()
-        for t in threads:
-            t.join(timeout=5.0)
-        for node in nodes:
-            node.close()
+        stop_agents(nodes, threads)
         for session in sessions:
             session.close()
+
+
+def stop_agents(nodes: list[AgentNode], threads: list[threading.Thread]) -> None:
+    """Stop agent nodes that run in ``threads``, wait for the threads, close the nodes (before
+    their sessions close)."""
+    for node in nodes:
+        node.stop()
+    for t in threads:
+        t.join(timeout=5.0)
+    for node in nodes:
+        node.close()
 
 
 def _serve(node: AgentNode) -> None:

@@ -25,6 +25,7 @@ from typing import Any
 
 import zenoh
 
+from robot_agent.host import stop_agents
 from robot_agent.node import AgentNode
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_tcp_endpoint, in_memory_config, zenoh_config
@@ -55,12 +56,7 @@ def run_in_process(
         return world_node.run()
     finally:
         world_node.close()
-        for n in agent_nodes:
-            n.stop()
-        for t in threads:
-            t.join(timeout=5.0)
-        for n in agent_nodes:
-            n.close()
+        stop_agents(agent_nodes, threads)
         if own:
             session.close()
 
