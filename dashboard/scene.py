@@ -17,7 +17,7 @@ import numpy as np
 import viser
 
 from dashboard.chain import DASHES, LINK_BROKEN, LINK_OK, comm_chain_segments, dashed
-from dashboard.labels import LABEL_HEIGHT_M, label_size, label_text, place_labels
+from dashboard.labels import label_height_m, label_size, label_text, place_labels
 from twin.protocol import params as P
 from twin.protocol.site import Layout
 from twin.protocol.wire import AgentState, WorldState
@@ -128,7 +128,8 @@ class SwarmScene:
         self.n = n_robots
         self._faces: tuple[float, ...] | None = None
         self._labels: list[str] = [""] * n_robots
-        bw, bh = label_size(BEACON_TEXT)
+        self._label_h = label_height_m(self.layout.x_end - self.layout.zone_x_min)
+        bw, bh = label_size(BEACON_TEXT, self._label_h)
         bx, by = P.BEACON_XY
         self._beacon_box = (bx - bw / 2, by - 0.08 - bh, bx + bw / 2, by - 0.08)
         self._draw_site()
@@ -176,8 +177,6 @@ class SwarmScene:
             BEACON_TEXT,
             position=(bx, by - 0.08, 0.1),
             anchor="top-center",
-            font_size_mode="scene",
-            font_scene_height=LABEL_HEIGHT_M,
         )
 
     def _draw_soil(self) -> None:
@@ -258,15 +257,13 @@ class SwarmScene:
         self.labels = self._draw_labels(n)
 
     def _draw_labels(self, n: int) -> list:
-        """A label per robot, sized on the floor and placed each tick (dashboard.labels)."""
+        """A label per robot, placed each tick (dashboard.labels)."""
         return [
             self.server.scene.add_label(
                 f"/labels/robot_{r}",
                 f"R{r}",
                 position=(0.0, 0.0, 0.2),
                 anchor="center-center",  # (placed by their boxes' centres)
-                font_size_mode="scene",
-                font_scene_height=LABEL_HEIGHT_M,
             )
             for r in range(1, n + 1)
         ]
@@ -306,7 +303,9 @@ class SwarmScene:
             label_text(i + 1, r, agents.get(i + 1), bool(alive[i]), responsive[i])
             for i, r in enumerate(robots)
         ]
-        boxes = place_labels([(float(x), float(y)) for x, y in xy], texts, [self._beacon_box])
+        boxes = place_labels(
+            [(float(x), float(y)) for x, y in xy], texts, [self._beacon_box], self._label_h
+        )
         for i, (text, box) in enumerate(zip(texts, boxes, strict=True)):
             if text != self._labels[i]:
                 self.labels[i].text = text
