@@ -29,7 +29,7 @@ pytestmark = [
 from playwright.sync_api import Page, expect  # noqa: E402  (after test_browser's skip)
 
 browser, shots = tb.browser, tb.shots
-ROBOTS, DURATION = 3, 20.0
+ROBOTS, DURATION = 3, 30.0
 
 
 @pytest.fixture(scope="module")
@@ -116,14 +116,14 @@ def test_the_timeline_seeks_plays_and_pauses_a_recording(replaying, browser, sho
     duration = status.now().duration_s
     assert duration == pytest.approx(DURATION, abs=0.2)
 
-    # a click three quarters along the slider's track: the replay goes there, and the page
-    # shows the world of that instant
+    # a click 40 % along the slider's track (the 18 s after it outlast the play below): the
+    # replay goes there, and the page shows the world of that instant
     track = page.locator(".mantine-Slider-track").first
     box = track.bounding_box()
-    page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + box["height"] / 2)
+    page.mouse.click(box["x"] + 0.4 * box["width"], box["y"] + box["height"] / 2)
     _wait(lambda: status.now().seeks == 1, "the click did not seek")
     at = status.now()
-    assert at.paused and at.position_s == pytest.approx(0.75 * duration, abs=0.05 * duration)
+    assert at.paused and at.position_s == pytest.approx(0.4 * duration, abs=0.05 * duration)
     _wait(lambda: abs(_page_t(page) - at.position_s) < 0.5, "the page is not at the instant")
     expect(line).to_contain_text(f"{at.position_s:.1f} / {duration:.1f} s")
     slider = page.get_by_role("slider")
