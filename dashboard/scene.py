@@ -24,6 +24,7 @@ from twin.protocol.wire import AgentState, WorldState
 
 Z_FLOOR = 0.0
 BEACON_TEXT = "beacon"
+LABEL_MOVE_M = 0.02  # a label moves when its place has moved this far (m)
 ROBOT_HEIGHT = 0.08
 BLOCK_HEIGHT = 0.12
 CIRCLE_SEGMENTS = 48
@@ -128,6 +129,7 @@ class SwarmScene:
         self.n = n_robots
         self._faces: tuple[float, ...] | None = None
         self._labels: list[str] = [""] * n_robots
+        self._label_at: list[tuple[float, float]] = [(math.inf, math.inf)] * n_robots
         self._label_h = label_height_m(self.layout.x_end - self.layout.zone_x_min)
         bw, bh = label_size(BEACON_TEXT, self._label_h)
         bx, by = P.BEACON_XY
@@ -310,7 +312,13 @@ class SwarmScene:
             if text != self._labels[i]:
                 self.labels[i].text = text
                 self._labels[i] = text
-            self.labels[i].position = (0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3]), 0.2)
+            at = (0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3]))
+            last = self._label_at[i]
+            # (a label is a scene node of its own: a message and a re-render in the browser
+            # each; a robot crawls under a centimetre a refresh, so most refreshes send none)
+            if abs(at[0] - last[0]) + abs(at[1] - last[1]) >= LABEL_MOVE_M:
+                self.labels[i].position = (at[0], at[1], 0.2)
+                self._label_at[i] = at
 
     def _update_soil(self, face_x: list, face_mass: list) -> None:
         key = tuple(face_x) + tuple(face_mass)
