@@ -66,4 +66,4 @@ def add_scene_folder(server: viser.ViserServer, scene: SwarmScene, order: float)
 
     @ranges.on_update
     def _(_: viser.GuiEvent) -> None:
-        scene.ranges.visible = ranges.value
+        scene.show_ranges(ranges.value)

@@ -130,6 +130,7 @@ class SwarmScene:
         self._faces: tuple[float, ...] | None = None
         self._labels: list[str] = [""] * n_robots
         self._label_at: list[tuple[float, float]] = [(math.inf, math.inf)] * n_robots
+        self._ranges_at: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._label_h = label_height_m(self.layout.x_end - self.layout.zone_x_min)
         bw, bh = label_size(BEACON_TEXT, self._label_h)
         bx, by = P.BEACON_XY
@@ -297,6 +298,7 @@ class SwarmScene:
         self.robots.batched_wxyzs = _yaw(heading).astype(np.float32)
         self.robots.batched_colors = np.array(colours, dtype=np.uint8)
         self._update_beliefs(xy, agents)
+        self._ranges_at = (xy, range_m, alive)
         self._update_ranges(xy, range_m, alive)
         self.comm_chain.points, self.comm_chain.colors = dashed(
             *comm_chain_segments(xy, range_m, alive, agents)
@@ -353,7 +355,16 @@ class SwarmScene:
         truth = np.hstack([xy, z]).astype(np.float32)
         self.belief_error.points = np.stack([truth, pts], axis=1)
 
+    def show_ranges(self, on: bool) -> None:
+        """Show or hide the sensing ranges; shown, they are drawn at once where the robots
+        last were (a paused replay sends no new state to draw them with)."""
+        self.ranges.visible = on
+        if on and self._ranges_at is not None:
+            self._update_ranges(*self._ranges_at)
+
     def _update_ranges(self, xy: np.ndarray, range_m: np.ndarray, alive: np.ndarray) -> None:
+        if not self.ranges.visible:
+            return  # (off by default: the browser need not move rings it does not draw)
         r = np.where(alive, range_m, 1e-4)  # the dead sense nothing: their ring vanishes
         self.ranges.batched_positions = np.column_stack([xy, np.full(self.n, 0.02)]).astype(
             np.float32

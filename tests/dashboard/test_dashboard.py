@@ -312,6 +312,7 @@ def test_scene_hides_dug_blocks_and_marks_the_dead_and_the_lost():
         assert "dead" in scene.labels[1].text and "waiting" in scene.labels[0].text
         assert "agent lost" in scene.labels[2].text
         assert scene.ranges.visible is False  # off until the "sensing ranges" box is ticked
+        scene.show_ranges(True)  # (drawn at once, where the robots last were)
         scales = scene.ranges.batched_scales  # the sensing ring: its radius is the range
         assert scales.shape == (3, 3) and abs(scales[0, 0] - 2.5) < 1e-6
         assert scales[1, 0] < 1e-3  # the dead robot's ring vanishes

@@ -14,7 +14,8 @@ import zenoh
 
 from dashboard.app import DashboardApp
 from dashboard.timeline import position_s, timeline_text
-from tests.dashboard.test_dashboard import FakeBrowser, _free_port, _wait
+from tests.dashboard.test_dashboard import FakeBrowser, _free_port
+from tests.dashboard.test_dashboard import _wait as _wait_s
 from twin.launch.recording import Recording
 from twin.launch.replay import Replay
 from twin.protocol.config import RunConfig
@@ -24,6 +25,11 @@ from twin.world.node import WorldNode
 
 # an old recording (2 robots, 0.23 s of the recorder's clock): small, and a real file
 RECORDING = Path(__file__).parents[1] / "twin" / "launch" / "data" / "msgpack-recording.mcap"
+
+
+def _wait(predicate, timeout_s: float = 30.0) -> bool:
+    """(bounded waits: a loaded machine gets 30 s, a passing run waits for nothing)"""
+    return _wait_s(predicate, timeout_s)
 
 
 def _status(**fields) -> ReplayStatus:
@@ -72,7 +78,7 @@ def test_the_slider_play_and_speed_steer_the_replay_but_not_for_a_viewer():
     app = DashboardApp(session, recording.run, port=_free_port(), require_token=True, token="k")
     browser = None
     try:
-        assert _wait(lambda: app.timeline is not None and app.timeline.folder.visible, 15.0)
+        assert _wait(lambda: app.timeline is not None and app.timeline.folder.visible)
         timeline = app.timeline
         assert timeline.slider.max == pytest.approx(recording.duration_s)
         assert timeline.play.label == "Play replay"  # (paused)
@@ -97,7 +103,7 @@ def test_the_slider_play_and_speed_steer_the_replay_but_not_for_a_viewer():
         assert _wait(lambda: replay.status().speed == 5.0)
         browser.set(timeline.play, value=True)
         assert _wait(lambda: not replay.status().paused)
-        assert _wait(lambda: replay.status().done, 15.0)
+        assert _wait(lambda: replay.status().done)
         assert _wait(
             lambda: timeline.play.label == "Play replay" and "at the end" in timeline._shown
         )
