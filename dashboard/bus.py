@@ -18,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import zenoh
 
@@ -39,6 +40,7 @@ from twin.protocol.wire import (
 )
 
 log = logging.getLogger("dashboard.bus")
+R = TypeVar("R", CommandReply, ReplayStatus)
 
 EVENT_LOG_LEN = 500  # events kept for the log panel (its filters search them all)
 COMMAND_LOG_LEN = 20  # operator commands and the world's answers kept for the panel
@@ -261,21 +263,11 @@ class Bus:
 
     def replay_command(self, cmd: ReplayCommand, timeout_s: float = 5.0) -> CommandReply:
         """Send one ``ReplayCommand``; its ``ReplayStatus`` is stored, its gist returned."""
-        for reply in self.session.get(
-            self.keys.replay_cmd,
-            payload=cmd.to_msgpack(),
-            encoding=encoding(ReplayCommand),
-            timeout=timeout_s,
-        ):
-            if reply.ok is None:
-                continue
-            try:
-                status = decode(ReplayStatus, reply.ok.payload.to_bytes())
-            except WireError as e:
-                return CommandReply(ok=False, reason=f"invalid reply from the replay: {e}")
-            self._store_replay(status)
-            return CommandReply(ok=not status.reason, reason=status.reason or "ok")
-        return CommandReply(ok=False, reason=f"no replay answered within {timeout_s:.0f} s")
+        status = self._query(self.keys.replay_cmd, cmd, ReplayStatus, "replay", timeout_s)
+        if isinstance(status, CommandReply):
+            return status  # (no answer, or a bad one)
+        self._store_replay(status)
+        return CommandReply(ok=not status.reason, reason=status.reason or "ok")
 
     def maintain(self, cmd: MaintainCommand, timeout_s: float = 5.0) -> CommandReply:
         """Send one ``MaintainCommand`` and wait for the world's ``CommandReply``."""
@@ -286,16 +278,23 @@ class Bus:
         return self._ask(self.keys.cmd_control, cmd, timeout_s)
 
     def _ask(self, key: str, cmd, timeout_s: float) -> CommandReply:
+        return self._query(key, cmd, CommandReply, "world", timeout_s)
+
+    def _query(
+        self, key: str, cmd, reply_cls: type[R], who: str, timeout_s: float
+    ) -> R | CommandReply:
+        """``cmd`` as a query on ``key``: the first answer as ``reply_cls``, or a refusing
+        ``CommandReply`` saying that ``who`` did not answer, or answered nonsense."""
         for reply in self.session.get(
             key, payload=cmd.to_msgpack(), encoding=encoding(type(cmd)), timeout=timeout_s
         ):
             if reply.ok is None:
                 continue
             try:
-                return decode(CommandReply, reply.ok.payload.to_bytes())
+                return decode(reply_cls, reply.ok.payload.to_bytes())
             except WireError as e:
-                return CommandReply(ok=False, reason=f"invalid reply from the world: {e}")
-        return CommandReply(ok=False, reason=f"no world answered within {timeout_s:.0f} s")
+                return CommandReply(ok=False, reason=f"invalid reply from the {who}: {e}")
+        return CommandReply(ok=False, reason=f"no {who} answered within {timeout_s:.0f} s")
 
     def _serve(self) -> None:
         while not self._stop.is_set():

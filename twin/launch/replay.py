@@ -166,7 +166,7 @@ class Replay(ReplayQueries):
                 self._stop.set()
             self._cv.notify_all()
         status = self.status()
-        if action != "status":
+        if action not in ("status", "seek"):  # (a seek's went out above, under the lock)
             self._publish_status(status)
         return status
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import zenoh
 
@@ -15,6 +15,7 @@ from twin.protocol import wire
 
 log = logging.getLogger("twin.replay")
 
+M = TypeVar("M", bound=wire.Message)
 SERVE_POLL_S = 0.02  # queryables are polled this often (a command waits at most this long)
 
 
@@ -29,11 +30,11 @@ class ReplayQueries:
     _entities: list[Any]
     _threads: list[threading.Thread]
 
-    def command(self, cmd: wire.ReplayCommand) -> wire.ReplayStatus:
-        raise NotImplementedError
+    if TYPE_CHECKING:  # (the replay's own, which these queries call)
 
-    def status(self, reason: str = "") -> wire.ReplayStatus:
-        raise NotImplementedError
+        def command(self, cmd: wire.ReplayCommand) -> wire.ReplayStatus: ...
+
+        def status(self, reason: str = "") -> wire.ReplayStatus: ...
 
     def _serve(self, queryable: zenoh.Queryable, answer: Callable[[zenoh.Query], bytes]) -> None:
         while not self._stop.is_set():
@@ -54,9 +55,7 @@ class ReplayQueries:
 
     def _answer_cmd(self, query: zenoh.Query) -> bytes:
         try:
-            if query.payload is None:
-                raise wire.WireError("ReplayCommand: empty query payload")
-            cmd = wire.decode(wire.ReplayCommand, query.payload.to_bytes())
+            cmd = _decoded(wire.ReplayCommand, query)
         except wire.WireError as e:
             log.warning("replay command refused: %s", e)
             return self.status(reason=str(e)).to_msgpack()
@@ -73,9 +72,7 @@ class ReplayQueries:
     def _answer_control(self, query: zenoh.Query) -> bytes:
         """The world's run controls, applied to the replay where they mean something."""
         try:
-            if query.payload is None:
-                raise wire.WireError("ControlCommand: empty query payload")
-            cmd = wire.decode(wire.ControlCommand, query.payload.to_bytes())
+            cmd = _decoded(wire.ControlCommand, query)
         except wire.WireError as e:
             return wire.CommandReply(ok=False, reason=str(e)).to_msgpack()
         if cmd.action in ("pause", "resume"):
@@ -109,3 +106,10 @@ class ReplayQueries:
             )
             t.start()
             self._threads.append(t)
+
+
+def _decoded(cls: type[M], query: zenoh.Query) -> M:
+    """A query's payload as a ``cls`` message; a ``WireError`` if it has none or a bad one."""
+    if query.payload is None:
+        raise wire.WireError(f"{cls.__name__}: empty query payload")
+    return wire.decode(cls, query.payload.to_bytes())
