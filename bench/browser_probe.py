@@ -10,7 +10,13 @@ COUNT_JS = """() => {
   const find = () =>
     [...document.querySelectorAll("p")].find(p => /^t = [0-9.]+ s/.test(p.textContent));
   window.__updates = 0; window.__frames = 0; let el = null, last = "";
-  const frame = () => { window.__frames += 1; requestAnimationFrame(frame); };
+  // the longest frames (ms): a frame longer than the refresh period shows two refreshes as one
+  window.__long_frames = []; let f_at = performance.now();
+  const frame = (at) => {
+    window.__frames += 1;
+    if (at - f_at > 100) window.__long_frames.push(Math.round(at - f_at));
+    f_at = at; requestAnimationFrame(frame);
+  };
   requestAnimationFrame(frame);
   const look = () => {
     if (!el || !el.isConnected) el = find();

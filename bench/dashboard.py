@@ -148,6 +148,8 @@ def _measure_feed(app, client, page, refreshes: list, cost: list, seconds: float
                 f0 = (now, client.frames if client else page.evaluate("window.__updates"),
                       len(refreshes), page.evaluate("window.__frames") if page else 0,
                       page.evaluate("window.__renders") if page else 0)  # fmt: skip
+            if page is not None and f0[0] == now:
+                page.evaluate("window.__long_frames.length = 0")  # (the warm-up's own)
             rss.append(_rss_mb())
             if page is not None:  # the page's own JavaScript heap (Chromium's performance.memory)
                 # after a full collection: what the page retains, not its garbage
@@ -169,6 +171,7 @@ def _measure_feed(app, client, page, refreshes: list, cost: list, seconds: float
         else float("nan"),
         "rss_mb": rss,
         "js_heap_mb": heap,
+        "long_frames_ms": page.evaluate("window.__long_frames") if page else [],
         "world_ticks_per_s": info["world_tps"],
     }
 
@@ -273,6 +276,8 @@ def _child(args: list[str]) -> dict:
     out = subprocess.run([sys.executable, "-m", "bench.dashboard", *args], capture_output=True,
                          text=True, check=False)  # fmt: skip
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if os.environ.get("SWARM_TWIN_PROFILE_JS"):
+        print(out.stderr, file=sys.stderr, end="")  # (the child's profile)
     if out.returncode != 0 or not lines:
         raise SystemExit(f"bench child {args} failed:\n{out.stderr[-3000:]}")
     return json.loads(lines[-1])
@@ -303,17 +308,22 @@ def _report_feed(args, f: dict) -> None:
         f"# 2. feed: {f['robots']} robots, {f['blocks']} blocks, {args.feed_s:.0f} wall s, "
         f"client: {client}"
     )
-    print(f"dashboard refreshes       {f['refresh_hz']:8.1f} Hz (new data each)")
+    print(f"dashboard refreshes       {f['refresh_hz']:8.2f} Hz (new data each)")
     print(
         f"one refresh               {f['refresh_ms_median']:8.1f} ms median, "
         f"{f['refresh_ms_p95']:.1f} ms p95"
     )
     what = "clock text changes / s in the page" if args.browser else "messages / s"
-    print(f"client receives           {f['client_msgs_per_s']:8.1f} {what}")
+    print(f"client receives           {f['client_msgs_per_s']:8.2f} {what}")
     half = len(rss) // 2
     first, last = max(rss[:half] or rss), max(rss[half:] or rss)
     if args.browser:
         print(f"browser renders the scene {f['browser_renders_per_s']:8.1f} times / s")
+        long = sorted(f.get("long_frames_ms") or [])
+        print(
+            f"frames over 100 ms        {len(long):8d} (two refreshes may show as one), the "
+            f"longest {long[-1] if long else 0} ms"
+        )
     print(
         f"feed publishes            {f['world_ticks_per_s'] / 10:8.1f} Hz of WorldState "
         "(the refresh rate's ceiling)"

@@ -40,10 +40,19 @@ from dashboard.event_log import (
     robot_options,
 )
 from dashboard.inspect import InspectPanel
-from dashboard.layout import DC_SEP, ROBOT_KEY, place_panel
+from dashboard.layout import ROBOT_KEY, place_panel
 from dashboard.legend import add_scene_folder
-from dashboard.operator import OperatorPanel, PanelState, is_loopback
-from dashboard.plots import RunPlots, believed_dc
+from dashboard.operator import OperatorPanel, is_loopback
+from dashboard.panels import (
+    panel_state,
+    pfddr_table,
+    queue_text,
+    replies_text,
+    robot_table,
+    run_text,
+    waiting_robots,
+)
+from dashboard.plots import RunPlots
 from dashboard.scene import SwarmScene
 from dashboard.timeline import Timeline
 from twin.protocol.config import ConfigError, RunConfig
@@ -51,9 +60,9 @@ from twin.protocol.site import layout
 
 log = logging.getLogger("dashboard")
 
-UPDATE_HZ = 12.0  # the world publishes at 10 Hz: a refresh for each, with margin for jitter
+UPDATE_HZ = 12.0  # the most refreshes per second (the world publishes at 10 Hz: one for each)
+IDLE_POLL_S = 0.25  # with no world state coming, the refresh polls for other news this often
 EVENTS_SHOWN = 25
-LATE_S = 0.5  # an agent silent this long (it sends at 10 Hz) is late
 #: The robot and PFDDR tables change on every refresh and a browser re-renders a markdown
 #: table from scratch: at 2 Hz they read as well and cost a slow client a fraction.
 TABLES_EVERY_S = 0.5
@@ -183,20 +192,25 @@ class DashboardApp:
         return True
 
     def _loop(self) -> None:
-        period = 1.0 / UPDATE_HZ
-        next_t = time.monotonic()
+        # A world state wakes the refresh, which then keeps the world's even 10 Hz: a fixed-rate
+        # poll beats against it, landing two refreshes within one frame of a slow browser
+        # (which shows only the second). Other news alone is shown within IDLE_POLL_S.
+        gap = 1.0 / UPDATE_HZ
+        news = self.bus.store.world_news
+        last = -gap
         while not self._stop.is_set():
+            news.wait(IDLE_POLL_S)
+            news.clear()
+            if self._stop.wait(max(0.0, last + gap - time.monotonic())):  # at most UPDATE_HZ
+                break
+            last = time.monotonic()
             try:
                 self.update()
             except Exception:  # keep the dashboard alive; show the bug in the log
                 log.exception("dashboard update failed")
-            next_t += period
-            self._stop.wait(max(0.0, next_t - time.monotonic()))
-            if time.monotonic() - next_t > 1.0:
-                next_t = time.monotonic()  # fell behind: do not try to catch up
 
     def update(self) -> None:
-        """One refresh from the latest store (called at ``UPDATE_HZ`` by the update thread)."""
+        """One refresh from the latest store (the update thread calls it on each world state)."""
         snap = self.bus.store.snapshot()
         if self.scene is None and not self._setup(snap):
             return
@@ -247,149 +261,7 @@ class DashboardApp:
     def stop(self) -> None:
         """Stop the update thread, the bus (before its session closes) and the web server."""
         self._stop.set()
+        self.bus.store.world_news.set()  # (wake the update thread)
         self._thread.join(timeout=5.0)
         self.bus.close()
         self.server.stop()
-
-
-# --- panel text (pure: snapshot in, markdown out) ------------------------------------------------
-
-
-def _robot_truth(snap: Snapshot) -> dict[int, dict]:
-    if snap.world is None:
-        return {}
-    return {int(r.get("id", 0)): r for r in snap.world.robots if isinstance(r, dict)}
-
-
-def _live_config(snap: Snapshot) -> dict:
-    """The run's configuration as the world has it now (speed, seed, maintenance change)."""
-    return snap.run.config if snap.run is not None and isinstance(snap.run.config, dict) else {}
-
-
-def panel_state(snap: Snapshot, waiting: set[int]) -> PanelState:
-    """What the operator controls show, from the latest RunInfo and agent states."""
-    run, live = snap.run, _live_config(snap)
-    flags = {r: tuple(snap.agents[r].flags) for r in waiting if r in snap.agents}
-    return PanelState(
-        waiting=frozenset(waiting),
-        recalled=frozenset(run.recalled) if run is not None else frozenset(),
-        demo=bool(run.demo) if run is not None else False,
-        auto=live.get("maintenance") == "auto",
-        paused=run is not None and run.status == "paused",
-        flags=flags,
-    )
-
-
-def run_text(snap: Snapshot, config: RunConfig, scene: SwarmScene | None = None) -> str:
-    """Status, clock and the swarm's running totals."""
-    status = snap.run.status if snap.run is not None else "?"
-    live = {**config.to_dict(), **_live_config(snap)}
-    demo = " · **demo mode**" if snap.run is not None and snap.run.demo else ""
-    speed = f"{float(live['speed']):g}×"
-    if live.get("clock") == "realtime" and snap.achieved_speed is not None:
-        speed += f" asked, {snap.achieved_speed:.1f}× reached"  # a busy machine falls behind
-    lines = [
-        f"**{status}** · run `{config.run_id}` · {live['scenario']} · seed {live['seed']} · "
-        f"{speed} · maintenance {live['maintenance']}{demo}"
-    ]
-    if snap.world is not None:
-        m = snap.world.metrics
-        left = f" · remaining {scene.remaining} of {scene.total_blocks}" if scene else ""
-        lines.append(
-            f"t = {snap.world.t:.1f} s · blocks {m.get('blocks_excavated', 0)}{left} · "
-            f"power {float(m.get('power_consumed_pct', 0.0)):.1f} % · "
-            f"depleted {m.get('robots_depleted', 0)} · detections {m.get('detections', 0)}"
-        )
-    return "\n\n".join(lines)
-
-
-def robot_table(snap: Snapshot, n: int, threshold_dc: float = 0.15) -> str:
-    """One row per robot: the agent's view (state, hops to the beacon or lost, flags, the dc
-    PFDDR's medians imply) beside the world's (battery, true dc; motor: the worse wheel)."""
-    truth = _robot_truth(snap)
-    running = snap.run is None or snap.run.status == "running"  # (paused: nobody is late)
-    rows = [
-        "| R | state | batt | load | hops | flags | true dc | PFDDR dc |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in range(1, n + 1):
-        a, w = snap.agents.get(r), truth.get(r, {})
-        raw = w.get("dc")
-        dc = raw if isinstance(raw, dict) else {}
-        true = [float(dc.get("sensor", 0.0)),
-                max(float(dc.get("motor_left", 0.0)), float(dc.get("motor_right", 0.0))),
-                float(dc.get("excavation", 0.0))]  # fmt: skip
-        dcs = DC_SEP.join(f"{v:.2f}" for v in true)
-        battery = float(w.get("battery", a.battery if a else 0.0))
-        alive = bool(w.get("alive", True))
-        # the world's word on its agent: one lost (killed, frozen, cut off) is not "normal"
-        responsive = bool(w.get("responsive", True))
-        if a is None:
-            rows.append(f"| {r} | (no agent) | {battery:.0%} | | | | {dcs} | |")
-            continue
-        state = a.state
-        age = snap.agent_age_s.get(r, 0.0)
-        if not alive:
-            state = "**dead**"
-        elif not responsive:
-            state = f"**agent lost** (last: {a.state}, {age:.0f} s ago)"
-        elif age > LATE_S and running:
-            state = f"**late** {age:.1f} s (last: {a.state})"  # alive, but not keeping up
-        flags = ", ".join(a.flags) or "–"  # (a space: a narrow column wraps)
-        believed = DC_SEP.join(
-            f"{believed_dc(a, s, threshold_dc):.2f}" for s in ("sensor", "motor", "excavation")
-        ) if a.pfddr else "off"  # fmt: skip
-        hops = str(a.hops) if a.localised else "**lost**"
-        rows.append(
-            f"| {r} | {state} | {battery:.0%} | {a.payload:.2f} | {hops} | {flags} | {dcs} | "
-            f"{believed} |"
-        )
-    return "\n".join(rows)
-
-
-def pfddr_table(snap: Snapshot, n: int) -> str:
-    """Each detection array's median against its threshold (bold: over the threshold)."""
-    rows = []
-    for r in range(1, n + 1):
-        a = snap.agents.get(r)
-        if a is None:
-            continue
-        if not a.pfddr:
-            rows.append(f"**R{r}**: PFDDR off")
-            continue
-        cells = []
-        for name in sorted(a.thresholds):
-            med, thr = a.medians.get(name), a.thresholds[name]
-            if med is None:
-                cells.append(f"{name} –/{thr:.3g}")
-            else:
-                text = f"{name} {med:.3g}/{thr:.3g}"
-                cells.append(f"**{text}**" if med > thr else text)
-        rows.append(f"**R{r}**: " + " · ".join(cells))
-    return "\n\n".join(rows) or "no agent state yet"
-
-
-def waiting_robots(snap: Snapshot) -> set[int]:
-    """Robots parked in the zone waiting for the operator (ground truth)."""
-    return {r for r, w in _robot_truth(snap).items() if w.get("waiting_operator")}
-
-
-def queue_text(snap: Snapshot, waiting: set[int]) -> str:
-    """The operator's queue: who waits, with what flagged."""
-    if not waiting:
-        return "no robot waiting"
-    lines = []
-    for r in sorted(waiting):
-        a = snap.agents.get(r)
-        flags = ", ".join(a.flags) if a is not None and a.flags else "?"
-        lines.append(f"- robot {r} waits: flagged {flags}")
-    return "\n".join(lines)
-
-
-def replies_text(snap: Snapshot, count: int = 6) -> str:
-    """The world's answers to the newest operator commands (of any operator), newest first."""
-    lines = [
-        f"- {what}: {'ok' if c.ok else '**refused**'}: {c.reason}"
-        for what, c in reversed(snap.commands[-count:])
-    ]
-    return "operator commands:\n\n" + "\n".join(lines) if lines else ""

@@ -81,6 +81,7 @@ class Store:
     heard_at: dict[int, float] = field(default_factory=dict)  # each agent's last state, wall
     replay: ReplayStatus | None = None
     replay_at: float = 0.0  # (wall clock, monotonic)
+    world_news: threading.Event = field(default_factory=threading.Event)  # set on a world state
 
     def achieved_speed(self) -> float | None:
         """Simulated seconds per wall second over the latest world states (at least 1 s of
@@ -169,6 +170,7 @@ class Bus:
                 self.store.pace.append((time.monotonic(), msg.t))
                 self.store.world = msg
                 self.store.version += 1
+            self.store.world_news.set()
 
     def _on_agent(self, sample: zenoh.Sample) -> None:
         robot = self.keys.robot_id(str(sample.key_expr))

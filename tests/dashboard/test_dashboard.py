@@ -22,9 +22,10 @@ import websockets.sync.client as wsc
 import zenoh
 from viser import _messages as vm
 
-from dashboard.app import DashboardApp, panel_state, pfddr_table, robot_table, waiting_robots
+from dashboard.app import DashboardApp
 from dashboard.bus import Bus
 from dashboard.operator import is_loopback, token_ok
+from dashboard.panels import panel_state, pfddr_table, robot_table, waiting_robots
 from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
 from twin.protocol import params as P
@@ -100,8 +101,8 @@ def test_the_robot_table_shows_an_agent_the_world_lost():
 
 def test_the_run_line_shows_the_speed_asked_and_the_speed_reached():
     """Issue 17: asked for 50x, the header said 50x while the world reached about 10x."""
-    from dashboard.app import run_text
     from dashboard.bus import Store
+    from dashboard.panels import run_text
 
     store = Store()
     store.pace.extend([(100.0, 10.0), (101.0, 14.0), (102.5, 19.5)])  # (wall, simulated)

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import re
 
-from dashboard.app import robot_table
 from dashboard.bus import Snapshot
 from dashboard.layout import DC_SEP, ROBOT_KEY
+from dashboard.panels import robot_table
 from dashboard.plots import chart_legend_html, robot_colours
 from dashboard.scene import STATE_COLOURS
 from twin.protocol.wire import AgentState, WorldState
