@@ -185,10 +185,17 @@ def shots(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("screenshots")
 
 
+def page_url(url: str) -> str:
+    """The dashboard at a quarter of the pixels (viser's ``?fixedDpr=0.5``): a software-rendered
+    scene costs the machine a core at full size, and the tests read the page, not its pixels.
+    The README's pictures (``SWARM_TWIN_SCREENSHOTS=docs``) are drawn at full size."""
+    return url if os.environ.get("SWARM_TWIN_SCREENSHOTS") == "docs" else f"{url}/?fixedDpr=0.5"
+
+
 def _open(browser, url: str) -> Page:
     page = browser.new_context(viewport=VIEWPORT).new_page()
     page.set_default_timeout(60_000)  # a loaded 2-core CI machine renders slowly
-    page.goto(url)
+    page.goto(page_url(url))
     expect(page.get_by_text("Connected")).to_be_visible(timeout=60_000)
     return page
 
@@ -238,7 +245,7 @@ def test_overview_with_the_charts(twin, browser, shots):
     before the operator test, which ends in a reset."""
     page = browser.new_context(viewport={"width": 1700, "height": 1500}).new_page()
     page.set_default_timeout(60_000)
-    page.goto(twin.url)
+    page.goto(page_url(twin.url))
     expect(page.get_by_text(re.compile(r"remaining \d+ of \d+"))).to_be_visible(timeout=60_000)
     expect(page.get_by_text("battery per robot")).to_be_visible()  # (the charts open by default)
     assert twin.wait(lambda: _remaining(page) < 99, 420.0), "no blocks dug for the picture"

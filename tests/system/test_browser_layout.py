@@ -58,7 +58,7 @@ def test_at_1280_by_800_nothing_is_clipped_and_the_charts_are_open(twin, browser
     started = time.monotonic()
     page = browser.new_context(viewport=VIEWPORT).new_page()
     page.set_default_timeout(60_000)  # a loaded 2-core CI machine renders slowly
-    page.goto(twin.url)
+    page.goto(tb.page_url(twin.url))
     expect(page.get_by_text(re.compile(r"remaining \d+ of \d+"))).to_be_visible(timeout=60_000)
     loaded = time.monotonic() - started
     for r in range(1, 6):

@@ -3,8 +3,9 @@ control and status (the key space: twin.protocol.wire)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
+
+import msgspec
 
 from twin.protocol import params as P
 from twin.protocol.keys import MAX_ROBOT_ID
@@ -16,9 +17,10 @@ from twin.protocol.wire_fields import (
     ListOf,
     Str,
 )
+from twin.protocol.wire_struct import typed_by_schema
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class MaintainCommand(Message):
     """Operator -> world (query payload on ``world/cmd/maintain``): service a robot.
 
@@ -27,7 +29,7 @@ class MaintainCommand(Message):
     """
 
     robot: int
-    subsystems: list = field(default_factory=list)
+    subsystems: list = msgspec.field(default_factory=list)
     token: str = ""
 
     SCHEMA: ClassVar[dict[str, Any]] = {
@@ -43,7 +45,7 @@ SPEED_RANGE = (0.1, 50.0)
 DEGRADE_TARGETS = (*P.SUBSYSTEMS, "motor_left", "motor_right")
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class ControlCommand(Message):
     """Operator -> world (query payload on ``world/cmd/control``): steer the run.
 
@@ -78,7 +80,7 @@ class ControlCommand(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class CommandReply(Message):
     """World -> operator: whether a command was accepted, and why not."""
 
@@ -88,7 +90,7 @@ class CommandReply(Message):
     SCHEMA: ClassVar[dict[str, Any]] = {"ok": Bool, "reason": Str(256)}
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class ReplayCommand(Message):
     """Anyone -> replay (query payload on ``replay/cmd``): ``pause``, ``resume``, ``toggle``,
     ``speed`` (set ``speed``; 0 = as fast as possible), ``seek`` (go to ``position_s``, seconds
@@ -116,7 +118,7 @@ class ReplayCommand(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class ReplayStatus(Message):
     """Replay -> anyone: where a replay is (reply to ``replay/cmd``; also on ``replay/status``).
 

@@ -17,11 +17,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
 from twin.protocol import wire
+from twin.protocol.message import optional_fields
 from twin.protocol.wire_fields import describe
 
 #: Every message of the wire, in the order of docs/protocol.md
@@ -49,9 +49,7 @@ def json_schema(cls: type[wire.Message]) -> dict[str, Any]:
 
     Fields with a default may be left out by a sender; every other one is required.
     """
-    optional = {
-        f.name for f in fields(cls) if f.default is not MISSING or f.default_factory is not MISSING
-    }
+    optional = optional_fields(cls)
     props: dict[str, Any] = {"v": {"type": "integer", "const": wire.SCHEMA_VERSION}}
     for name, check in cls.SCHEMA.items():
         props[name] = describe(check)

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, fields
 from typing import Any, ClassVar
 
 import msgpack
+import msgspec
 
 from twin.protocol import params as P
 from twin.protocol.keys import MAX_ROBOT_ID
 from twin.protocol.wire_fields import (
+    MAX_PAYLOAD_BYTES,
     Float,
     Int,
     Str,
@@ -31,11 +32,14 @@ RATE = Float(0.0, 10.0)  # P0 per second
 STATE_NAME = Str(32)
 
 
-@dataclass(slots=True)
-class Message:
-    """Base of all messages: msgpack map of the dataclass fields plus ``"v"``."""
+class Message(msgspec.Struct, tag_field="v", tag=SCHEMA_VERSION, forbid_unknown_fields=True):
+    """Base of all messages: a msgpack map of the fields, the schema version ``"v"`` first.
+
+    Each message is a msgspec ``Struct`` (its fields typed by its ``SCHEMA``:
+    :func:`twin.protocol.wire_struct.typed_by_schema`); ``"v"`` is its tag, not a field."""
 
     SCHEMA: ClassVar[dict[str, Any]] = {}
+    WIRE_EXACT: ClassVar[bool] = False  # the field types say all the schema does
 
     def to_dict(self) -> dict[str, Any]:
         d = {"v": SCHEMA_VERSION}
@@ -58,7 +62,7 @@ class Message:
         kwargs = {}
         for name, check in cls.SCHEMA.items():
             if name not in d:
-                if name in _optional_fields(cls):
+                if name in optional_fields(cls):
                     continue  # the dataclass default applies
                 raise WireError(f"{cls.__name__}.{name}: missing")
             try:
@@ -75,23 +79,57 @@ class Message:
 _OPTIONAL_CACHE: dict[type, frozenset[str]] = {}
 
 
-def _optional_fields(cls: type) -> frozenset[str]:
-    """Fields with a dataclass default: a sender may omit them (additive schema changes)."""
+def optional_fields(cls: type) -> frozenset[str]:
+    """Fields with a default: a sender may omit them (additive schema changes)."""
     got = _OPTIONAL_CACHE.get(cls)
     if got is None:
         got = frozenset(
             f.name
-            for f in fields(cls)
-            if f.default is not MISSING or f.default_factory is not MISSING
+            for f in msgspec.structs.fields(cls)
+            if f.default is not msgspec.NODEFAULT or f.default_factory is not msgspec.NODEFAULT
         )
         _OPTIONAL_CACHE[cls] = got
     return got
 
 
+_DECODERS: dict[type, msgspec.msgpack.Decoder | None] = {}
+_REFUSED = (msgspec.DecodeError, msgspec.ValidationError)
+#: How every sender of ours begins a message: the map's first entry is ``"v": 1``.
+_VERSION_FIRST = b"\xa1v" + msgpack.packb(SCHEMA_VERSION)
+
+
+def _version_first(payload: bytes) -> bool:
+    head = payload[0] if payload else 0
+    if 0x80 <= head <= 0x8F:  # a fixmap
+        return payload[1:4] == _VERSION_FIRST
+    return head == 0xDE and payload[3:6] == _VERSION_FIRST  # a map16
+
+
+def _msgspec_decoder(cls) -> msgspec.msgpack.Decoder | None:
+    try:
+        return _DECODERS[cls]
+    except KeyError:
+        dec = _DECODERS[cls] = msgspec.msgpack.Decoder(cls) if cls.WIRE_EXACT else None
+        return dec
+
+
 def decode(cls, payload: bytes, *, robot: int | None = None):
     """Decode and validate ``payload`` as ``cls``; if ``robot`` is given, the message must be
-    about that robot (a message on robot 2's key claiming to be robot 3 is rejected)."""
-    msg = cls.from_msgpack(payload)
+    about that robot (a message on robot 2's key claiming to be robot 3 is rejected).
+
+    msgspec decodes first, checking the field types that ``cls.SCHEMA`` gave it. It cannot
+    tell a payload without ``"v"`` from one with it, so only a payload that begins with the
+    version goes its way; what it refuses goes to the validators of ``cls.SCHEMA``, which
+    decide and name the offending field."""
+    msg = None
+    dec = _msgspec_decoder(cls)
+    if dec is not None and len(payload) <= MAX_PAYLOAD_BYTES and _version_first(payload):
+        try:
+            msg = dec.decode(payload)
+        except _REFUSED:
+            pass
+    if msg is None:
+        msg = cls.from_msgpack(payload)
     if robot is not None and getattr(msg, "robot", robot) != robot:
         raise WireError(f"{cls.__name__}.robot: {msg.robot} does not match key's robot {robot}")
     return msg

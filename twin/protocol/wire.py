@@ -29,8 +29,9 @@ Key space, under a configurable prefix (default ``swarm/@v1``) and a run id::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
+
+import msgspec
 
 from twin.protocol import params as P
 from twin.protocol.commands import (
@@ -74,6 +75,7 @@ from twin.protocol.wire_fields import (
     wrap_angle,
 )
 from twin.protocol.wire_records import RESULTS, ROBOT_TRUTH, RUN_CONFIG, RUNNING_METRICS
+from twin.protocol.wire_struct import typed_by_schema
 
 __all__ = [
     "DEFAULT_PREFIX",
@@ -105,7 +107,7 @@ __all__ = [
 ]
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class SenseFrame(Message):
     """World -> agent, every control step: what robot ``robot``'s own sensors read at ``tick``.
 
@@ -160,7 +162,7 @@ class SenseFrame(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class Act(Message):
     """Agent -> world, every control step: the commands of robot ``robot`` for ``tick``.
 
@@ -193,7 +195,7 @@ class Act(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class Peer(Message):
     """Agent -> agents, 10 Hz: self-estimated state shared over the radio (DW1000-like).
 
@@ -229,7 +231,7 @@ class Peer(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class AgentState(Message):
     """Agent -> anyone, 10 Hz: what the agent believes (for dashboards; never read by the world)."""
 
@@ -270,7 +272,7 @@ class AgentState(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class WorldState(Message):
     """World -> anyone, 10 Hz: ground truth for dashboards and recorders.
 
@@ -297,7 +299,7 @@ class WorldState(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class Event(Message):
     """World -> anyone: something a person wants in a log (fault raised, robot depleted, ...)."""
 
@@ -330,7 +332,7 @@ class Event(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class RunInfo(Message):
     # the docstring's first line is the description of recordings' schemas: kept word for word
     # (RunConfig is twin.protocol.config's)
@@ -344,7 +346,7 @@ class RunInfo(Message):
     config: dict
     version: str
     demo: bool = False  # the world accepts ControlCommand "degrade" (swarm-twin up --demo)
-    recalled: list = field(default_factory=list)  # robots an operator has recalled home
+    recalled: list = msgspec.field(default_factory=list)  # robots an operator has recalled home
 
     SCHEMA: ClassVar[dict[str, Any]] = {
         "status": Str(16, STATUSES),
@@ -357,7 +359,7 @@ class RunInfo(Message):
     }
 
 
-@dataclass(slots=True)
+@typed_by_schema
 class RunResults(Message):
     """World -> anyone, once at the run's end: the results body (the ``--out`` JSON's content),
     so that a recording of the bus holds the run's final metrics."""

@@ -127,10 +127,10 @@ def ListOf(item, max_len: int, exact: int | None = None):
 
 
 def Tuple(*items):
-    def check(v: Any) -> list:
-        if type(v) is not list or len(v) != len(items):
+    def check(v: Any) -> tuple:
+        if type(v) not in (list, tuple) or len(v) != len(items):  # (a message's own: tuple)
             _fail(f"must be a list of {len(items)} items")
-        return [f(x) for f, x in zip(items, v, strict=True)]
+        return tuple(f(x) for f, x in zip(items, v, strict=True))  # (msgspec's decoding too)
 
     # JSON Schema 2020-12's tuple; ``items`` (every item a number here) for readers without it
     kinds = {describe(f)["type"] for f in items}

@@ -20,7 +20,6 @@ The generic functions :func:`ray_boxes` and :func:`ray_circles` are the referenc
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -43,7 +42,7 @@ FRAME_FIELDS = (
     "payload", "tool_contact", "excavating", "power", "rb", "charging", "maintenance", "serviced",
     "waiting_operator", "recall", "peers_expected",
 )  # fmt: skip
-if tuple(f.name for f in dataclasses.fields(SenseFrame)) != FRAME_FIELDS:
+if SenseFrame.__struct_fields__ != FRAME_FIELDS:
     raise ImportError(
         "twin.protocol.wire.SenseFrame changed its fields: update twin.world.sensing.FRAME_FIELDS"
     )
@@ -259,7 +258,7 @@ class Sensors:
         emit_range: Sequence[float],
         z: np.ndarray,
         receiving: Sequence[bool],
-    ) -> list[list[list]]:
+    ) -> list[list[tuple]]:
         """Range-and-bearing receipts of every robot, ``[[emitter, range_m, bearing_rad], ...]``.
 
         Args:
@@ -276,7 +275,7 @@ class Sensors:
             return self._rb_python(xs, ys, th.tolist(), emit_range, z.tolist(), receiving)
         return self._rb_numpy(xs, ys, th, emit_range, z, receiving)
 
-    def _rb_numpy(self, xs, ys, th, emit_range, z, receiving) -> list[list[list]]:
+    def _rb_numpy(self, xs, ys, th, emit_range, z, receiving) -> list[list[tuple]]:
         """Vectorised over all pairs: cheaper than Python loops from about ten robots up."""
         ex = np.array(self._beacon[0] + list(xs))
         ey = np.array(self._beacon[1] + list(ys))
@@ -293,20 +292,20 @@ class Sensors:
         bearing -= th[:, None]
         js = range(self.n + 1)
         return [
-            [[j, rr[j], (bb[j] + _PI) % _TAU - _PI] for j in js if h[j]] if receiving[i] else []
+            [(j, rr[j], (bb[j] + _PI) % _TAU - _PI) for j in js if h[j]] if receiving[i] else []
             for i, (h, rr, bb) in enumerate(
                 zip(heard.tolist(), rng_m.tolist(), bearing.tolist(), strict=True)
             )
         ]
 
-    def _rb_python(self, xs, ys, th, emit_range, z, receiving) -> list[list[list]]:
+    def _rb_python(self, xs, ys, th, emit_range, z, receiving) -> list[list[tuple]]:
         """Pair by pair: for a handful of robots, numpy's per-call overhead costs more."""
         ex, ey = self._beacon[0] + list(xs), self._beacon[1] + list(ys)
         r2 = [d * d if d > 0.0 else -1.0 for d in emit_range]
         e_r, e_b, js = P.RB_RANGE_ERROR, P.RB_BEARING_ERROR_RAD, range(self.n + 1)
         out = []
         for i in range(self.n):
-            entries: list[list] = []
+            entries: list[tuple] = []
             out.append(entries)
             if not receiving[i]:
                 continue
@@ -319,5 +318,5 @@ class Sensors:
                 if d2 < r2[j]:
                     d = math.sqrt(d2) * (1.0 + e_r * zr[j])
                     b = math.atan2(dy, dx) - ti + e_b * zb[j]
-                    entries.append([j, d if d > 0.0 else 0.0, (b + _PI) % _TAU - _PI])
+                    entries.append((j, d if d > 0.0 else 0.0, (b + _PI) % _TAU - _PI))
         return out

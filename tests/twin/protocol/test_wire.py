@@ -13,12 +13,13 @@ import re
 import sys
 import threading
 import tracemalloc
-from dataclasses import MISSING, fields
 
 import msgpack
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from msgspec import NODEFAULT as MISSING  # (messages are msgspec Structs)
+from msgspec.structs import fields
 
 from twin.protocol import params as P
 from twin.protocol import wire as W
@@ -65,7 +66,7 @@ def sample(cls):
             tool_contact=False,
             excavating=True,
             power=[2.2e-3, 2.1e-3 * third, 1.67e-4, 0.0201],
-            rb=[[0, 1.234, 0.1], [2, 2.2, -1.5], [5, 0.0, math.pi]],
+            rb=[(0, 1.234, 0.1), (2, 2.2, -1.5), (5, 0.0, math.pi)],  # (entries decode as tuples)
             charging=False,
             maintenance=["motor", "sensor"],
             serviced=["excavation"],
@@ -378,9 +379,7 @@ FLOAT_FIELD = st.floats(allow_nan=False, allow_infinity=False)
     battery=st.floats(0.0, 1.0),
     power=st.lists(st.floats(0.0, 10.0), min_size=4, max_size=4),
     rb=st.lists(
-        st.tuples(st.integers(0, 1000), st.floats(0.0, 100.0), st.floats(-math.pi, math.pi)).map(
-            list
-        ),
+        st.tuples(st.integers(0, 1000), st.floats(0.0, 100.0), st.floats(-math.pi, math.pi)),
         max_size=10,
     ),
     t=st.floats(0.0, 1e9),
@@ -449,7 +448,7 @@ def expect_reject(cls, field_name: str, value, match: str | None = None) -> str:
 
 
 ALL_FIELDS = [(cls, name) for cls in MESSAGE_CLASSES for name in cls.SCHEMA]
-# Fields without a dataclass default are required on the wire; for the others see
+# Fields without a default are required on the wire; for the others see
 # test_fields_with_defaults_may_be_omitted.
 REQUIRED_FIELDS = [
     (cls, f.name)

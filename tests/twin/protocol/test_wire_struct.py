@@ -1,0 +1,115 @@
+"""The messages' msgspec types say exactly what their validators do (issue 16).
+
+``decode`` lets msgspec decode first and the validators decide whatever msgspec refuses. That
+is only sound if msgspec never accepts what the validators refuse, and gives the same values
+when both accept: checked here on every message's sample, on hypothesis' mutations of its
+fields and bytes, and on the cases msgspec alone gets wrong (a payload without ``"v"``).
+"""
+
+from __future__ import annotations
+
+import msgpack
+import msgspec
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tests.twin.protocol.test_wire import FAST, MESSAGE_CLASSES, MSGPACK_VALUE, sample
+from twin.protocol import message
+from twin.protocol import wire as W
+
+EXACT = tuple(c for c in MESSAGE_CLASSES if c.WIRE_EXACT)
+
+
+def _by_msgspec(cls, payload: bytes):
+    """msgspec's verdict alone: the message, or None if it refuses."""
+    dec = message._msgspec_decoder(cls)
+    try:
+        return dec.decode(payload)
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+
+
+def _by_validators(cls, payload: bytes):
+    try:
+        return cls.from_msgpack(payload)
+    except W.WireError:
+        return None
+
+
+def _agree(cls, payload: bytes) -> None:
+    fast = _by_msgspec(cls, payload)
+    if fast is not None:
+        slow = _by_validators(cls, payload)
+        assert slow is not None, f"msgspec accepted what the validators refuse: {fast}"
+        assert fast == slow and type(fast) is type(slow)
+        assert [type(getattr(fast, f)) for f in cls.__struct_fields__] == [
+            type(getattr(slow, f)) for f in cls.__struct_fields__
+        ]
+
+
+def test_the_hot_messages_have_exact_types():
+    """The messages of every control step and the telemetry are decoded by msgspec."""
+    assert {W.SenseFrame, W.Act, W.Peer, W.AgentState, W.Event} <= set(EXACT)
+    # a record that lets unknown keys through has no exact msgspec form: validators only
+    assert not W.WorldState.WIRE_EXACT and message._msgspec_decoder(W.WorldState) is None
+
+
+@pytest.mark.parametrize("cls", EXACT, ids=lambda c: c.__name__)
+def test_msgspec_decodes_every_valid_sample_as_the_validators_do(cls):
+    payload = sample(cls).to_msgpack()
+    fast = _by_msgspec(cls, payload)
+    assert fast is not None, "a valid message missed the fast path"
+    assert fast == sample(cls) == cls.from_msgpack(payload)
+    assert msgspec.msgpack.encode(fast) == payload  # the same bytes as the senders' encoding
+
+
+@pytest.mark.parametrize("cls", EXACT, ids=lambda c: c.__name__)
+def test_a_payload_without_the_version_is_refused_though_msgspec_would_take_it(cls):
+    d = sample(cls).to_dict()
+    del d["v"]
+    payload = msgpack.packb(d, use_bin_type=True)
+    assert _by_msgspec(cls, payload) is not None  # (a tag msgspec does not require)
+    with pytest.raises(W.WireError, match=r"\.v: unknown schema version None"):
+        W.decode(cls, payload)
+
+
+@pytest.mark.parametrize("cls", EXACT, ids=lambda c: c.__name__)
+def test_the_version_anywhere_in_the_map_is_still_accepted(cls):
+    d = sample(cls).to_dict()
+    d["v"] = d.pop("v")  # last, as another encoder might put it
+    assert W.decode(cls, msgpack.packb(d, use_bin_type=True)) == sample(cls)
+
+
+@FAST
+@given(data=st.data(), cls=st.sampled_from(EXACT))
+def test_msgspec_and_the_validators_agree_on_mutated_fields(data, cls):
+    d = sample(cls).to_dict()
+    name = data.draw(st.sampled_from(sorted(d)), label="field")
+    old = d[name]
+    if isinstance(old, list) and old and data.draw(st.booleans(), label="mutate item"):
+        i = data.draw(st.integers(0, len(old) - 1), label="index")
+        new = list(old)
+        new[i] = data.draw(MSGPACK_VALUE, label="item")
+    else:
+        new = data.draw(MSGPACK_VALUE, label="value")
+    d[name] = new
+    if data.draw(st.booleans(), label="extra field"):
+        d[data.draw(st.text(max_size=8), label="key")] = data.draw(MSGPACK_VALUE, label="extra")
+    _agree(cls, msgpack.packb(d, use_bin_type=True))
+
+
+@FAST
+@given(data=st.data(), cls=st.sampled_from(EXACT))
+def test_msgspec_and_the_validators_agree_on_edited_bytes(data, cls):
+    payload = bytearray(sample(cls).to_msgpack())
+    for _ in range(data.draw(st.integers(1, 4), label="edits")):
+        i = data.draw(st.integers(0, len(payload) - 1), label="position")
+        op = data.draw(st.sampled_from(["set", "insert", "delete"]), label="op")
+        if op == "set":
+            payload[i] = data.draw(st.integers(0, 255), label="byte")
+        elif op == "insert":
+            payload[i:i] = data.draw(st.binary(min_size=1, max_size=6), label="bytes")
+        elif len(payload) > 1:
+            del payload[i]
+    _agree(cls, bytes(payload))
