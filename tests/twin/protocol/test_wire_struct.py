@@ -64,6 +64,23 @@ def test_msgspec_decodes_every_valid_sample_as_the_validators_do(cls):
     assert msgspec.msgpack.encode(fast) == payload  # the same bytes as the senders' encoding
 
 
+@pytest.mark.parametrize("cls", MESSAGE_CLASSES, ids=lambda c: c.__name__)
+def test_msgspec_encodes_every_message_as_msgpack_does_its_map(cls):
+    msg = sample(cls)
+    assert msg.to_msgpack() == msgpack.packb(msg.to_dict(), use_bin_type=True)
+    assert list(msgpack.unpackb(msg.to_msgpack())) == ["v", *cls.SCHEMA]  # the version first
+
+
+def test_a_numpy_value_is_still_encoded():
+    """msgspec refuses numpy scalars, which msgpack takes as the floats they are."""
+    import numpy as np
+
+    msg = sample(W.Act)
+    msg.wheel_mps = [np.float64(0.1), 0.2]
+    assert msg.to_msgpack() == msgpack.packb(msg.to_dict(), use_bin_type=True)
+    assert W.decode(W.Act, msg.to_msgpack()).wheel_mps == [0.1, 0.2]
+
+
 @pytest.mark.parametrize("cls", EXACT, ids=lambda c: c.__name__)
 def test_a_payload_without_the_version_is_refused_though_msgspec_would_take_it(cls):
     d = sample(cls).to_dict()
