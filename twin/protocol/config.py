@@ -3,14 +3,21 @@
 Every field has a default (the paper's experiment) and an allowed range; a bad value raises
 :class:`ConfigError` naming the field and what is allowed. The same record travels on the wire
 (``RunInfo.config``) so that agents started by hand learn the run they joined.
+
+:class:`RunConfig` is a frozen msgspec ``Struct`` whose field types carry the ranges of
+``FIELD_RULES`` (one definition: :func:`field_type` derives them), so msgspec can decode a
+config straight from JSON or msgpack and write its JSON Schema
+(``docs/schemas/RunConfig.json``); whichever way a config is made, ``__post_init__`` checks
+every rule and words the error.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Annotated, Any, Literal, TypeVar
+
+import msgspec
 
 from twin.protocol import params as P
 
@@ -105,8 +112,43 @@ _FIRST_RELEASE_FIELDS = frozenset(
 )
 
 
-@dataclass(frozen=True)
-class RunConfig:
+T = TypeVar("T")
+_Annotated: Any = Annotated  # (types built at run time from the rules)
+_Literal: Any = Literal
+#: what a ``str`` rule allows (as ``_check`` words it: letters, digits, '-', '_' or '.')
+RUN_ID_PATTERN = r"^[\w.-]+$"
+
+
+def field_type(kind: str, allowed: Any) -> Any:
+    """The msgspec type of the values a rule ``(kind, allowed)`` of ``FIELD_RULES`` admits."""
+    if kind == "bool":
+        return bool
+    if kind == "choice":
+        return _Literal[tuple(allowed)]
+    if kind == "str":
+        meta = msgspec.Meta(min_length=1, max_length=allowed, pattern=RUN_ID_PATTERN)
+        return _Annotated[str, meta]
+    lo, hi = allowed
+    return _Annotated[int if kind == "int" else float, msgspec.Meta(ge=lo, le=hi)]
+
+
+def _typed_by_rules(cls: type[T]) -> type[T]:
+    """``cls`` again, each field typed by its rule: same fields, defaults and methods."""
+    names = set(cls.__struct_fields__)  # type: ignore[attr-defined]
+    specs = [(f.name, field_type(*_RULES[f.name]), f.default)
+             for f in msgspec.structs.fields(cls)]  # type: ignore[arg-type]  # fmt: skip
+
+    def kept(k: str) -> bool:  # methods and constants, not the Struct's own machinery
+        return k not in names and (k == "__post_init__" or not k.startswith("__"))
+
+    namespace = {k: v for k, v in vars(cls).items() if kept(k)}
+    namespace["__doc__"] = cls.__doc__
+    return msgspec.defstruct(cls.__name__, specs, module=cls.__module__, namespace=namespace,
+                             frozen=True, forbid_unknown_fields=True)  # type: ignore[return-value]  # fmt: skip
+
+
+@_typed_by_rules
+class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """One run of the excavation experiment.
 
     Args:
@@ -163,18 +205,17 @@ class RunConfig:
     spacing_patience_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            _check(f.name, getattr(self, f.name))
-            kind = _RULES[f.name][0]
-            if kind == "float":  # ints are accepted for float fields; store floats
-                object.__setattr__(self, f.name, float(getattr(self, f.name)))
+        for name in self.__struct_fields__:
+            _check(name, getattr(self, name))
+            if _RULES[name][0] == "float":  # ints are accepted for float fields; store floats
+                msgspec.structs.force_setattr(self, name, float(getattr(self, name)))
         if self.faulty > self.robots:
             raise ConfigError(f"faulty: {self.faulty} is more than robots ({self.robots})")
         if self.combined_rate_min > self.combined_rate_max:
             raise ConfigError("combined_rate_min: must not exceed combined_rate_max")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return msgspec.structs.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
@@ -194,7 +235,7 @@ class RunConfig:
         adding an option never changes the digest (or derived seed) of a run that doesn't use
         it, so stored campaign runs stay valid."""
         d = self.to_dict()
-        for f in fields(self):
+        for f in msgspec.structs.fields(self):
             if f.name not in _FIRST_RELEASE_FIELDS and d[f.name] == f.default:
                 del d[f.name]
         return d

@@ -3,7 +3,9 @@
 Every field has its type, its bounds (numbers' range, strings' length and choices, lists' length)
 and, for lists and maps, the schema of their items, down to the maps of
 ``twin.protocol.wire_records``. Recordings carry them (``twin.launch.record``: schema encoding
-``jsonschema``), and ``docs/schemas/<Message>.json`` holds a copy for readers of the protocol::
+``jsonschema``), and ``docs/schemas/<Message>.json`` holds a copy for readers of the protocol,
+beside ``RunConfig.json``, the schema of a run's configuration (msgspec's, from RunConfig's field
+types: the rules of ``twin.protocol.config``)::
 
     python -m twin.protocol.json_schema            # write docs/schemas/
     python -m twin.protocol.json_schema --check    # exit 1 if docs/schemas/ is out of date
@@ -20,7 +22,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from twin.protocol import wire
+from twin.protocol.config import RunConfig
 from twin.protocol.message import optional_fields
 from twin.protocol.wire_fields import describe
 
@@ -76,7 +81,7 @@ def incomplete(schema: Any, path: str = "$") -> list[str]:
     alts = schema.get("anyOf", schema.get("oneOf"))
     if alts is not None:
         return [g for i, s in enumerate(alts) for g in incomplete(s, f"{path}|{i}")]
-    if "type" not in schema and "const" not in schema:
+    if "type" not in schema and "const" not in schema and "enum" not in schema:
         return [path]
     out: list[str] = []
     if schema.get("type") == "array":
@@ -96,14 +101,34 @@ def incomplete(schema: Any, path: str = "$") -> list[str]:
     return out
 
 
+def run_config_schema() -> dict[str, Any]:
+    """The JSON Schema of a run's configuration, from RunConfig's msgspec field types."""
+    _, components = msgspec.json.schema_components([RunConfig])
+    body = dict(components["RunConfig"])
+    body.pop("title", None)
+    doc = (RunConfig.__doc__ or "").strip().splitlines()
+    body["description"] = doc[0] if doc else ""
+    schema = {"$schema": DIALECT, "title": "RunConfig", **body}
+    gaps = incomplete(schema)
+    assert not gaps, f"RunConfig: no types at {', '.join(gaps)}"
+    return schema
+
+
 def text(cls: type[wire.Message]) -> str:
     """``cls``'s schema as docs/schemas holds it."""
     return json.dumps(json_schema(cls), indent=2) + "\n"
 
 
+def documents() -> dict[str, str]:
+    """Every file of docs/schemas, by name: each message's schema, and RunConfig's."""
+    out = {f"{cls.__name__}.json": text(cls) for cls in MESSAGE_CLASSES}
+    out["RunConfig.json"] = json.dumps(run_config_schema(), indent=2) + "\n"
+    return out
+
+
 def stale(directory: Path = DOCS_DIR) -> list[str]:
     """The files of ``directory`` that differ from the schemas (or are missing, or extra)."""
-    want = {f"{cls.__name__}.json": text(cls) for cls in MESSAGE_CLASSES}
+    want = documents()
     have = {p.name for p in directory.glob("*.json")} if directory.is_dir() else set()
     out = sorted(have - set(want))
     for name, body in want.items():
@@ -114,13 +139,14 @@ def stale(directory: Path = DOCS_DIR) -> list[str]:
 
 
 def write(directory: Path = DOCS_DIR) -> list[str]:
-    """Write every message's schema into ``directory``; the files written."""
+    """Write every schema into ``directory``; the files written."""
     directory.mkdir(parents=True, exist_ok=True)
-    for old in set(stale(directory)) - {f"{c.__name__}.json" for c in MESSAGE_CLASSES}:
+    want = documents()
+    for old in set(stale(directory)) - set(want):
         (directory / old).unlink()
-    for cls in MESSAGE_CLASSES:
-        (directory / f"{cls.__name__}.json").write_text(text(cls))
-    return [f"{cls.__name__}.json" for cls in MESSAGE_CLASSES]
+    for name, body in want.items():
+        (directory / name).write_text(body)
+    return list(want)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -11,6 +10,7 @@ import sys
 from pathlib import Path
 
 import msgpack
+import msgspec
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -86,7 +86,7 @@ def test_bounds_are_inclusive():
 
 def test_config_is_frozen():
     c = RunConfig()
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):  # (frozen)
         c.robots = 7  # type: ignore[misc]
 
 
@@ -218,7 +218,7 @@ def test_from_dict_fills_defaults():
 
 def test_to_dict_has_every_field():
     d = RunConfig().to_dict()
-    assert list(d) == [f.name for f in dataclasses.fields(RunConfig)]
+    assert list(d) == [f.name for f in msgspec.structs.fields(RunConfig)]
 
 
 def varied() -> RunConfig:
@@ -287,7 +287,7 @@ def test_round_trip_of_any_valid_config(config):
 
 @FAST
 @given(
-    name=st.sampled_from([f.name for f in dataclasses.fields(RunConfig)]),
+    name=st.sampled_from([f.name for f in msgspec.structs.fields(RunConfig)]),
     value=st.none()
     | st.booleans()
     | st.integers(-(2**70), 2**70)
@@ -302,7 +302,7 @@ def test_any_field_value_is_accepted_or_named(name, value):
     except ConfigError as e:
         # The field is named; a cross-field rule names both of its fields.
         assert name in str(e), str(e)
-        assert str(e).split(":")[0] in {f.name for f in dataclasses.fields(RunConfig)}, str(e)
+        assert str(e).split(":")[0] in {f.name for f in msgspec.structs.fields(RunConfig)}, str(e)
         return
     assert RunConfig.from_dict(c.to_dict()) == c
 
@@ -401,7 +401,7 @@ def test_allowed_describes_each_field():
     assert allowed("scenario") == "{" + ",".join(P.SCENARIOS) + "}"
     assert allowed("clock") == "{lockstep,realtime}"
     assert allowed("pfddr") == "bool"
-    for f in dataclasses.fields(RunConfig):
+    for f in msgspec.structs.fields(RunConfig):
         assert allowed(f.name)
 
 
@@ -414,3 +414,37 @@ def test_digests_and_derived_seeds_are_pinned():
     assert (c.digest(), derive_seed(0, c, 0)) == ("69f936eebae5c375", 292458246946133436)
     c = RunConfig(scenario="motor", faulty=3, pfddr=False, seed=7)
     assert (c.digest(), derive_seed(1, c, 2)) == ("f6eb9b196c4a9a1a", 75999302670107103)
+
+
+# --- RunConfig as a msgspec Struct (issue 16) ----------------------------------------------------
+
+
+def test_msgspec_decodes_a_config_with_its_rules_and_words_the_cross_field_ones():
+    c = msgspec.json.decode(b'{"robots": 4, "duration": 60}', type=RunConfig)
+    assert c == RunConfig(robots=4, duration=60.0) and type(c.duration) is float
+    with pytest.raises(msgspec.ValidationError, match=r"<= 50 - at `\$.robots`"):
+        msgspec.json.decode(b'{"robots": 99}', type=RunConfig)  # the bound, from FIELD_RULES
+    with pytest.raises(msgspec.ValidationError, match="unknown field `robot`"):
+        msgspec.json.decode(b'{"robot": 4}', type=RunConfig)
+    with pytest.raises(msgspec.ValidationError, match=r"faulty: 9 is more than robots \(3\)"):
+        msgspec.json.decode(b'{"faulty": 9, "robots": 3}', type=RunConfig)  # __post_init__'s
+
+
+def test_the_field_types_say_what_the_rules_do():
+    """Each rule's bounds or choices are in its field's type (docs/schemas/RunConfig.json)."""
+    from twin.protocol.config import FIELD_RULES
+    from twin.protocol.json_schema import run_config_schema
+
+    props = run_config_schema()["properties"]
+    assert set(props) == set(FIELD_RULES) and run_config_schema()["additionalProperties"] is False
+    for name, (kind, rule) in FIELD_RULES.items():
+        p = props[name]
+        if kind in ("int", "float"):
+            assert (p["minimum"], p["maximum"]) == tuple(rule), name
+        elif kind == "choice":
+            assert sorted(p["enum"]) == sorted(rule), name
+        elif kind == "str":
+            assert p["maxLength"] == rule and p["minLength"] == 1
+        else:
+            assert p["type"] == "boolean"
+        assert p["default"] == getattr(RunConfig(), name)
