@@ -704,9 +704,9 @@ MSGPACK_VALUE = st.recursive(
 )
 
 
-@FAST
-@given(data=st.data(), cls=st.sampled_from(MESSAGE_CLASSES))
-def test_random_field_mutation_is_rejected_by_name_or_accepted_valid(data, cls):
+def mutate_field(data, cls) -> tuple[str, dict]:
+    """The map of ``cls``'s sample with one field (or one item of a list) replaced by any
+    msgpack value: (the field's name, the map)."""
     d = sample(cls).to_dict()
     name = data.draw(st.sampled_from(sorted(d)), label="field")
     old = d[name]
@@ -717,6 +717,28 @@ def test_random_field_mutation_is_rejected_by_name_or_accepted_valid(data, cls):
     else:
         new = data.draw(MSGPACK_VALUE, label="value")
     d[name] = new
+    return name, d
+
+
+def edit_bytes(data, cls) -> bytes:
+    """``cls``'s sample payload with one to four bytes set, inserted or deleted."""
+    payload = bytearray(sample(cls).to_msgpack())
+    for _ in range(data.draw(st.integers(1, 4), label="edits")):
+        i = data.draw(st.integers(0, len(payload) - 1), label="position")
+        op = data.draw(st.sampled_from(["set", "insert", "delete"]), label="op")
+        if op == "set":
+            payload[i] = data.draw(st.integers(0, 255), label="byte")
+        elif op == "insert":
+            payload[i:i] = data.draw(st.binary(min_size=1, max_size=6), label="bytes")
+        elif len(payload) > 1:
+            del payload[i]
+    return bytes(payload)
+
+
+@FAST
+@given(data=st.data(), cls=st.sampled_from(MESSAGE_CLASSES))
+def test_random_field_mutation_is_rejected_by_name_or_accepted_valid(data, cls):
+    name, d = mutate_field(data, cls)
     payload = msgpack.packb(d, use_bin_type=True)
     try:
         msg = W.decode(cls, payload)
@@ -729,17 +751,7 @@ def test_random_field_mutation_is_rejected_by_name_or_accepted_valid(data, cls):
 @FAST
 @given(data=st.data(), cls=st.sampled_from(MESSAGE_CLASSES))
 def test_random_byte_edits_of_valid_payloads(data, cls):
-    payload = bytearray(sample(cls).to_msgpack())
-    for _ in range(data.draw(st.integers(1, 4), label="edits")):
-        i = data.draw(st.integers(0, len(payload) - 1), label="position")
-        op = data.draw(st.sampled_from(["set", "insert", "delete"]), label="op")
-        if op == "set":
-            payload[i] = data.draw(st.integers(0, 255), label="byte")
-        elif op == "insert":
-            payload[i:i] = data.draw(st.binary(min_size=1, max_size=6), label="bytes")
-        elif len(payload) > 1:
-            del payload[i]
-    msg = try_decode(cls, bytes(payload))
+    msg = try_decode(cls, edit_bytes(data, cls))
     if msg is not None:
         assert_stable(msg)
 

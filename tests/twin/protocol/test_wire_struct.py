@@ -14,7 +14,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tests.twin.protocol.test_wire import FAST, MESSAGE_CLASSES, MSGPACK_VALUE, sample
+from tests.twin.protocol.test_wire import (
+    FAST,
+    MESSAGE_CLASSES,
+    MSGPACK_VALUE,
+    edit_bytes,
+    mutate_field,
+    sample,
+)
 from twin.protocol import message
 from twin.protocol import wire as W
 
@@ -101,16 +108,7 @@ def test_the_version_anywhere_in_the_map_is_still_accepted(cls):
 @FAST
 @given(data=st.data(), cls=st.sampled_from(EXACT))
 def test_msgspec_and_the_validators_agree_on_mutated_fields(data, cls):
-    d = sample(cls).to_dict()
-    name = data.draw(st.sampled_from(sorted(d)), label="field")
-    old = d[name]
-    if isinstance(old, list) and old and data.draw(st.booleans(), label="mutate item"):
-        i = data.draw(st.integers(0, len(old) - 1), label="index")
-        new = list(old)
-        new[i] = data.draw(MSGPACK_VALUE, label="item")
-    else:
-        new = data.draw(MSGPACK_VALUE, label="value")
-    d[name] = new
+    _, d = mutate_field(data, cls)
     if data.draw(st.booleans(), label="extra field"):
         d[data.draw(st.text(max_size=8), label="key")] = data.draw(MSGPACK_VALUE, label="extra")
     _agree(cls, msgpack.packb(d, use_bin_type=True))
@@ -119,14 +117,4 @@ def test_msgspec_and_the_validators_agree_on_mutated_fields(data, cls):
 @FAST
 @given(data=st.data(), cls=st.sampled_from(EXACT))
 def test_msgspec_and_the_validators_agree_on_edited_bytes(data, cls):
-    payload = bytearray(sample(cls).to_msgpack())
-    for _ in range(data.draw(st.integers(1, 4), label="edits")):
-        i = data.draw(st.integers(0, len(payload) - 1), label="position")
-        op = data.draw(st.sampled_from(["set", "insert", "delete"]), label="op")
-        if op == "set":
-            payload[i] = data.draw(st.integers(0, 255), label="byte")
-        elif op == "insert":
-            payload[i:i] = data.draw(st.binary(min_size=1, max_size=6), label="bytes")
-        elif len(payload) > 1:
-            del payload[i]
-    _agree(cls, bytes(payload))
+    _agree(cls, edit_bytes(data, cls))
