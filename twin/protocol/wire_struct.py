@@ -50,6 +50,8 @@ def type_of(schema: dict[str, Any]) -> Any:
         return bool
     if kind == "string":
         if "enum" in schema:
+            if any(len(c) > schema["maxLength"] for c in schema["enum"]):
+                raise _NoExactForm("a choice longer than its string's limit")  # (refused)
             return _Literal[tuple(schema["enum"])]
         return _Annotated[str, msgspec.Meta(max_length=schema["maxLength"])]
     if kind == "array" and "prefixItems" in schema:
