@@ -4,7 +4,7 @@ A message class is written once, with its fields and its ``SCHEMA`` of
 ``twin.protocol.wire_fields`` validators (each carrying the JSON Schema of what it accepts).
 :func:`typed_by_schema` rebuilds the class as a msgspec ``Struct`` whose field types are the
 schema's bounds (``Annotated[float, Meta(ge=0.0, le=1.0)]``, ``Literal`` choices, list lengths),
-so that msgspec checks a payload while it decodes it, about ten times faster than unpacking it
+so that msgspec checks a payload while it decodes it, six to seven times faster than unpacking it
 and walking the validators (``python -m bench.wire``).
 
 msgspec's verdict is not the last word. What it accepts the validators accept too, with the
