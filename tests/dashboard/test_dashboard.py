@@ -6,7 +6,6 @@ import contextlib
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -28,6 +27,7 @@ from dashboard.operator import is_loopback, token_ok
 from dashboard.panels import panel_state, pfddr_table, robot_table, waiting_robots
 from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
+from tests.helpers import free_port
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
 from twin.protocol.site import layout
@@ -36,12 +36,6 @@ from twin.protocol.wire import AgentState, WorldState
 from twin.world.node import WorldNode
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _get(url: str) -> int:
@@ -143,7 +137,7 @@ def test_dashboard_reads_the_bus(run_id):
     agents = [AgentNode(session, r, config) for r in (1, 2)]
     threads = [threading.Thread(target=world.run, daemon=True)]
     threads += [threading.Thread(target=a.run, daemon=True) for a in agents]
-    app = DashboardApp(session, run_id, port=_free_port())
+    app = DashboardApp(session, run_id, port=free_port())
     try:
         for t in threads:
             t.start()
@@ -210,8 +204,8 @@ def _agent_pids(parent: int) -> list[int]:
 
 
 def test_up_serves_the_dashboard_and_cleans_up():
-    port = _free_port()
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [
@@ -296,7 +290,7 @@ def _world_state(face_x: list[float], robots: int) -> WorldState:
 
 def test_scene_hides_dug_blocks_and_marks_the_dead_and_the_lost():
     lay = layout(3)
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         scene = SwarmScene(server, lay, 3)
         face = [lay.x_soil] * lay.n_rows
@@ -373,7 +367,7 @@ def test_operator_controls_need_the_token_off_loopback(run_id):
     world = WorldNode(session, config, agent_wait_s=0.5)
     thread = threading.Thread(target=world.run, daemon=True)
     thread.start()
-    port = _free_port()
+    port = free_port()
     app = DashboardApp(session, run_id, port=port, require_token=True, token="s3cret")
     browser = None
     try:

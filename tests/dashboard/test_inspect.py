@@ -17,7 +17,8 @@ from dashboard.legend import legend_html
 from dashboard.plots import believed_dc
 from dashboard.scene import STATE_COLOURS
 from robot_agent.detectors.pfddr import thresholds
-from tests.dashboard.test_dashboard import FakeBrowser, _free_port, _wait
+from tests.dashboard.test_dashboard import FakeBrowser, _wait
+from tests.helpers import free_port
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import in_memory_config
 from twin.protocol.wire import AgentState, Event, RunInfo, WorldState
@@ -146,7 +147,7 @@ def test_a_click_on_a_robot_in_the_scene_opens_its_panel_and_its_buttons_act(run
     world = WorldNode(session, config, agent_wait_s=0.5)
     thread = threading.Thread(target=world.run, daemon=True)
     thread.start()
-    port = _free_port()
+    port = free_port()
     app = DashboardApp(session, run_id, port=port)
     browser = None
     try:

@@ -8,21 +8,15 @@ the refresh, and stopping must not wait for the poll either.
 
 from __future__ import annotations
 
-import socket
 import time
 
 import zenoh
 
 import dashboard.app as app_module
 from dashboard.app import DashboardApp
+from tests.helpers import free_port
 from twin.protocol.transport import in_memory_config
 from twin.protocol.wire import Keys, WorldState
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _world(tick: int) -> WorldState:
@@ -33,7 +27,7 @@ def _world(tick: int) -> WorldState:
 def test_each_world_state_wakes_a_refresh_and_stop_does_not_wait_for_the_poll(run_id, monkeypatch):
     monkeypatch.setattr(app_module, "IDLE_POLL_S", 60.0)
     session = zenoh.open(in_memory_config())
-    app = DashboardApp(session, run_id, port=_free_port())
+    app = DashboardApp(session, run_id, port=free_port())
     seen: list[int] = []
     app.update = lambda: seen.append(app.bus.store.snapshot().world.tick)  # type: ignore[method-assign,union-attr]
     pub = session.declare_publisher(Keys(run_id).world_state)

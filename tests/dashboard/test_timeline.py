@@ -14,8 +14,9 @@ import zenoh
 
 from dashboard.app import DashboardApp
 from dashboard.timeline import position_s, timeline_text
-from tests.dashboard.test_dashboard import FakeBrowser, _free_port
+from tests.dashboard.test_dashboard import FakeBrowser
 from tests.dashboard.test_dashboard import _wait as _wait_s
+from tests.helpers import free_port
 from twin.launch.recording import Recording
 from twin.launch.replay import Replay
 from twin.protocol.config import RunConfig
@@ -56,7 +57,7 @@ def test_a_live_world_has_no_timeline(run_id):
     )
     thread = threading.Thread(target=world.run, daemon=True)
     thread.start()
-    app = DashboardApp(session, run_id, port=_free_port())
+    app = DashboardApp(session, run_id, port=free_port())
     try:
         assert _wait(lambda: app.timeline is not None and app.bus.store.snapshot().world)
         time.sleep(1.5)  # (a replay says where it is once a second)
@@ -75,7 +76,7 @@ def test_the_slider_play_and_speed_steer_the_replay_but_not_for_a_viewer():
     replay = Replay(session, recording, paused=True, speed=1.0)
     thread = threading.Thread(target=lambda: replay.run(linger_s=math.inf), daemon=True)
     thread.start()
-    app = DashboardApp(session, recording.run, port=_free_port(), require_token=True, token="k")
+    app = DashboardApp(session, recording.run, port=free_port(), require_token=True, token="k")
     browser = None
     try:
         assert _wait(lambda: app.timeline is not None and app.timeline.folder.visible)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,6 +22,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from tests.helpers import free_port
 from twin.protocol.transport import zenoh_config
 from twin.protocol.wire import AgentState, Keys, WorldState, decode
 
@@ -52,12 +52,6 @@ from playwright.sync_api import Page, expect, sync_playwright  # noqa: E402
 expect.set_options(timeout=30_000)  # a loaded 2-core CI machine renders slowly
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _agent_pids(parent: int) -> list[int]:
     out = subprocess.run(["ps", "-eo", "pid,ppid,pgid,args"], capture_output=True, text=True)
     pids = []
@@ -72,8 +66,8 @@ class Twin:
     """A real `swarm-twin up` subprocess and a zenoh client on its router."""
 
     def __init__(self):
-        self.port = _free_port()
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         # ideal: no wear of its own, so the one fault is the one the operator injects
         cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "4",
                "--scenario", "ideal", "--demo", "--maintenance", "operator",

@@ -16,6 +16,7 @@ import time
 import pytest
 import zenoh
 
+from tests.helpers import free_port
 from tests.system import test_browser as tb
 from twin.protocol import wire
 from twin.protocol.transport import free_tcp_endpoint, zenoh_config
@@ -46,7 +47,7 @@ def replaying(tmp_path_factory):
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
-    endpoint, port = free_tcp_endpoint(), tb._free_port()
+    endpoint, port = free_tcp_endpoint(), free_port()
     proc = subprocess.Popen(
         [*cli, "replay", str(mcap), "--dashboard", "--paused", "--port", str(port),
          "-l", endpoint, "-q"],

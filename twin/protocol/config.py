@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal, TypeVar
 import msgspec
 
 from twin.protocol import params as P
+from twin.protocol.wire_struct import retyped
 
 
 class ConfigError(ValueError):
@@ -133,18 +134,9 @@ def field_type(kind: str, allowed: Any) -> Any:
 
 
 def _typed_by_rules(cls: type[T]) -> type[T]:
-    """``cls`` again, each field typed by its rule: same fields, defaults and methods."""
-    names = set(cls.__struct_fields__)  # type: ignore[attr-defined]
-    specs = [(f.name, field_type(*_RULES[f.name]), f.default)
-             for f in msgspec.structs.fields(cls)]  # type: ignore[arg-type]  # fmt: skip
-
-    def kept(k: str) -> bool:  # methods and constants, not the Struct's own machinery
-        return k not in names and (k == "__post_init__" or not k.startswith("__"))
-
-    namespace = {k: v for k, v in vars(cls).items() if kept(k)}
-    namespace["__doc__"] = cls.__doc__
-    return msgspec.defstruct(cls.__name__, specs, module=cls.__module__, namespace=namespace,
-                             frozen=True, forbid_unknown_fields=True)  # type: ignore[return-value]  # fmt: skip
+    """``cls`` again, each field typed by its rule."""
+    types = {name: field_type(*_RULES[name]) for name in cls.__struct_fields__}  # type: ignore[attr-defined]
+    return retyped(cls, types, frozen=True, forbid_unknown_fields=True)
 
 
 @_typed_by_rules

@@ -69,26 +69,37 @@ def type_of(schema: dict[str, Any]) -> Any:
     raise _NoExactForm(f"no msgspec form for {schema}")
 
 
-def typed_by_schema(cls: type[T]) -> type[T]:
-    """``cls`` (a Struct subclass of ``Message``) again, its fields typed by its ``SCHEMA``:
-    same name, fields, order, defaults, methods and class constants."""
+def retyped(cls: type[T], types: dict[str, Any], **config: Any) -> type[T]:
+    """``cls`` (a msgspec Struct) rebuilt with the field types ``types``: the same name, fields,
+    order, defaults, methods (``__post_init__`` too) and class constants; ``config`` is the
+    new Struct's options, beyond what it inherits from ``cls``'s bases."""
     specs: list[tuple[Any, ...]] = []
+    for f in msgspec.structs.fields(cls):  # type: ignore[arg-type]
+        if f.default is not msgspec.NODEFAULT:
+            specs.append((f.name, types[f.name], f.default))
+        elif f.default_factory is not msgspec.NODEFAULT:
+            specs.append((f.name, types[f.name], msgspec.field(default_factory=f.default_factory)))
+        else:
+            specs.append((f.name, types[f.name]))
+
+    def kept(k: str) -> bool:  # methods and constants, not the Struct's own machinery
+        return k not in types and (k == "__post_init__" or not k.startswith("__"))
+
+    namespace = {k: v for k, v in vars(cls).items() if kept(k)}
+    namespace["__doc__"] = cls.__doc__
+    return msgspec.defstruct(cls.__name__, specs, bases=cls.__bases__, module=cls.__module__,
+                             namespace=namespace, **config)  # type: ignore[return-value]  # fmt: skip
+
+
+def typed_by_schema(cls: type[T]) -> type[T]:
+    """``cls`` (a Struct subclass of ``Message``) again, its fields typed by its ``SCHEMA``."""
+    types: dict[str, Any] = {}
     exact = True
     for f in msgspec.structs.fields(cls):  # type: ignore[arg-type]
         try:
-            kind = type_of(describe(cls.SCHEMA[f.name]))  # type: ignore[attr-defined]
+            types[f.name] = type_of(describe(cls.SCHEMA[f.name]))  # type: ignore[attr-defined]
         except _NoExactForm:
-            kind, exact = f.type, False
-        if f.default is not msgspec.NODEFAULT:
-            specs.append((f.name, kind, f.default))
-        elif f.default_factory is not msgspec.NODEFAULT:
-            specs.append((f.name, kind, msgspec.field(default_factory=f.default_factory)))
-        else:
-            specs.append((f.name, kind))
-    fields = {spec[0] for spec in specs}
-    namespace = {k: v for k, v in vars(cls).items()
-                 if k not in fields and not (k.startswith("__") and k.endswith("__"))}  # fmt: skip
-    namespace["__doc__"] = cls.__doc__
-    namespace["WIRE_EXACT"] = exact
-    return msgspec.defstruct(cls.__name__, specs, bases=cls.__bases__, module=cls.__module__,
-                             namespace=namespace)  # type: ignore[return-value]  # fmt: skip
+            types[f.name], exact = f.type, False
+    new = retyped(cls, types)
+    new.WIRE_EXACT = exact  # type: ignore[attr-defined]
+    return new
