@@ -150,7 +150,9 @@ def test_dashboard_reads_the_bus(run_id):
         while app.scene is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert app.scene is not None
-        time.sleep(0.3)  # an update or two after the scene exists
+        # the scene exists before the rest of the page is built and its first refresh drawn
+        # (a loaded machine can take longer than any fixed pause): wait for that refresh
+        _wait(lambda: app.plots is not None and np.any(app.scene.robots.batched_positions != 0.0))
         nodes = app.server.scene._handle_from_node_name
         assert "/robots" in nodes and "/soil" in nodes and "/comm_chain" in nodes
         assert app.scene.robots.batched_positions.shape == (2, 3)

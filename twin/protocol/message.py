@@ -44,7 +44,7 @@ class Message(msgspec.Struct, tag_field="v", tag=SCHEMA_VERSION, forbid_unknown_
 
     def to_dict(self) -> dict[str, Any]:
         d = {"v": SCHEMA_VERSION}
-        for name in self.SCHEMA:  # the schema lists every field (dataclasses.fields is slow)
+        for name in self.SCHEMA:  # the schema lists every field, in their order
             d[name] = getattr(self, name)
         return d
 
@@ -70,7 +70,7 @@ class Message(msgspec.Struct, tag_field="v", tag=SCHEMA_VERSION, forbid_unknown_
         for name, check in cls.SCHEMA.items():
             if name not in d:
                 if name in optional_fields(cls):
-                    continue  # the dataclass default applies
+                    continue  # the field's default applies
                 raise WireError(f"{cls.__name__}.{name}: missing")
             try:
                 kwargs[name] = check(d[name])
