@@ -16,6 +16,18 @@ from twin.protocol.transport import free_tcp_endpoint, unix_endpoint, zenoh_conf
 _counter = itertools.count()
 
 
+def pytest_xdist_auto_num_workers(config) -> int | None:
+    """``-n auto`` (the default, pyproject.toml): one worker more than the cores this process
+    may use. The system tests spend about a third of their time waiting on real time (leases,
+    partitions, a twin running at 4x, a browser's page), so a worker beyond the cores fills
+    it: on this 2-core machine three workers ran the whole suite in 0.83-0.85 of the time of
+    two, side by side (417 and 438 s against 513 and 514 s), and four were slower again (507
+    s). ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides when it is set."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None  # xdist's own provider reads it
+    return len(os.sched_getaffinity(0)) + 1
+
+
 @pytest.fixture(scope="session")
 def _machine_lock(tmp_path_factory):
     """One lock file for every test process of this run (xdist workers share the parent of
