@@ -229,8 +229,21 @@ def code_version() -> str:
             text=True,
             timeout=10,
         ).stdout.strip()
+        # --no-optional-locks: status would otherwise take the index's lock to refresh it, and
+        # a session killed meanwhile (a campaign's worker, this call's own timeout) leaves
+        # .git/index.lock behind, which blocks every later git command in the user's checkout
         dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--", "twin", "robot_agent"],
+            [
+                "git",
+                "--no-optional-locks",
+                "-C",
+                str(root),
+                "status",
+                "--porcelain",
+                "--",
+                "twin",
+                "robot_agent",
+            ],  # fmt: skip
             capture_output=True,
             text=True,
             timeout=10,
