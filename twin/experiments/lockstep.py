@@ -22,7 +22,9 @@ def run_direct(config: RunConfig, progress: Progress | None = None) -> dict[str,
     ids = list(range(1, config.robots + 1))
     agents = {r: RobotAgent(r, config) for r in ids}
     frames = world.reset()
-    last_peers: dict[int, Any] = {}  # robot -> Peer of the last peer tick
+    # each robot's view of the others' peer messages of the last peer tick: it changes only at
+    # peer ticks, so it is built then, not every step (agents only read it)
+    others: dict[int, dict[int, Any]] = {r: {} for r in ids}
     peers_expected: list[int] = []
     while not world.done:
         tick = world.tick
@@ -31,13 +33,12 @@ def run_direct(config: RunConfig, progress: Progress | None = None) -> dict[str,
         for r in ids:
             frame = frames[r]
             frame.peers_expected = peers_expected
-            others = {j: p for j, p in last_peers.items() if j != r} if tick else {}
-            out = agents[r].step(frame, others)
+            out = agents[r].step(frame, others[r])
             acts[r] = out.act
             if out.peer is not None:
                 fresh[r] = out.peer
         if tick % P.PEER_EVERY == 0:
-            last_peers = fresh
+            others = {r: {j: p for j, p in fresh.items() if j != r} for r in ids}
             peers_expected = sorted(acts)
         else:
             peers_expected = []

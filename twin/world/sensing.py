@@ -218,15 +218,17 @@ class Sensors:
         np.divide(1.0, inv, out=inv)
         tt = self._b - o[:, None, :]
         tt *= inv[:, None, :]  # slab parameters (axis, side and box, ray)
-        tx0, tx1, ty0, ty1 = tt[0, :m], tt[0, m:], tt[1, :m], tt[1, m:]
+        near = np.minimum(tt[:, :m], tt[:, m:])  # (axis, box, ray): entering each slab
+        far = np.maximum(tt[:, :m], tt[:, m:])  # and leaving it
         t_all = self._t  # rows: boxes, then robot bodies; columns: rays
         t_box = t_all[:m]
-        np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1), out=t_box)
-        t_far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+        np.maximum(near[0], near[1], out=t_box)
+        t_far = np.minimum(far[0], far[1])
         np.maximum(t_box, 0.0, out=t_box)
         np.putmask(t_box, t_far < t_box, np.inf)
         if not _any_pair_within(xs, ys, P.PROXIMITY_RANGE + 2.0 * r):
-            res = t_box.min(axis=0)  # no body is within any ray's reach: walls and soil only
+            # no body is within any ray's reach: walls and soil only
+            res = np.minimum.reduce(t_box, axis=0)
             np.minimum(res, P.PROXIMITY_RANGE, out=res)
             return res.reshape(n, N_RAYS).tolist()
         # Robot circles. A ray leaves its robot's centre radially, so with D = c_j - c_ray and
@@ -246,7 +248,7 @@ class Sensors:
         t_bot -= r
         np.maximum(t_bot, 0.0, out=t_bot)
         np.putmask(t_bot, disc < 0.0, np.inf)
-        res = t_all.min(axis=0)
+        res = np.minimum.reduce(t_all, axis=0)
         np.minimum(res, P.PROXIMITY_RANGE, out=res)
         return res.reshape(n, N_RAYS).tolist()
 
