@@ -125,7 +125,7 @@ class RobotAgent:
             self._after_loc(loc)
         if peer_tick:
             pf.handshake(sense, peers)
-        if any(s.startswith("motor") for s in sense.serviced):
+        if sense.serviced and any(s.startswith("motor") for s in sense.serviced):
             self.drive.reset()  # its motors are as new
         self.drive.observe(self._wheel_cmd, sense.wheel_mps)
 
