@@ -214,14 +214,22 @@ def run_campaign(
     return collect(campaign, out)
 
 
-def code_version() -> str:
-    """The code that runs a session: its git commit (``-dirty`` with uncommitted changes) and
-    the model's version, so that a results page names what made its runs."""
+#: ``git status`` of the model's code: uncommitted changes there make a session's code "-dirty"
+_MODEL_STATUS = ("status", "--porcelain", "--", "twin", "robot_agent")
+
+
+#: the checkout this package runs from (twin/experiments/runs.py: three levels up)
+CHECKOUT = Path(__file__).resolve().parents[2]
+
+
+def code_version(root: Path = CHECKOUT) -> str:
+    """The code that runs a session: its git commit (``-dirty`` with uncommitted changes to the
+    model's code, twin/ and robot_agent/, of the checkout ``root``) and the model's version, so
+    that a results page names what made its runs."""
     import subprocess
 
     from twin.protocol import params
 
-    root = Path(__file__).resolve().parent.parent
     try:
         head = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
@@ -233,17 +241,7 @@ def code_version() -> str:
         # a session killed meanwhile (a campaign's worker, this call's own timeout) leaves
         # .git/index.lock behind, which blocks every later git command in the user's checkout
         dirty = subprocess.run(
-            [
-                "git",
-                "--no-optional-locks",
-                "-C",
-                str(root),
-                "status",
-                "--porcelain",
-                "--",
-                "twin",
-                "robot_agent",
-            ],  # fmt: skip
+            ["git", "--no-optional-locks", "-C", str(root), *_MODEL_STATUS],
             capture_output=True,
             text=True,
             timeout=10,
