@@ -49,14 +49,6 @@ def _rss_mb() -> float:
     return float("nan")
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 # --- 1. real-time factor with and without a dashboard --------------------------------------------
 
 
@@ -67,7 +59,7 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
     from twin.experiments.files import dumps_result
     from twin.launch.runner import spawn_agents, stop_processes
     from twin.protocol.config import RunConfig
-    from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+    from twin.protocol.transport import free_port, free_tcp_endpoint, zenoh_config
     from twin.world.node import WorldNode
 
     config = RunConfig(scenario="combined", robots=robots, seed=1, duration=duration,
@@ -82,7 +74,7 @@ def one_twin(robots: int, duration: float, dashboard: bool) -> dict:
             if dashboard:
                 from dashboard.app import DashboardApp
 
-                app = DashboardApp(session, config.run_id, port=_free_port())
+                app = DashboardApp(session, config.run_id, port=free_port())
                 client = WsClient(app.server.get_port())
             started = {}
 
@@ -213,7 +205,7 @@ def feed(
 
     from dashboard.app import DashboardApp
     from twin.protocol.config import RunConfig
-    from twin.protocol.transport import in_memory_config
+    from twin.protocol.transport import free_port, in_memory_config
     from twin.protocol.wire import Keys
     from twin.world.world import World
 
@@ -229,7 +221,7 @@ def feed(
     # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
     tape = record_tape(world, robots, 300)
 
-    app = DashboardApp(session, config.run_id, port=_free_port())
+    app = DashboardApp(session, config.run_id, port=free_port())
     refreshes: list[float] = []
     cost: list[float] = []
     _time_refreshes(app, refreshes, cost)

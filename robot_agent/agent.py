@@ -117,6 +117,8 @@ class RobotAgent:
         on peer ticks, and the drive watch."""
         if sense.serviced:
             pf.serviced(sense.serviced, tick)
+            if any(s.startswith("motor") for s in sense.serviced):
+                self.drive.reset()  # its motors are as new
         pf.observe(sense, self._wheel_cmd)
         if self._tool_check and self._record_check is not None:
             self._record_check(sense)
@@ -125,8 +127,6 @@ class RobotAgent:
             self._after_loc(loc)
         if peer_tick:
             pf.handshake(sense, peers)
-        if sense.serviced and any(s.startswith("motor") for s in sense.serviced):
-            self.drive.reset()  # its motors are as new
         self.drive.observe(self._wheel_cmd, sense.wheel_mps)
 
     def _with_peer_messages(

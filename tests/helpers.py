@@ -401,11 +401,3 @@ class LossyUdpLink:
             if self._keep():
                 with contextlib.suppress(OSError):
                     self._front.sendto(data, client)
-
-
-def free_port() -> int:
-    """A loopback TCP port that is free right now (a web server's; zenoh's endpoints have
-    twin.protocol.transport.free_tcp_endpoint)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]

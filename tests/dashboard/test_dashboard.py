@@ -27,11 +27,10 @@ from dashboard.operator import is_loopback, token_ok
 from dashboard.panels import panel_state, pfddr_table, robot_table, waiting_robots
 from dashboard.scene import STATE_COLOURS, SwarmScene, comm_chain_segments
 from robot_agent.node import AgentNode
-from tests.helpers import free_port
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
 from twin.protocol.site import layout
-from twin.protocol.transport import in_memory_config, zenoh_config
+from twin.protocol.transport import free_port, free_tcp_endpoint, in_memory_config, zenoh_config
 from twin.protocol.wire import AgentState, WorldState
 from twin.world.node import WorldNode
 
@@ -207,7 +206,7 @@ def _agent_pids(parent: int) -> list[int]:
 
 def test_up_serves_the_dashboard_and_cleans_up():
     port = free_port()
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = free_tcp_endpoint()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [

@@ -18,9 +18,8 @@ from dashboard.plots import believed_dc
 from dashboard.scene import STATE_COLOURS
 from robot_agent.detectors.pfddr import thresholds
 from tests.dashboard.test_dashboard import FakeBrowser, _wait
-from tests.helpers import free_port
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import in_memory_config
+from twin.protocol.transport import free_port, in_memory_config
 from twin.protocol.wire import AgentState, Event, RunInfo, WorldState
 from twin.world.node import WorldNode
 

@@ -14,8 +14,7 @@ import zenoh
 
 import dashboard.app as app_module
 from dashboard.app import DashboardApp
-from tests.helpers import free_port
-from twin.protocol.transport import in_memory_config
+from twin.protocol.transport import free_port, in_memory_config
 from twin.protocol.wire import Keys, WorldState
 
 

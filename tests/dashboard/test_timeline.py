@@ -16,11 +16,10 @@ from dashboard.app import DashboardApp
 from dashboard.timeline import position_s, timeline_text
 from tests.dashboard.test_dashboard import FakeBrowser
 from tests.dashboard.test_dashboard import _wait as _wait_s
-from tests.helpers import free_port
 from twin.launch.recording import Recording
 from twin.launch.replay import Replay
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import in_memory_config
+from twin.protocol.transport import free_port, in_memory_config
 from twin.protocol.wire import ReplayStatus
 from twin.world.node import WorldNode
 

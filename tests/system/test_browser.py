@@ -22,8 +22,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from tests.helpers import free_port
-from twin.protocol.transport import zenoh_config
+from twin.protocol.transport import free_port, free_tcp_endpoint, zenoh_config
 from twin.protocol.wire import AgentState, Keys, WorldState, decode
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -67,7 +66,7 @@ class Twin:
 
     def __init__(self):
         self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.endpoint = free_tcp_endpoint()
         # ideal: no wear of its own, so the one fault is the one the operator injects
         cmd = [sys.executable, "-m", "twin.launch", "up", "--robots", "5", "--speed", "4",
                "--scenario", "ideal", "--demo", "--maintenance", "operator",

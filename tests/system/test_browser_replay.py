@@ -16,10 +16,9 @@ import time
 import pytest
 import zenoh
 
-from tests.helpers import free_port
 from tests.system import test_browser as tb
 from twin.protocol import wire
-from twin.protocol.transport import free_tcp_endpoint, zenoh_config
+from twin.protocol.transport import free_port, free_tcp_endpoint, zenoh_config
 
 pytestmark = [
     pytest.mark.browser,

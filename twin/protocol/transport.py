@@ -194,12 +194,16 @@ def in_memory_config() -> zenoh.Config:
     return zenoh_config(mode="peer", listen=(), connect=())
 
 
-def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
-    """A loopback TCP endpoint on a port that is free right now."""
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port on ``host`` (loopback by default) that is free right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
-        port = s.getsockname()[1]
-    return f"tcp/{host}:{port}"
+        return s.getsockname()[1]
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A loopback TCP endpoint on a port that is free right now."""
+    return f"tcp/{host}:{free_port(host)}"
 
 
 def unix_endpoint(directory: str | None = None) -> str:
