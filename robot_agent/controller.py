@@ -43,6 +43,7 @@ it draws a new lateral target).
 from __future__ import annotations
 
 from robot_agent.diagnostics import ToolCheck
+from robot_agent.home_reserve import ReturnMeter
 from robot_agent.motion import (  # noqa: F401  (wheels_from is part of this API)
     _R,
     BLOCKED_S,
@@ -105,6 +106,9 @@ class Controller(Trips):
         self.need_charge = False
         self.hold = ""  # why forward motion was held this step: "spacing", "chain" or ""
         self.at_home = False
+        # robot_agent.home_reserve: the draw on the way home, and a stop short of the slot
+        self._meter = ReturnMeter()
+        self._short_stop = False
         self.face_y = AXIS_Y
         self._goal = 0
         self._wps: list[tuple[float, float]] | None = None
@@ -171,6 +175,8 @@ class Controller(Trips):
             self._begin(RETURN)
         if f.battery <= P.LOW_BATTERY:
             self.need_charge = True
+        if self.task == RETURN:
+            self._meter.add(f.power, f.wheel_mps)
         self._peers = peers
         self._mouth_dead, self._mouth_hi = self._mouth_passage(peers)
         must_return = self.need_charge or bool(flags) or f.recall or self.barred
@@ -217,6 +223,7 @@ class Controller(Trips):
             self._departed = False
             self._waited = 0
             self._leave_key = None
+        self._meter.reset()
         self.at_home = False
         self._retreat = False
         self.task = task
@@ -268,6 +275,9 @@ class Controller(Trips):
             if f.battery < CHARGED:
                 return RECHARGE
             self.need_charge = False
+        if self._short_stop:  # charged in the aisle (robot_agent.home_reserve): on to the slot
+            self._short_stop, self._wps = False, None
+            return self._begin(RETURN)  # (or, with nothing to be serviced for, back to work)
         if flags:
             return WAIT_OPERATOR if f.waiting_operator else MAINTENANCE
         if f.recall:

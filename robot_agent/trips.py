@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from robot_agent.home_reserve import ReturnMeter
 from robot_agent.motion import ZONE_STOP_GAP
 from robot_agent.states import LEAVE_ZONE, PASSED, RETURN, TO_FACE
 from robot_agent.traffic import (
@@ -26,6 +27,7 @@ from robot_agent.traffic import (
     rear_clear,
 )
 from robot_agent.zone_traffic import (
+    AISLE_X,
     ENTRY_WAIT_X,
     MOUTH_X,
     WAYPOINT_TOL_M,
@@ -67,6 +69,9 @@ class Trips(ZoneTraffic):
     _departed: bool  # has set off from its slot
     _retreat: bool  # back to the slot: one coming home met in the aisle goes first
     _waited: int  # steps waited at the slot to leave
+    need_charge: bool
+    _meter: ReturnMeter  # the draw on the way home (robot_agent.home_reserve)
+    _short_stop: bool  # its slot out of reach: it charges in the aisle first
 
     if TYPE_CHECKING:  # the controller's
 
@@ -232,6 +237,13 @@ class Trips(ZoneTraffic):
         desired = _atan2(y_t - y, LOOKAHEAD_M)
         return self._move(f, loc, desired, V_CRUISE, bool(self.hold), face_mode)
 
+    def _short_of_slot(self, f, x: float, y: float) -> bool:
+        """Stop short of the slot (robot_agent.home_reserve)? Once decided, until charged."""
+        assert self._wps is not None
+        if not self._short_stop and self._meter.out_of_reach(f.battery, [(x, y), *self._wps]):
+            self._short_stop = self.need_charge = True
+        return self._short_stop
+
     def _give_up_trip(self) -> tuple[float, float]:
         """Dead robots abreast leave no way to the face: go home and wait for a person."""
         self.barred = True
@@ -277,6 +289,9 @@ class Trips(ZoneTraffic):
         if self._wps is None or dead != self._route_dead or self._replan:
             self._wps = self._route_in(x, y, peers)
             self._wp_i = 0
+            if not dead and self._wps and self._short_of_slot(f, x, y):
+                # its own draw says the slot is out of reach: charge at the aisle's nearest place
+                self._wps = [(min(x, AISLE_X), max(-self._zone_y, min(self._zone_y, y)))]
         self._replan = False
         if not self._wps:
             self._stranded = True  # dead robots bar the mouth: wait here for a person

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from robot_agent import zone_route
+from robot_agent import home_reserve, zone_route
 from robot_agent.motion import TRAP_TRIES, ZONE_STOP_GAP, Motion
 from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE
 from robot_agent.traffic import OBSTACLES, PASSAGE_PAD_M, PASSAGE_WAIT_M, passage_wait
@@ -28,7 +28,6 @@ PARKED_X = -0.3  # a robot behind this line (x < -0.3) in the zone is at its slo
 MOUTH_CLEAR_X = 0.6  # robots nearer the mouth than this in the corridor block a departure
 ZONE_ENTRY_X = 0.05  # below this a returning robot follows the zone route
 ENTRY_WAIT_X = 0.4  # a returning robot waits here while the aisle is taken
-#: A returning robot plans its way in from here when a dead robot lies in the mouth or the aisle
 AT_SLOT_M = 0.06  # a dead robot this near its own home slot is parked, out of everyone's way
 QUEUE_TIE_M = 0.05  # two robots waiting at the mouth this close in x go by id
 MEET_M = 0.5  # a robot leaving this near one coming home in the aisle goes back to its slot
@@ -80,22 +79,22 @@ class ZoneTraffic(Motion):
         """May a robot parked at ``(x0, y0)`` set off? Not while another robot moves in the zone's
         aisle or mouth, or is within ``MOUTH_CLEAR_X`` of the mouth in the corridor, or while
         a robot that has waited longer (ties: lower id) is also parked waiting to leave. A robot
-        parked in the aisle (dead robots put its slot out of reach) stands in everyone's way:
-        it goes before the robots waiting to leave and before those waiting outside the one-way
-        mouth (they wait for it), after only those already on their way through."""
-        mine = (self._leave_key, self.robot_id)
-        since = self._leaving_since
-        in_aisle = x0 > PARKED_X
+        parked in the aisle (its slot out of reach: dead robots, or too little charge) stands in
+        everyone's way: it goes before the robots waiting to leave and before those waiting at
+        the mouth (they wait for it), after only those already on their way through."""
+        mine, since, in_aisle = (self._leave_key, self.robot_id), self._leaving_since, x0 > PARKED_X
+        short = in_aisle and not self._mouth_dead  # short of its slot (robot_agent.home_reserve)
         # a dead robot in the mouth or the aisle leaves one way through: one robot at a time
         # in it, and those coming home that wait at its end go first
         degraded, hi = bool(self._mouth_dead), self._mouth_hi
-        clear_x = hi if degraded else MOUTH_CLEAR_X
-        wait_x = hi + PASSAGE_WAIT_M
+        clear_x, wait_x = (hi if degraded else MOUTH_CLEAR_X), hi + PASSAGE_WAIT_M
         mouth_d = math.hypot(x0 - ZONE_ENTRY_X, y0)
         for j, p in peers.items():
             if p.state in OBSTACLES or (in_aisle and j in since):
                 continue
             x = p.x
+            if short and p.state in HOMEWARD and x >= ZONE_ENTRY_X - QUEUE_TIE_M:
+                continue  # it waits at the mouth for this one (``_aisle_taken``)
             if (
                 in_aisle
                 and x < 0.0
@@ -223,7 +222,7 @@ class ZoneTraffic(Motion):
         for j, q in peers.items():
             if j == p.robot:
                 continue
-            if PARKED_X < q.x < ZONE_ENTRY_X and q.state in AISLE_USERS:
+            if PARKED_X < q.x < ZONE_ENTRY_X and self._uses_aisle(q.state):
                 return True
             if q.state in HOMEWARD and ZONE_ENTRY_X <= q.x < p.x - QUEUE_TIE_M:
                 return True
@@ -255,13 +254,18 @@ class ZoneTraffic(Motion):
                 return p
         return None
 
+    def _uses_aisle(self, state: str) -> bool:
+        """A robot in the aisle in ``state`` holds it: on its way through, or (no dead robots
+        about) parked short of its slot to charge (robot_agent.home_reserve)."""
+        return state in AISLE_USERS or (not self._mouth_dead and state in home_reserve.PARKED)
+
     def _aisle_taken(self, loc, peers) -> bool:
         """Another robot is in the zone off its slot (in the aisle or the mouth) on its way
         through, or another robot coming home is ahead of this one at the mouth (nearer the zone
         by ``QUEUE_TIE_M``; within it, the lower id): one robot at a time in the aisle."""
         x, me = loc.x, self.robot_id
         for j, p in peers.items():  # an outgoing robot there is giving way, not taking the aisle
-            if PARKED_X < p.x < ZONE_ENTRY_X and p.state in AISLE_USERS:
+            if PARKED_X < p.x < ZONE_ENTRY_X and self._uses_aisle(p.state):
                 return True
             if (
                 p.state in HOMEWARD
@@ -358,9 +362,8 @@ class ZoneTraffic(Motion):
 
     def _route_in(self, x: float, y: float, peers) -> list[tuple[float, float]]:
         hx, hy = self.home
-        # home, or else the slot of a robot that died away from it, or a place in the aisle
-        # nearest home (charging works anywhere in the zone; parked in the aisle, a robot
-        # blocks it only until it is charged and leaves)
+        # home, or the slot of a robot that died away from it, or the aisle's place nearest home
+        # (charging works anywhere in the zone; parked in the aisle, it blocks it until charged)
         goals = [self.home] + [
             self.layout.home_slot(j)
             for j in sorted(self._mouth_dead)

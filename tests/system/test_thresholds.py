@@ -47,3 +47,15 @@ def test_without_pfddr_motor_faults_kill_robots():
     )
     assert result["detections"] == []
     assert result["robots_depleted"] >= 1
+
+
+def test_with_pfddr_the_robot_flagged_at_the_deepest_face_gets_home():
+    # docs/model.md, section 6 (model version 6): robot 1, flagged at the deepest face with
+    # degraded motors and a block, entered the zone with 11 % and died 0.4 m short of its slot,
+    # the farthest. Now its own draw tells it so and it charges in the aisle first.
+    result = run_direct(
+        RunConfig(scenario="motor", faulty=5, pfddr=True, seed=960294605432692897, duration=900.0)
+    )
+    assert result["robots_depleted"] == 0
+    assert result["deadlocks"] == 0
+    assert any(d["subsystem"] == "motor" and d["robot"] == 1 for d in result["detections"])

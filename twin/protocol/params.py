@@ -20,7 +20,9 @@ import math
 #:    blocked; a robot trapped among dead robots waits for a person (counted: ``stranded``).
 #: 6: issue 11: a robot parked in the aisle goes before those waiting outside a one-way mouth
 #:    (they wait for it, ``_waits_at_mouth``): no wait-for cycle between them.
-MODEL_VERSION = 6
+#: 7: issue 11: a robot whose own draw says its slot is out of reach charges at the zone aisle's
+#:    nearest place first (robot_agent.home_reserve); the others wait at the mouth for it.
+MODEL_VERSION = 7
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.
