@@ -10,13 +10,14 @@
    deterministic, so both must give the same results; the benchmark says whether they did.
 2. A 20-robot, 100-block feed: 30 simulated s of a real ``World`` of 20 robots (a block dug
    each second), recorded up front and played in a loop, its ``WorldState`` and each robot's
-   ``AgentState`` published at 10 Hz onto an in-memory bus where a ``DashboardApp`` with a
-   connected client shows them. Reported: the dashboard's update rate (refreshes per second
-   with new data), the cost of one refresh, the messages per second its client receives, and
-   the process's RSS sampled over the run (it must not grow). With ``--browser`` (and
-   ``/usr/bin/chromium``), headless chromium is the client: reported are how often the page's
-   text of the world's clock changes (each refresh advances it: updates received and rendered
-   in the browser) and its frames drawn per second.
+   ``AgentState`` published at 10 Hz (times ``--feed-speed``: a twin running faster than real
+   time publishes faster; the dashboard refreshes at most ``UPDATE_HZ``, 12 a second) onto an
+   in-memory bus where a ``DashboardApp`` with a connected client shows them. Reported: the
+   dashboard's update rate (refreshes per second with new data), the cost of one refresh, the
+   messages per second its client receives, and the process's RSS sampled over the run (it
+   must not grow). With ``--browser`` (and ``/usr/bin/chromium``), headless chromium is the
+   client: reported are how often the page's text of the world's clock changes (each refresh
+   advances it: updates received and rendered in the browser) and its frames drawn per second.
 
 Each measurement runs in its own child process (a process that has opened zenoh must not fork
 agents, and RSS is then the dashboard's own).
@@ -199,8 +200,10 @@ def feed(
     browser: bool,
     viewport: tuple[int, int] = (1600, 1000),
     dpr: float | None = None,
+    speed: float = 1.0,
 ) -> dict:
-    """A DashboardApp fed by a real World of ``robots`` robots; its rates and RSS over time."""
+    """A DashboardApp fed by a real World of ``robots`` robots (played back at ``speed`` x real
+    time); its rates and RSS over time."""
     import zenoh
 
     from dashboard.app import DashboardApp
@@ -225,8 +228,8 @@ def feed(
     refreshes: list[float] = []
     cost: list[float] = []
     _time_refreshes(app, refreshes, cost)
-    pub = threading.Thread(target=publish_tape, daemon=True,
-                           args=(session, keys, config, robots, tape, stop, info))  # fmt: skip
+    tape_args = (session, keys, config, robots, tape, stop, info, speed)
+    pub = threading.Thread(target=publish_tape, daemon=True, args=tape_args)
     pub.start()
     page = pw = client = None
     if browser:
@@ -264,6 +267,16 @@ def _viewport(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _feed_speed(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = float("nan")
+    if not 0.1 <= x <= 10.0:
+        raise argparse.ArgumentTypeError(f"--feed-speed: a number in [0.1, 10], got {text!r}")
+    return x
+
+
 def _child(args: list[str]) -> dict:
     out = subprocess.run([sys.executable, "-m", "bench.dashboard", *args], capture_output=True,
                          text=True, check=False)  # fmt: skip
@@ -298,7 +311,7 @@ def _report_feed(args, f: dict) -> None:
     client = "chromium" if args.browser else "websocket client"
     print(
         f"# 2. feed: {f['robots']} robots, {f['blocks']} blocks, {args.feed_s:.0f} wall s, "
-        f"client: {client}"
+        f"at {args.feed_speed:g}x real time, client: {client}"
     )
     print(f"dashboard refreshes       {f['refresh_hz']:8.2f} Hz (new data each)")
     print(
@@ -318,7 +331,7 @@ def _report_feed(args, f: dict) -> None:
         )
     print(
         f"feed publishes            {f['world_ticks_per_s'] / 10:8.1f} Hz of WorldState "
-        "(the refresh rate's ceiling)"
+        "(the refresh rate's ceiling, up to the dashboard's own)"
     )
     print(
         f"RSS                       {rss[0]:8.1f} MB first, {last:.1f} MB last; peak of the "
@@ -331,11 +344,13 @@ def _report_feed(args, f: dict) -> None:
             f"page JS heap              {heap[0]:8.1f} MB first, {heap[-1]:.1f} MB last; peak "
             f"of the second half - peak of the first: {max(heap[h:]) - max(heap[:h]):+.1f} MB"
         )
-    ceiling = f["world_ticks_per_s"] / 10
-    ok = f["refresh_hz"] >= 0.9 * min(10.0, ceiling) and last - first < 20.0
+    from dashboard.app import UPDATE_HZ  # (here: the twin's children need no viser)
+
+    ceiling = min(f["world_ticks_per_s"] / 10, UPDATE_HZ)
+    ok = f["refresh_hz"] >= 0.9 * ceiling and last - first < 20.0
     print(
-        f"# a refresh for every WorldState (within 10 %) and bounded memory: "
-        f"{'yes' if ok else 'NO'}"
+        f"# a refresh for every WorldState up to the dashboard's {UPDATE_HZ:g} Hz (within 10 %) "
+        f"and bounded memory: {'yes' if ok else 'NO'}"
     )
 
 
@@ -352,13 +367,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dpr", type=float, default=None,
                    help="viser's fixed device-pixel ratio (URL ?fixedDpr=): 0.5 quarters the "
                    "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
+    p.add_argument("--feed-speed", type=_feed_speed, default=1.0, metavar="X",
+                   help="the feed as a twin at X times real time publishes it: WorldState at "
+                   "10 X Hz, X in [0.1, 10] (default 1)")  # fmt: skip
     p.add_argument("--skip-twin", action="store_true", help="only the feed test")
     p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child == "feed":
-        print(
-            json.dumps(feed(args.feed_robots, args.feed_s, args.browser, args.viewport, args.dpr))
-        )
+        a = args
+        print(json.dumps(feed(a.feed_robots, a.feed_s, a.browser, a.viewport, a.dpr, a.feed_speed)))
         return 0
     if args.child:
         print(json.dumps(one_twin(args.robots, args.duration, args.child == "twin-dashboard")))
@@ -374,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
              str(args.feed_s), "--viewport", "x".join(map(str, args.viewport))]  # fmt: skip
     fargs += ["--browser"] if args.browser else []
     fargs += ["--dpr", str(args.dpr)] if args.dpr else []
+    fargs += ["--feed-speed", str(args.feed_speed)]
     _report_feed(args, _child(fargs))
     return 0
 

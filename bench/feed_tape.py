@@ -38,15 +38,18 @@ def record_tape(world, robots: int, periods: int) -> list[tuple[bytes, list[byte
     return out
 
 
-def publish_tape(session, keys, config, robots: int, tape, stop, info: dict) -> None:
-    """Play ``tape`` in a loop at 10 Hz onto the bus, as the world publishes, until ``stop``."""
+def publish_tape(
+    session, keys, config, robots: int, tape, stop, info: dict, speed: float = 1.0
+) -> None:
+    """Play ``tape`` in a loop onto the bus until ``stop``, at 10 Hz times ``speed``: as the
+    world publishes (a WorldState every 0.1 simulated s) when it runs at ``speed`` x real time."""
     from twin.protocol.wire import RunInfo
 
     pub_state = session.declare_publisher(keys.world_state)
     pub_run = session.declare_publisher(keys.world_run)
     pubs = {r: session.declare_publisher(keys.state(r)) for r in range(1, robots + 1)}
     run = RunInfo("running", 0, 0.0, config.to_dict(), "bench").to_msgpack()
-    period = 0.1  # 10 Hz, as the world publishes
+    period = 0.1 / speed
     next_t = t0 = time.monotonic()
     sent = 0
     while not stop.is_set():
