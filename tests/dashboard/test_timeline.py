@@ -111,10 +111,15 @@ def test_the_slider_play_and_speed_steer_the_replay_but_not_for_a_viewer():
         replay.pause()
         for v in (0.05, 0.1, 0.15, 0.2):
             browser.set(timeline.slider, value=v)
+        # (on a busy machine the last move may still be on its way when the first seeks are
+        # done: wait for the replay to settle where the last move put it, or time out)
         assert _wait(
-            lambda: replay.seeks >= 2 and not timeline._in_flight and not timeline._pending
-        )
-        assert replay.status().position_s == pytest.approx(0.2)
+            lambda: (
+                not timeline._in_flight
+                and not timeline._pending
+                and replay.status().position_s == pytest.approx(0.2)
+            )
+        ), f"the last move did not win: at {replay.status().position_s} s"
         assert 2 <= replay.seeks <= 5 and timeline.seeks_sent == replay.seeks
     finally:
         if browser is not None:
