@@ -7,7 +7,7 @@ import pytest
 
 from robot_agent.home_reserve import MIN_METERED_M, ZONE_ROUTE_MARGIN, ReturnMeter
 from robot_agent.zone_traffic import AISLE_X
-from tests.helpers import agent_at, forward
+from tests.helpers import agent_at, forward, frame_at
 from tests.helpers import peer_at as peer
 from tests.helpers import run_at as run
 from twin.protocol import params as P
@@ -88,8 +88,6 @@ def test_charged_in_the_aisle_it_goes_back_to_work_or_on_to_its_slot_if_flagged(
 
 
 def _frame(battery: float):
-    from tests.helpers import frame_at
-
     return frame_at(0, (AISLE_X, 0.2), battery=battery, payload=0.0)
 
 
