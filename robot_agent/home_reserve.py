@@ -33,8 +33,6 @@ from twin.protocol import params as P
 ZONE_ROUTE_MARGIN = 2.0
 #: Below this distance home the trip has measured too little to judge by: no short stop.
 MIN_METERED_M = 0.5
-#: The states of a robot standing in the zone (the aisle, when it stopped short of its slot).
-PARKED = ("deposit", "recharge", "maintenance", "wait_operator")
 
 
 class ReturnMeter:

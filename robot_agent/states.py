@@ -37,3 +37,5 @@ PASSED = (RETURN, LOST, DEAD, IMMOBILE, WAIT_OPERATOR)
 #: robots that will not come and extend the comm chain of a robot held by it
 STANDING = (DEAD, IMMOBILE, WAIT_OPERATOR)
 AISLE_USERS = (RETURN, LOST, LEAVE_ZONE)  # robots on their way through the zone's aisle
+#: robots standing in the zone (in its aisle when they stopped short of their slot to charge)
+ZONE_PARKED = (DEPOSIT, RECHARGE, MAINTENANCE, WAIT_OPERATOR)

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 
-from robot_agent import home_reserve, zone_route
+from robot_agent import zone_route
 from robot_agent.motion import TRAP_TRIES, ZONE_STOP_GAP, Motion
-from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE
+from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE, ZONE_PARKED
 from robot_agent.traffic import OBSTACLES, PASSAGE_PAD_M, PASSAGE_WAIT_M, passage_wait
 from twin.protocol import params as P
 from twin.protocol.site import Layout
@@ -257,7 +257,7 @@ class ZoneTraffic(Motion):
     def _uses_aisle(self, state: str) -> bool:
         """A robot in the aisle in ``state`` holds it: on its way through, or (no dead robots
         about) parked short of its slot to charge (robot_agent.home_reserve)."""
-        return state in AISLE_USERS or (not self._mouth_dead and state in home_reserve.PARKED)
+        return state in AISLE_USERS or (not self._mouth_dead and state in ZONE_PARKED)
 
     def _aisle_taken(self, loc, peers) -> bool:
         """Another robot is in the zone off its slot (in the aisle or the mouth) on its way
