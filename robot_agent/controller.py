@@ -224,6 +224,9 @@ class Controller(Trips):
             self._waited = 0
             self._leave_key = None
         self._meter.reset()
+        # a new task begins a new row of attempts: those of the last trip (on loaded wheels
+        # failing, say) say nothing of the way out of where this one starts
+        self._trap_tries, self._trapped_by = 0, None
         self.at_home = False
         self._retreat = False
         self.task = task

@@ -88,6 +88,7 @@ class Motion:
     _replan: bool  # blocked on a zone route: plan it again
     _spin_dir: int  # direction of a turn in place (0: none)
     _trap_tries: int  # blocked attempts in a row that got nowhere
+    immobile: bool  # robot_agent.drive_watch's verdict on its own wheels
     _trap_anchor: tuple[float, float]  # where the first of them began
 
     if TYPE_CHECKING:  # the controller's
@@ -200,9 +201,11 @@ class Motion:
             self._anchor = (x, y)
             self._blocked = 0
             self._block_limit = self._draw_block_limit()
-            if not self._trap_tries:
-                self._trap_anchor = (x, y)
-            self._trap_tries += 1
+            if not self.immobile:  # (its own wheels held it: the attempt says nothing of
+                # the bodies around it, robot_agent.zone_traffic ``_trapped``)
+                if not self._trap_tries:
+                    self._trap_anchor = (x, y)
+                self._trap_tries += 1
             if obstructed:
                 self._backoff_m = BACKOFF_M
             if self._wps:

@@ -53,7 +53,6 @@ class ZoneTraffic(Motion):
     lane: float  # |y| of the lanes
     face_half: float  # |y| a robot's centre can reach at the face
     _zone_y: float  # |y| a route in the zone's aisle keeps within
-    immobile: bool  # robot_agent.drive_watch's verdict on its own wheels
     _goal: int  # where the current route leads (0: nowhere yet)
     _wp_i: int  # the waypoint of ``_wps`` being approached
     _leave_key: int | None  # since which peer tick this robot has waited to leave

@@ -510,6 +510,24 @@ def test_a_robot_trapped_among_dead_robots_waits_for_a_person_and_tries_again_wh
     wedged = [0.04, 0.03, 0.04, 0.05, 0.03, 0.03, 0.05]
     states = [a.step(frame(k, xy, proximity_m=wedged), dead).act.state for k in range(3000)]
     assert "wait_operator" not in states and states[-1] == "immobile"
+    # and those attempts do not count once its wheels move it again: it gets fresh ones
+    # (model version 8: a robot home on failing loaded wheels was held as trapped at once)
+    wheels, states = [0.0, 0.0], []
+    for k in range(3000, 4000):
+        act = a.step(frame(k, xy, proximity_m=wedged, wheel_mps=wheels), dead).act
+        states.append(act.state)
+        wheels = list(act.wheel_mps)
+    assert states[-1] != "immobile" and "wait_operator" not in states
+
+
+def test_a_new_task_begins_a_new_row_of_attempts():
+    dead = _dead((0.84, 0.11), (1.34, 0.14), (1.82, -0.07))
+    xy = (1.14, 0.05)
+    a, states = _wedged_at(xy, dead, 3000)
+    assert states[-1] == "wait_operator"
+    a.controller._begin("return")  # (what its transitions do: given up, say, or recalled)
+    out = a.step(frame(3000, xy, proximity_m=[0.04, 0.03, 0.04, 0.05, 0.03, 0.03, 0.05]), dead)
+    assert out.act.state != "wait_operator" and a.controller.hold != "trapped"
 
 
 def test_the_world_counts_robots_stranded_in_the_corridor_for_a_person():

@@ -22,7 +22,9 @@ import math
 #:    (they wait for it, ``_waits_at_mouth``): no wait-for cycle between them.
 #: 7: issue 11: a robot whose own draw says its slot is out of reach charges at the zone aisle's
 #:    nearest place first (robot_agent.home_reserve); the others wait at the mouth for it.
-MODEL_VERSION = 7
+#: 8: issue 11: the trap rule counts only attempts made on wheels that move the robot, and a new
+#:    task begins a new row of them (a robot home on failing wheels was held as trapped at once).
+MODEL_VERSION = 8
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.
