@@ -9,8 +9,9 @@
    every message viser sends, as a browser would), and their ratio. Lockstep runs are
    deterministic, so both must give the same results; the benchmark says whether they did.
 2. A 20-robot, 100-block feed: 30 simulated s of a real ``World`` of 20 robots (a block dug
-   each second), played in a loop as the twin publishes it: ``WorldState`` 20, ``AgentState``s 10
-   a second (times ``--feed-speed``; the dashboard refreshes at most ``UPDATE_HZ``, 12) onto an
+   each second), recorded up front and played in a loop, its ``WorldState`` and each robot's
+   ``AgentState`` published at 10 Hz (times ``--feed-speed``: a twin running faster than real
+   time publishes faster; the dashboard refreshes at most ``UPDATE_HZ``, 12 a second) onto an
    in-memory bus where a ``DashboardApp`` with a connected client shows them. Reported: the
    dashboard's update rate (refreshes per second with new data), the cost of one refresh, the
    messages per second its client receives, and the process's RSS sampled over the run (it
@@ -37,7 +38,6 @@ import time
 from bench.browser_probe import COUNT_JS, RENDERS_JS, print_js_profile
 from bench.feed_tape import publish_tape, record_tape
 from bench.ws_client import WsClient
-from twin.protocol.params import WORLD_STATE_EVERY
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -207,7 +207,6 @@ def feed(
     import zenoh
 
     from dashboard.app import DashboardApp
-    from twin.protocol import params as P
     from twin.protocol.config import RunConfig
     from twin.protocol.transport import free_port, in_memory_config
     from twin.protocol.wire import Keys
@@ -223,7 +222,7 @@ def feed(
     info = {"world_tps": 0.0}
 
     # 30 simulated s, played in a loop (t goes back: a reset, as in a run)
-    tape = record_tape(world, robots, 30 * P.CONTROL_HZ // P.WORLD_STATE_EVERY)
+    tape = record_tape(world, robots, 300)
 
     app = DashboardApp(session, config.run_id, port=free_port())
     refreshes: list[float] = []
@@ -330,8 +329,10 @@ def _report_feed(args, f: dict) -> None:
             f"frames over 100 ms        {len(long):8d} (two refreshes may show as one), the "
             f"longest {long[-1] if long else 0} ms"
         )
-    hz = f["world_ticks_per_s"] / WORLD_STATE_EVERY
-    print(f"feed publishes            {hz:8.1f} Hz of WorldState (the refreshes' ceiling)")
+    print(
+        f"feed publishes            {f['world_ticks_per_s'] / 10:8.1f} Hz of WorldState "
+        "(the refresh rate's ceiling, up to the dashboard's own)"
+    )
     print(
         f"RSS                       {rss[0]:8.1f} MB first, {last:.1f} MB last; peak of the "
         f"second half - peak of the first: {last - first:+.1f} MB"
@@ -345,7 +346,7 @@ def _report_feed(args, f: dict) -> None:
         )
     from dashboard.app import UPDATE_HZ  # (here: the twin's children need no viser)
 
-    ceiling = min(hz, UPDATE_HZ)
+    ceiling = min(f["world_ticks_per_s"] / 10, UPDATE_HZ)
     ok = f["refresh_hz"] >= 0.9 * ceiling and last - first < 20.0
     print(
         f"# a refresh for every WorldState up to the dashboard's {UPDATE_HZ:g} Hz (within 10 %) "
@@ -368,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
                    "pixels a software-rendered browser draws (default: adaptive)")  # fmt: skip
     p.add_argument("--feed-speed", type=_feed_speed, default=1.0, metavar="X",
                    help="the feed as a twin at X times real time publishes it: WorldState at "
-                   "20 X Hz, X in [0.1, 10] (default 1)")  # fmt: skip
+                   "10 X Hz, X in [0.1, 10] (default 1)")  # fmt: skip
     p.add_argument("--skip-twin", action="store_true", help="only the feed test")
     p.add_argument("--child", choices=("twin", "twin-dashboard", "feed"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)

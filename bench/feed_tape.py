@@ -1,7 +1,5 @@
 """The feed of ``bench.dashboard``'s second test: a real ``World``'s telemetry recorded up
-front (``record_tape``) and played in a loop onto the bus as a twin publishes it
-(``publish_tape``): a ``WorldState`` every ``WORLD_STATE_EVERY`` ticks (20 Hz at real time),
-each robot's ``AgentState`` every ``PEER_EVERY`` (10 Hz)."""
+front (``record_tape``) and played in a loop onto the bus at 10 Hz (``publish_tape``)."""
 
 from __future__ import annotations
 
@@ -10,32 +8,25 @@ import time
 
 
 def record_tape(world, robots: int, periods: int) -> list[tuple[bytes, list[bytes]]]:
-    """``periods`` world-state periods (``WORLD_STATE_EVERY`` ticks) of the world, encoded up
-    front, so that making the feed costs the measurement nothing (a 20-robot world steps
-    slowly); the agents' states ride on the periods that fall on a peer tick, none on others."""
-    from twin.protocol import params as P
+    """``periods`` telemetry periods (0.1 simulated s) of the world, encoded up front, so
+    that making the feed costs the measurement nothing (a 20-robot world steps slowly)."""
     from twin.protocol.wire import Act, AgentState
 
-    every = P.WORLD_STATE_EVERY
-    per_s = P.CONTROL_HZ // every  # periods a simulated second
     rng = random.Random(0)
     cmds = {r: (0.2, 0.2) for r in range(1, robots + 1)}
     out = []
     for k in range(periods):
-        for _ in range(every):
+        for _ in range(10):
             if rng.random() < 0.05:
                 r = rng.randint(1, robots)
                 cmds[r] = (rng.uniform(-0.22, 0.22), rng.uniform(-0.22, 0.22))
             acts = {r: Act(world.tick, r, list(c), True, False, False, [], True, "to_face")
                     for r, c in cmds.items()}  # fmt: skip
             world.step(acts)
-        row = k // per_s % world.layout.n_rows
-        if k % per_s == 0 and world._face[row] < world.layout.n_cols:
+        row = k // 10 % world.layout.n_rows
+        if k % 10 == 0 and world._face[row] < world.layout.n_cols:
             world._excavated(0, row)  # the soil changes too: a block a simulated second
         ws = world.world_state()
-        if world.tick % P.PEER_EVERY:
-            out.append((ws.to_msgpack(), []))
-            continue
         states = [AgentState(
             world.tick, world.t, r, "to_face", rob["x"], rob["y"], rob["heading_rad"],
             r % 4 != 0, 1 + r % 3, rob["battery"], rob["payload"],
@@ -50,27 +41,25 @@ def record_tape(world, robots: int, periods: int) -> list[tuple[bytes, list[byte
 def publish_tape(
     session, keys, config, robots: int, tape, stop, info: dict, speed: float = 1.0
 ) -> None:
-    """Play ``tape`` in a loop onto the bus until ``stop``, as the world publishes when it runs
-    at ``speed`` x real time (a WorldState every ``WORLD_STATE_EVERY`` ticks)."""
-    from twin.protocol import params as P
+    """Play ``tape`` in a loop onto the bus until ``stop``, at 10 Hz times ``speed``: as the
+    world publishes (a WorldState every 0.1 simulated s) when it runs at ``speed`` x real time."""
     from twin.protocol.wire import RunInfo
 
     pub_state = session.declare_publisher(keys.world_state)
     pub_run = session.declare_publisher(keys.world_run)
     pubs = {r: session.declare_publisher(keys.state(r)) for r in range(1, robots + 1)}
     run = RunInfo("running", 0, 0.0, config.to_dict(), "bench").to_msgpack()
-    period = P.WORLD_STATE_EVERY * P.DT / speed
-    per_s = P.CONTROL_HZ // P.WORLD_STATE_EVERY
+    period = 0.1 / speed
     next_t = t0 = time.monotonic()
     sent = 0
     while not stop.is_set():
         ws, states = tape[sent % len(tape)]
         pub_state.put(ws)
-        if sent % per_s == 0:
+        if sent % 10 == 0:
             pub_run.put(run)
         for r, st in enumerate(states, start=1):
             pubs[r].put(st)
         sent += 1
-        info["world_tps"] = P.WORLD_STATE_EVERY * sent / (time.monotonic() - t0)
+        info["world_tps"] = 10 * sent / (time.monotonic() - t0)
         next_t += period
         stop.wait(max(0.0, next_t - time.monotonic()))

@@ -60,9 +60,7 @@ from twin.protocol.site import layout
 
 log = logging.getLogger("dashboard")
 
-#: the most refreshes per second; the world publishes at 20 Hz (twin.protocol.params
-#: WORLD_STATE_EVERY), so at real time the refresh keeps this cap's even 83 ms
-UPDATE_HZ = 12.0
+UPDATE_HZ = 12.0  # the most refreshes per second (the world publishes at 10 Hz: one for each)
 IDLE_POLL_S = 0.25  # with no world state coming, the refresh polls for other news this often
 EVENTS_SHOWN = 25
 #: The robot and PFDDR tables change on every refresh and a browser re-renders a markdown
@@ -194,9 +192,9 @@ class DashboardApp:
         return True
 
     def _loop(self) -> None:
-        # A world state wakes the refresh, at most UPDATE_HZ: a fixed-rate poll beats against
-        # the world's states, landing two refreshes within one frame of a slow browser (which
-        # shows only the second). Other news alone is shown within IDLE_POLL_S.
+        # A world state wakes the refresh, which then keeps the world's even 10 Hz: a fixed-rate
+        # poll beats against it, landing two refreshes within one frame of a slow browser
+        # (which shows only the second). Other news alone is shown within IDLE_POLL_S.
         gap = 1.0 / UPDATE_HZ
         news = self.bus.store.world_news
         last = -gap

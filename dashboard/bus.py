@@ -1,6 +1,6 @@
 """The dashboard's side of the bus: subscribers that decode into a latest-state store.
 
-The dashboard reads only what the twin publishes: ``WorldState`` (ground truth, 20 Hz), each
+The dashboard reads only what the twin publishes: ``WorldState`` (ground truth, 10 Hz), each
 agent's ``AgentState`` (what it believes, 10 Hz), the ``Event`` log and ``RunInfo``; on a
 replay, also its ``ReplayStatus`` (a seek there starts the event log again: the replay sends
 the latest events before the instant it goes to). Zenoh
@@ -44,7 +44,7 @@ R = TypeVar("R", CommandReply, ReplayStatus)
 
 EVENT_LOG_LEN = 500  # events kept for the log panel (its filters search them all)
 COMMAND_LOG_LEN = 20  # operator commands and the world's answers kept for the panel
-PACE_SAMPLES = 60  # world states (20 Hz at 1x) the achieved speed is measured over: 3 s
+PACE_SAMPLES = 30  # world states (10 Hz) the achieved speed is measured over: 3 s
 
 
 @dataclass

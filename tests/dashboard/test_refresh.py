@@ -1,6 +1,6 @@
 """The dashboard refreshes on each world state, not on a clock of its own.
 
-A fixed-rate poll beats against the world's states and sometimes lands two refreshes within one
+A fixed-rate poll beats against the world's 10 Hz and sometimes lands two refreshes within one
 frame of a slow browser, which then shows only the second (issue 17: 9.6-9.7 page updates a
 second at 20 robots). Here the idle poll is made a minute long: only a world state can wake
 the refresh, and stopping must not wait for the poll either.

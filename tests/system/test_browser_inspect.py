@@ -78,7 +78,7 @@ def paused(twin):
 
 def _stands_still(twin: tb.Twin) -> bool:
     t = twin.latest().t
-    time.sleep(0.5)  # (running, the world publishes at 20 Hz; paused, once a second)
+    time.sleep(0.5)  # (the world publishes at 10 Hz, paused or not)
     return twin.latest().t == t
 
 

@@ -9,7 +9,7 @@ publishes, vendored in ``foxglove_schemas/``):
   each row as high as its remaining mass), from each ``WorldState`` whose faces moved;
 - ``/scene/robots`` (``foxglove.SceneUpdate``): an entity per robot (``robot/<id>``), a disc
   with a nose along its heading, coloured by its state, labelled with its id, from each
-  ``WorldState`` (ground truth, 20 Hz);
+  ``WorldState`` (ground truth, 10 Hz);
 - ``/tf`` (``foxglove.FrameTransforms``): frame ``robot<id>`` in frame ``world`` for every
   robot, from each ``WorldState``;
 - ``/log`` (``foxglove.Log``): each world ``Event``.

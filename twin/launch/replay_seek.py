@@ -19,9 +19,9 @@ from twin.protocol import wire
 
 #: The messages whose newest copy is their topic's state (one per robot for agents)
 STATE_CLASSES = (wire.WorldState, wire.AgentState, wire.RunInfo)
-#: How far back the state messages are looked for: the world and the agents send at 20 and 10
-#: Hz, so a second holds the newest of each; an agent silent for longer (lost, not yet joined)
-#: is not part of the state at the instant
+#: How far back the state messages are looked for: the world and the agents send at 10 Hz, so
+#: a second holds the newest of each; an agent silent for longer (lost, not yet joined) is not
+#: part of the state at the instant
 STATE_WINDOW_S = 2.0
 #: Events sent again after a seek: the dashboard's log holds as many (dashboard.bus)
 EVENTS_KEPT = 500

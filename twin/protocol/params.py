@@ -34,11 +34,6 @@ CONTROL_HZ = 100
 RECORD_EVERY = 10
 #: Peer state is shared at the recording rate (10 Hz); see docs/model.md "peer messages".
 PEER_EVERY = 10
-#: The world's ground truth (``WorldState``) is published every 5 ticks (20 Hz at real time):
-#: faster than a dashboard refreshes (``dashboard.app.UPDATE_HZ``, 12), so a viewer's cadence
-#: is its own cap, not the feed's phase (at 10 Hz every refresh had to land, issue 17). It is
-#: telemetry: no agent reads it, and no result depends on it.
-WORLD_STATE_EVERY = 5
 #: "each faulty subsystem's dc += 0.01 with probability 0.15 per second": evaluated once a second.
 DEGRADE_EVERY = CONTROL_HZ
 

@@ -41,7 +41,7 @@ from twin.world.world import World
 log = logging.getLogger("twin.world")
 
 STALE_TICKS = 50  # realtime: 0.5 s without an Act and the robot holds still
-TELEMETRY_EVERY = P.WORLD_STATE_EVERY  # world state at 20 Hz (of simulated time)
+TELEMETRY_EVERY = 10  # world state at 10 Hz
 RUNINFO_EVERY = 100  # run info at 1 Hz
 RESET_QUIET_S = 0.5  # wall seconds between the old world's last frame and a reset's first
 
