@@ -791,7 +791,10 @@ def test_trailing_bytes_are_rejected(cls):
 
 def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int]:
     """``decode(cls, payload)``'s WireError (None if it decoded) and how many function calls,
-    Python or C, it made: a measure of its work that does not depend on the machine's load."""
+    Python or C, it made: a measure of its work that does not depend on the machine's load.
+    Counted on a second decode: the first of a class in a process also fills its caches (an
+    error path's first use), hundreds of calls that a worker which ran no other wire test
+    before this one counted (635 for a SenseFrame), and that no later message pays."""
     calls = 0
 
     def count(frame, event, arg) -> None:
@@ -799,6 +802,10 @@ def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int
         if event in ("call", "c_call"):
             calls += 1
 
+    try:
+        W.decode(cls, payload)
+    except W.WireError:
+        pass
     sys.setprofile(count)
     try:
         W.decode(cls, payload)
