@@ -88,8 +88,8 @@ class Motion:
     _replan: bool  # blocked on a zone route: plan it again
     _spin_dir: int  # direction of a turn in place (0: none)
     _trap_tries: int  # blocked attempts in a row that got nowhere
-    immobile: bool  # robot_agent.drive_watch's verdict on its own wheels
     _trap_anchor: tuple[float, float]  # where the first of them began
+    immobile: bool  # robot_agent.drive_watch's verdict on its own wheels
 
     if TYPE_CHECKING:  # the controller's
 
