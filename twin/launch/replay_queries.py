@@ -89,20 +89,27 @@ class ReplayQueries:
         return wire.CommandReply(ok=False, reason=reason).to_msgpack()
 
     def _declare(self) -> None:
+        """Every queryable declared before any is served, ``replay/cmd`` last: a client that
+        has had an answer there (the tests' and dashboards' sign that the replay is up) finds
+        the world's queryables in place too. (Declared in the other order, one at a time, a
+        client on a busy machine once asked ``world/cmd/maintain`` before it existed.)"""
         k = self.keys
-        for key, answer in (
-            (k.replay_cmd, self._answer_cmd),
-            (k.world_config, self._answer_config),
-            (k.cmd_maintain, self._answer_maintain),
-            (k.cmd_control, self._answer_control),
-        ):
-            q = self.session.declare_queryable(key)
+        served = [
+            (self.session.declare_queryable(key), answer)
+            for key, answer in (
+                (k.world_config, self._answer_config),
+                (k.cmd_maintain, self._answer_maintain),
+                (k.cmd_control, self._answer_control),
+                (k.replay_cmd, self._answer_cmd),
+            )
+        ]
+        for q, answer in served:
             self._entities.append(q)
             t = threading.Thread(
                 target=self._serve,
                 args=(q, answer),
                 daemon=True,
-                name=f"replay-{key.rsplit('/', 1)[-1]}",
+                name=f"replay-{str(q.key_expr).rsplit('/', 1)[-1]}",
             )
             t.start()
             self._threads.append(t)
