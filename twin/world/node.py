@@ -263,9 +263,10 @@ class WorldNode(CommandQueries, LockstepWait):
             s.declare_subscriber(k.all_robots("act"), self._on_act),
             s.liveliness().declare_subscriber(k.alive_robots, self._on_alive, history=True),
         ]
-        q_config = s.declare_queryable(k.world_config, self._on_config_query)
+        # the commands first: a client answered on world/config finds them in place
         self._q_maintain = s.declare_queryable(k.cmd_maintain)
         self._q_control = s.declare_queryable(k.cmd_control)
+        q_config = s.declare_queryable(k.world_config, self._on_config_query)
         self._entities += [q_config, self._q_maintain, self._q_control]
         self._config_thread = threading.Thread(target=self._serve_config, daemon=True)
         self._config_thread.start()
