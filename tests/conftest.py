@@ -30,10 +30,11 @@ def pytest_xdist_auto_num_workers(config) -> int | None:
 
 @pytest.fixture(scope="session")
 def _machine_lock(tmp_path_factory):
-    """One lock file for every test process of this run (xdist workers share the parent of
-    their temporary directories)."""
-    with open(tmp_path_factory.getbasetemp().parent / "machine.lock", "a") as f:
-        yield f.fileno()
+    """The two lock files every test process of this run shares (xdist workers share the
+    parent of their temporary directories): ``helpers.MACHINE_LOCK``."""
+    base = tmp_path_factory.getbasetemp().parent
+    with open(base / "machine.lock", "a") as m, open(base / "machine.turnstile", "a") as t:
+        yield m.fileno(), t.fileno()
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -52,13 +53,13 @@ def _loaded_machine(worker_id):
 def _share_the_machine(_machine_lock):
     """Every test shares the machine; one that loads it (``helpers.cpu_load``) takes it alone,
     so the hogs it starts disturb no test of another worker."""
-    fcntl.flock(_machine_lock, fcntl.LOCK_SH)
+    helpers.share_machine(_machine_lock)
     helpers.MACHINE_LOCK[0] = _machine_lock
     try:
         yield
     finally:
         helpers.MACHINE_LOCK[0] = None
-        fcntl.flock(_machine_lock, fcntl.LOCK_UN)
+        fcntl.flock(_machine_lock[0], fcntl.LOCK_UN)
 
 
 @pytest.fixture

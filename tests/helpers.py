@@ -208,9 +208,45 @@ class WorldClock:
 _HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:\n    pass\n"
 
 
-#: the test process's share of the machine (tests/conftest.py): a file locked shared by every
-#: running test, exclusively by one that loads the machine
-MACHINE_LOCK: list[int | None] = [None]
+#: the test process's share of the machine (tests/conftest.py): ``(machine, turnstile)``, two
+#: lock files; every running test holds ``machine`` shared, one that loads the machine holds
+#: it exclusively, and ``turnstile`` gives that one its turn (below)
+MACHINE_LOCK: list[tuple[int, int] | None] = [None]
+
+
+def share_machine(locks: tuple[int, int]) -> None:
+    """A test's shared hold on the machine, taken through the turnstile. ``flock`` prefers no
+    one: a test waiting to hold the machine alone waited while the other workers' tests kept
+    taking it shared, once for 100 s of a 370 s run, its worker idle. Through the turnstile,
+    which the waiting test holds, no new test starts until it has had its turn."""
+    machine, turnstile = locks
+    fcntl.flock(turnstile, fcntl.LOCK_EX)
+    try:
+        fcntl.flock(machine, fcntl.LOCK_SH)
+    finally:
+        fcntl.flock(turnstile, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def machine_alone():
+    """The machine for this test alone: the running tests of other workers end first, and no
+    new one starts until the block is left. (Our own shared hold is let go first: two tests
+    wanting the machine alone would otherwise each wait for the other's.)"""
+    locks = MACHINE_LOCK[0]
+    if locks is None:
+        yield
+        return
+    machine, turnstile = locks
+    fcntl.flock(machine, fcntl.LOCK_UN)
+    fcntl.flock(turnstile, fcntl.LOCK_EX)
+    try:
+        fcntl.flock(machine, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(machine, fcntl.LOCK_SH)  # (shared again: the rest of our test)
+    finally:
+        fcntl.flock(turnstile, fcntl.LOCK_UN)
 
 
 @contextlib.contextmanager
@@ -220,15 +256,8 @@ def cpu_load(hogs: int = 8, seconds: float = 240.0):
     with the test process, so a crashed test leaves no hog behind. The block first waits until
     the tests of other workers are done, and holds theirs off (only the loaded test is
     measured under load)."""
-    fd = MACHINE_LOCK[0]
-    if fd is not None:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-    try:
-        with cpu_hogs(hogs, seconds) as procs:
-            yield procs
-    finally:
-        if fd is not None:
-            fcntl.flock(fd, fcntl.LOCK_SH)
+    with machine_alone(), cpu_hogs(hogs, seconds) as procs:
+        yield procs
 
 
 @contextlib.contextmanager
@@ -293,9 +322,16 @@ class FaultyLink:
         while not self._closed:
             try:
                 client, _ = self._server.accept()
+            except OSError:
+                return  # closed
+            try:
                 upstream = socket.create_connection((self.target[0], int(self.target[1])))
             except OSError:
-                return
+                # the router is not up yet (agents start first): this client retries, and the
+                # link must still be here for it (it once stopped accepting, and the agents of
+                # a whole run never joined)
+                client.close()
+                continue
             self._socks += [client, upstream]
             for a, b in ((client, upstream), (upstream, client)):
                 q: queue.Queue = queue.Queue()

@@ -171,3 +171,29 @@ def test_realtime_robots_hold_still_while_cut_off_and_carry_on_after(run_id):
         f"{all_lost - cut['from']:.2f} s after the cut, back "
         f"{first_back - cut['to']:.2f}-{max(back.values()) - cut['to']:.2f} s after it healed"
     )
+
+
+def test_the_faulty_link_outlives_a_client_that_came_before_its_router():
+    """The agents start before the world's router: the link drops their first connections
+    (they retry) and forwards the ones that come once the router is up."""
+    target = socket.create_server(("127.0.0.1", 0))
+    port = target.getsockname()[1]
+    target.close()  # nothing listens there yet
+    link = FaultyLink(f"tcp/127.0.0.1:{port}")
+    host, link_port = link.endpoint.removeprefix("tcp/").rsplit(":", 1)
+    try:
+        early = socket.create_connection((host, int(link_port)), timeout=5)
+        early.settimeout(5)
+        assert early.recv(1) == b""  # dropped: no router to forward to
+        early.close()
+        with socket.create_server(("127.0.0.1", port)) as router:
+            late = socket.create_connection((host, int(link_port)), timeout=5)
+            router.settimeout(5)
+            served, _ = router.accept()
+            late.sendall(b"hello")
+            served.settimeout(5)
+            assert served.recv(5) == b"hello"
+            late.close()
+            served.close()
+    finally:
+        link.close()
