@@ -94,17 +94,17 @@ class ReplayQueries:
         the world's queryables in place too. (Declared in the other order, one at a time, a
         client on a busy machine once asked ``world/cmd/maintain`` before it existed.)"""
         k = self.keys
-        served = [
-            (self.session.declare_queryable(key), answer)
-            for key, answer in (
-                (k.world_config, self._answer_config),
-                (k.cmd_maintain, self._answer_maintain),
-                (k.cmd_control, self._answer_control),
-                (k.replay_cmd, self._answer_cmd),
-            )
-        ]
+        served = []
+        for key, answer in (
+            (k.world_config, self._answer_config),
+            (k.cmd_maintain, self._answer_maintain),
+            (k.cmd_control, self._answer_control),
+            (k.replay_cmd, self._answer_cmd),
+        ):
+            q = self.session.declare_queryable(key)
+            self._entities.append(q)  # (undeclared on close, even if a later one fails)
+            served.append((q, answer))
         for q, answer in served:
-            self._entities.append(q)
             t = threading.Thread(
                 target=self._serve,
                 args=(q, answer),
