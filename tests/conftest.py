@@ -32,9 +32,8 @@ def pytest_xdist_auto_num_workers(config) -> int | None:
 def _machine_lock(tmp_path_factory):
     """The two lock files every test process of this run shares (xdist workers share the
     parent of their temporary directories): ``helpers.MACHINE_LOCK``."""
-    base = tmp_path_factory.getbasetemp().parent
-    with open(base / "machine.lock", "a") as m, open(base / "machine.turnstile", "a") as t:
-        yield m.fileno(), t.fileno()
+    with helpers.open_machine_locks(tmp_path_factory.getbasetemp().parent) as locks:
+        yield locks
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -21,7 +21,7 @@ from robot_agent import RobotAgent
 from twin.launch.runner import _die_with_parent  # a hog dies with the test process
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.wire import Act, Peer, SenseFrame
+from twin.protocol.wire import Act, Peer, ReplayStatus, SenseFrame
 from twin.world.world import World
 
 # --- synthetic frames: a robot that senses nothing unless told ---------------------------------
@@ -212,6 +212,14 @@ _HOG = "import time\nend = time.monotonic() + {s}\nwhile time.monotonic() < end:
 #: lock files; every running test holds ``machine`` shared, one that loads the machine holds
 #: it exclusively, and ``turnstile`` gives that one its turn (below)
 MACHINE_LOCK: list[tuple[int, int] | None] = [None]
+
+
+@contextlib.contextmanager
+def open_machine_locks(base):
+    """The two lock files under ``base`` (a directory every test process of a run shares), as
+    the ``(machine, turnstile)`` descriptors of ``MACHINE_LOCK``; closed on leaving."""
+    with open(base / "machine.lock", "a") as m, open(base / "machine.turnstile", "a") as t:
+        yield m.fileno(), t.fileno()
 
 
 def share_machine(locks: tuple[int, int]) -> None:
@@ -437,3 +445,13 @@ class LossyUdpLink:
             if self._keep():
                 with contextlib.suppress(OSError):
                     self._front.sendto(data, client)
+
+
+# --- messages ------------------------------------------------------------------------------------
+
+
+def replay_status(**fields) -> ReplayStatus:
+    """A valid ``ReplayStatus`` (a replay 10 s into 60 s, playing at 2x), ``fields`` changed."""
+    d = dict(paused=False, speed=2.0, position_s=10.0, duration_s=60.0, t=10.0, messages=5,
+             total=100, loop=False, done=False)  # fmt: skip
+    return ReplayStatus(**{**d, **fields})

@@ -6,28 +6,21 @@ from __future__ import annotations
 
 import fcntl
 import multiprocessing as mp
-import os
 import time
 from pathlib import Path
 
 from tests import helpers
 
 
-def _open(base: Path) -> tuple[int, int]:
-    m = os.open(base / "machine.lock", os.O_CREAT | os.O_RDWR)
-    t = os.open(base / "machine.turnstile", os.O_CREAT | os.O_RDWR)
-    return m, t
-
-
 def _busy_worker(base: str, offset_s: float, stop_at: float, sharing, stop) -> None:
     """Test after test, each holding the machine shared for 0.2 s, back to back."""
-    locks = _open(Path(base))
-    time.sleep(offset_s)
-    while time.monotonic() < stop_at and not stop.is_set():
-        helpers.share_machine(locks)
-        sharing.set()
-        time.sleep(0.2)
-        fcntl.flock(locks[0], fcntl.LOCK_UN)
+    with helpers.open_machine_locks(Path(base)) as locks:
+        time.sleep(offset_s)
+        while time.monotonic() < stop_at and not stop.is_set():
+            helpers.share_machine(locks)
+            sharing.set()
+            time.sleep(0.2)
+            fcntl.flock(locks[0], fcntl.LOCK_UN)
 
 
 def test_a_test_that_loads_the_machine_gets_it_while_others_keep_sharing_it(tmp_path):
@@ -41,22 +34,19 @@ def test_a_test_that_loads_the_machine_gets_it_while_others_keep_sharing_it(tmp_
     ]
     for w in workers:
         w.start()
-    locks = _open(tmp_path)
     try:
-        assert all(e.wait(5.0) for e in sharing), "the busy workers never shared the machine"
-        time.sleep(0.3)  # (both, back to back)
-        helpers.share_machine(locks)  # our own test's share
-        helpers.MACHINE_LOCK[0] = locks
-        asked = time.monotonic()
-        with helpers.machine_alone():
-            waited = time.monotonic() - asked
-        helpers.MACHINE_LOCK[0] = None
-        assert all(w.is_alive() for w in workers), "the busy workers stopped before the test"
-        assert waited < 2.0, f"waited {waited:.1f} s for the machine"
+        with helpers.open_machine_locks(tmp_path) as locks:
+            assert all(e.wait(5.0) for e in sharing), "the busy workers never shared the machine"
+            time.sleep(0.3)  # (both, back to back)
+            helpers.share_machine(locks)  # our own test's share
+            helpers.MACHINE_LOCK[0] = locks
+            asked = time.monotonic()
+            with helpers.machine_alone():
+                waited = time.monotonic() - asked
+            assert all(w.is_alive() for w in workers), "the busy workers stopped before the test"
+            assert waited < 2.0, f"waited {waited:.1f} s for the machine"
     finally:
         helpers.MACHINE_LOCK[0] = None
         stop.set()
         for w in workers:
             w.join(timeout=15)
-        for fd in locks:
-            os.close(fd)

@@ -16,11 +16,11 @@ from dashboard.app import DashboardApp
 from dashboard.timeline import position_s, timeline_text
 from tests.dashboard.test_dashboard import FakeBrowser
 from tests.dashboard.test_dashboard import _wait as _wait_s
+from tests.helpers import replay_status
 from twin.launch.recording import Recording
 from twin.launch.replay import Replay
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import free_port, in_memory_config
-from twin.protocol.wire import ReplayStatus
 from twin.world.node import WorldNode
 
 # an old recording (2 robots, 0.23 s of the recorder's clock): small, and a real file
@@ -32,21 +32,15 @@ def _wait(predicate, timeout_s: float = 30.0) -> bool:
     return _wait_s(predicate, timeout_s)
 
 
-def _status(**fields) -> ReplayStatus:
-    d = dict(paused=False, speed=2.0, position_s=10.0, duration_s=60.0, t=10.0, messages=5,
-             total=100, loop=False, done=False)  # fmt: skip
-    return ReplayStatus(**{**d, **fields})
-
-
 def test_the_position_runs_on_at_the_replays_speed_only_while_it_plays():
-    assert position_s(_status(), 1.5) == pytest.approx(13.0)
-    assert position_s(_status(), 100.0) == 60.0  # (never past the end)
+    assert position_s(replay_status(), 1.5) == pytest.approx(13.0)
+    assert position_s(replay_status(), 100.0) == 60.0  # (never past the end)
     for stands in (dict(paused=True), dict(done=True), dict(speed=0.0)):
-        assert position_s(_status(**stands), 1.5) == 10.0
-    assert timeline_text(_status(), 0.5) == "**replay** · 11.0 / 60.0 s · playing at 2×"
-    assert timeline_text(_status(paused=True), 0.5).endswith("· paused")
-    assert timeline_text(_status(done=True), 0.5).endswith("· at the end")
-    assert timeline_text(_status(speed=0.0), 0.5).endswith("playing at max speed")
+        assert position_s(replay_status(**stands), 1.5) == 10.0
+    assert timeline_text(replay_status(), 0.5) == "**replay** · 11.0 / 60.0 s · playing at 2×"
+    assert timeline_text(replay_status(paused=True), 0.5).endswith("· paused")
+    assert timeline_text(replay_status(done=True), 0.5).endswith("· at the end")
+    assert timeline_text(replay_status(speed=0.0), 0.5).endswith("playing at max speed")
 
 
 def test_a_live_world_has_no_timeline(run_id):

@@ -8,6 +8,7 @@ import time
 
 import zenoh
 
+from tests.helpers import replay_status
 from twin.launch.replay_queries import ReplayQueries
 from twin.protocol import wire
 from twin.protocol.transport import in_memory_config, undeclare_all
@@ -60,18 +61,7 @@ class _Queries(ReplayQueries):
         return self.status()
 
     def status(self, reason: str = "") -> wire.ReplayStatus:
-        return wire.ReplayStatus(
-            paused=True,
-            speed=1.0,
-            position_s=0.0,
-            duration_s=1.0,
-            t=0.0,
-            messages=0,
-            total=1,
-            loop=False,
-            done=False,
-            reason=reason,
-        )
+        return replay_status(reason=reason)
 
 
 def test_world_queryables_answer_once_replay_cmd_does():
