@@ -23,7 +23,9 @@ class Progress:
     """Work items done out of ``total``, with failures, elapsed time and an ETA.
 
     On a terminal: a tqdm bar. Elsewhere: one plain line per ``every`` items done (and the
-    last), each complete, e.g. ``  12/390 runs  failed 0  elapsed 139 s  ETA 4376 s``.
+    last), each complete, e.g. ``  12/390 runs  failed 0  elapsed 139 s  ETA 4376 s``, and
+    for work whose items take minutes, what is still going (:meth:`running`), e.g.
+    ``  running: 50 robots combined PFDDR seed 7 1260/3600 s``.
     """
 
     def __init__(
@@ -34,11 +36,14 @@ class Progress:
         unit: str = "runs",
         stream: TextIO | None = None,
         every: int = 1,
+        running_every_s: float = 60.0,
     ):
         self.total, self.done, self.failed = total, already, 0
         self.base, self.unit, self.every = already, unit, max(1, every)
         self.stream = stream if stream is not None else sys.stderr
         self.start = time.monotonic()
+        self.running_every_s = running_every_s
+        self._running_at = self.start  # (the first such line a minute in, not at once)
         self._bar = None
         if _is_tty(self.stream):
             from tqdm import tqdm
@@ -61,6 +66,20 @@ class Progress:
         else:
             self.stream.write(f"  {text}\n")
             self.stream.flush()
+
+    def running(self, items: list[str]) -> None:
+        """The runs still going and how far each got (``items``, already worded): on a
+        terminal beside the bar; elsewhere a line of its own at most every ``running_every_s``."""
+        if self._bar is not None:
+            tail = f" | {'; '.join(items)}" if items else ""
+            self._bar.set_postfix_str(f"failed {self.failed}{tail}")
+            return
+        now = time.monotonic()
+        if not items or now - self._running_at < self.running_every_s:
+            return
+        self._running_at = now
+        self.stream.write(f"  running: {'; '.join(items)}\n")
+        self.stream.flush()
 
     def eta_s(self) -> float:
         elapsed = time.monotonic() - self.start

@@ -15,10 +15,8 @@ import concurrent.futures as cf
 import csv
 import io
 import json
-import multiprocessing
 import os
 import re
-import signal
 import statistics
 import sys
 import time
@@ -27,6 +25,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from twin.experiments import pool as W
 from twin.experiments.files import atomic_write_bytes, write_result
 from twin.experiments.plan import Campaign
 from twin.experiments.progress import Progress
@@ -36,7 +35,9 @@ from twin.protocol.config import RunConfig
 def _run_one(config_dict: dict[str, Any]) -> dict[str, Any]:
     from twin.experiments.lockstep import run_direct
 
-    return run_direct(RunConfig.from_dict(config_dict))
+    config = RunConfig.from_dict(config_dict)
+    reports = W.REPORTS  # (a local worker's: ``twin.experiments.pool``)
+    return run_direct(config, None if reports is None else W.reporter(reports, config.digest()))
 
 
 METRICS = (
@@ -79,19 +80,6 @@ def row(config: RunConfig, result: dict[str, Any] | None, status: str, error: st
     out["mean_repair_s"] = statistics.fmean(delays) if delays else ""
     out["error"] = error
     return out
-
-
-def _ignore_sigint() -> None:
-    # Ctrl-C is the campaign's to handle: a worker must not turn it into a failed run.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
-    return cf.ProcessPoolExecutor(
-        max_workers=workers,
-        initializer=_ignore_sigint,
-        mp_context=multiprocessing.get_context("spawn"),
-    )
 
 
 def _abandon(pool: cf.Executor, futures: dict) -> None:
@@ -154,6 +142,21 @@ def _take_result(
     progress.update(True)
 
 
+def _new_session(to_run: int, where: str) -> dict:
+    """The record of one session of a campaign (``DIR/campaign.json``), before it runs."""
+    return {
+        "id": f"{time.time_ns()}-{os.getpid()}",
+        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "where": where,
+        "to_run": to_run,
+        "executed": 0,
+        "failed": 0,
+        "wall_s": 0.0,
+        "interrupted": False,
+        "code": code_version(),
+    }
+
+
 def run_campaign(
     campaign: Campaign,
     out_dir: str | Path,
@@ -170,31 +173,25 @@ def run_campaign(
     store = out / "runs"
     store.mkdir(parents=True, exist_ok=True)
     todo = pending_runs(campaign, out)
-    progress = Progress(len(campaign.runs), len(campaign.runs) - len(todo))
+    progress = Progress(
+        len(campaign.runs), len(campaign.runs) - len(todo), running_every_s=W.RUNNING_EVERY_S
+    )
     attempts = {c.digest(): 0 for c in todo}
     by_digest = {c.digest(): c for c in todo}
     own = executor is None
     pending = list(todo)
-    session = {
-        "id": f"{time.time_ns()}-{os.getpid()}",
-        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "where": where or (f"{workers} local worker processes" if own else "executor"),
-        "to_run": len(todo),
-        "executed": 0,
-        "failed": 0,
-        "wall_s": 0.0,
-        "interrupted": False,
-        "code": code_version(),
-    }
+    session = _new_session(
+        len(todo), where or (f"{workers} local worker processes" if own else "executor")
+    )
     t0 = time.monotonic()
     _record_session(campaign, out, session, start=True)
     try:
         while pending:
-            pool = executor or _local_pool(workers)
+            pool, reports = (executor, None) if executor is not None else W.local_pool(workers)
             futures = {pool.submit(_run_one, c.to_dict()): c.digest() for c in pending}
             pending = []
             try:
-                for fut in cf.as_completed(futures):
+                for fut in W.completed(futures, reports, progress, by_digest):
                     digest = futures[fut]
                     config = by_digest[digest]
                     _take_result(fut, config, digest, attempts, pending, store, session, progress)
@@ -204,6 +201,9 @@ def run_campaign(
             finally:
                 if own:
                     pool.shutdown(wait=True, cancel_futures=True)
+                if reports is not None:
+                    reports.close()
+                    reports.cancel_join_thread()
     except KeyboardInterrupt:
         session["interrupted"] = True
         raise

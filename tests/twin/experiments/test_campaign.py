@@ -9,9 +9,11 @@ import json
 import pytest
 
 import twin.experiments.plan as C
+import twin.experiments.pool as W
 import twin.experiments.runs as R
 from twin.experiments.files import dumps_result
 from twin.experiments.lockstep import run_direct
+from twin.protocol.config import RunConfig
 
 SMALL = """
 name = "tiny"
@@ -122,3 +124,19 @@ def test_the_paper_campaign_has_the_papers_390_runs():
     assert sum(c.scenario == "combined" and c.pfddr for c in camp.runs) == 10
     assert all(c.duration == 900.0 and c.robots == 5 for c in camp.runs)
     assert len({c.digest() for c in camp.runs}) == 390
+
+
+def test_local_workers_report_how_far_their_runs_got(tmp_path, monkeypatch, capsys):
+    """The local pool's runs say how far they got while they run (a 50-robot hour takes
+    minutes): a line per ``RUNNING_EVERY_S`` names each run still going and its simulated time;
+    the results are those of a run without the reports."""
+    monkeypatch.setattr(W, "REPORT_EVERY_S", 0.2)
+    monkeypatch.setattr(W, "RUNNING_EVERY_S", 0.0)
+    camp = C.Campaign("long", [RunConfig(scenario="ideal", robots=2, duration=150.0, seed=3)])
+    rows = R.run_campaign(camp, tmp_path, workers=1)
+    assert rows[0]["status"] == "ok"
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "running:" in ln]
+    assert lines, "no line said what was still running"
+    assert all("2 robots ideal PFDDR seed 3 " in ln and ln.endswith("/150 s") for ln in lines)
+    stored = json.loads((tmp_path / "runs" / f"{camp.runs[0].digest()}.json").read_text())
+    assert json.loads(dumps_result(run_direct(camp.runs[0]))) == stored

@@ -94,3 +94,26 @@ def test_a_piped_campaign_and_run_write_no_carriage_return(tmp_path):
     )
     assert run.returncode == 0, run.stderr
     assert "100%" in run.stderr and "\r" not in run.stderr
+
+
+def test_runs_still_going_get_a_line_of_their_own_now_and_then_in_a_pipe(monkeypatch):
+    out = io.StringIO()
+    clock = [100.0]
+    monkeypatch.setattr("twin.experiments.progress.time.monotonic", lambda: clock[0])
+    p = Progress(2, stream=out, running_every_s=60.0)
+    p.running(["50 robots combined PFDDR seed 1 600/3600 s"])
+    assert out.getvalue() == ""  # not at once: the first a minute in
+    clock[0] += 61.0
+    p.running(["50 robots combined PFDDR seed 1 1260/3600 s"])
+    p.running(["50 robots combined PFDDR seed 1 1300/3600 s"])  # too soon after the last
+    clock[0] += 61.0
+    p.running([])  # nothing going: nothing to say
+    assert out.getvalue() == "  running: 50 robots combined PFDDR seed 1 1260/3600 s\n"
+
+
+def test_a_terminal_shows_the_runs_still_going_beside_the_bar():
+    out = _Terminal()
+    p = Progress(2, stream=out)
+    p.running(["5 robots ideal no PFDDR seed 3 450/900 s"])
+    p.update()
+    assert "450/900 s" in out.getvalue()
