@@ -13,6 +13,7 @@ then string-pulled into a few waypoints. Pure: no transport, no ground truth.
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 from collections.abc import Sequence
@@ -33,7 +34,7 @@ WRONG_SIDE_COST = 3.0
 _SQRT2 = math.sqrt(2.0)
 
 
-def _free(lay: Layout, x: float, y: float, obstacles: Sequence[tuple[float, float, float]]) -> bool:
+def _walls_free(lay: Layout, x: float, y: float) -> bool:
     c = WALL_CLEAR_M
     if x < 0.0 + c and x > 0.0 - c:  # at the zone's front wall: only through the mouth
         if abs(y) > lay.half_width - c:
@@ -42,6 +43,12 @@ def _free(lay: Layout, x: float, y: float, obstacles: Sequence[tuple[float, floa
         if x < lay.zone_x_min + c or abs(y) > lay.zone_half_width - c:
             return False
     elif abs(y) > lay.half_width - c or x > CORRIDOR_REACH_M:
+        return False
+    return True
+
+
+def _free(lay: Layout, x: float, y: float, obstacles: Sequence[tuple[float, float, float]]) -> bool:
+    if not _walls_free(lay, x, y):
         return False
     for ox, oy, clear in obstacles:
         if (x - ox) ** 2 + (y - oy) ** 2 < clear * clear:
@@ -175,6 +182,11 @@ class Grid:
         self.ny = int(math.ceil(2.0 * lay.zone_half_width / CELL_M)) + 1
         self._free: dict[tuple[int, int], bool] = {}
         self._reach: dict[tuple[int, int], frozenset[tuple[int, int]]] = {}
+        # The obstacles by x, so that a cell is checked only against those within reach of
+        # it: a 50-robot zone is 20 m wide (some 30,000 cells) with 50 slots kept clear.
+        self._by_x = sorted(obstacles)
+        self._xs = [o[0] for o in self._by_x]
+        self._reach_x = max((o[2] for o in obstacles), default=0.0)
 
     def centre(self, i: int, j: int) -> tuple[float, float]:
         return self.x0 + i * CELL_M, self.y0 + j * CELL_M
@@ -188,8 +200,20 @@ class Grid:
     def is_free(self, c) -> bool:
         v = self._free.get(c)
         if v is None:
-            v = self._free[c] = _free(self.lay, *self.centre(*c), self.obstacles)
+            v = self._free[c] = self._cell_free(*self.centre(*c))
         return v
+
+    def _cell_free(self, x: float, y: float) -> bool:
+        """``_free`` of the point, over only the obstacles less than the widest clearance away
+        in x (one farther in x is farther than its clearance: the same answer)."""
+        if not _walls_free(self.lay, x, y):
+            return False
+        r, by_x = self._reach_x, self._by_x
+        for k in range(bisect.bisect_left(self._xs, x - r), bisect.bisect_right(self._xs, x + r)):
+            ox, oy, clear = by_x[k]
+            if (x - ox) ** 2 + (y - oy) ** 2 < clear * clear:
+                return False
+        return True
 
     def starts(self, start: tuple[float, float]) -> list[tuple[int, int]]:
         """The start's cell, or, when that is too near an obstacle, the free cells round it."""

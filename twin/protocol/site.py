@@ -10,6 +10,7 @@ Frame: x along the tunnel axis, 0 at the tunnel mouth, positive into the tunnel;
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -52,20 +53,15 @@ class Layout:
 
     def home_slot(self, robot: int) -> tuple[float, float]:
         """Parking and charging slot of robot ``robot`` (1-based) inside the zone."""
-        k = robot - 1
-        if self.n_robots > _PAPER_SLOTS:
-            # One column centred on the corridor axis, robot 1 nearest the mouth and the others
-            # alternately either side: the agents let the lower id leave first on a tie, so the
-            # first to go has the shortest way out of a long zone.
-            n = self.n_robots
-            ys = sorted(
-                ((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
-                key=lambda y: (round(abs(y), 9), y),
-            )
-            return (-0.4, ys[k])
-        col, row = divmod(k, SLOTS_PER_COLUMN)
-        y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
-        return (-0.4 - SLOT_SPACING * col, y)
+        if 1 <= robot <= self.n_robots:
+            return self._slots[robot - 1]
+        return _slot(self.n_robots, robot - 1)
+
+    @functools.cached_property
+    def _slots(self) -> tuple[tuple[float, float], ...]:
+        # the agents ask for slots every step (their routes keep out of every other slot): a
+        # 50-robot zone's column is sorted once, not at each call
+        return tuple(_slot(self.n_robots, k) for k in range(self.n_robots))
 
     def in_zone(self, x: float, y: float) -> bool:
         return self.zone_x_min <= x <= 0.0 and abs(y) <= self.zone_half_width
@@ -89,6 +85,22 @@ class Layout:
             ((0.0, h), (xe, h)),  # corridor, left wall
             ((xe, -h), (xe, h)),  # corridor end
         ]
+
+
+def _slot(n: int, k: int) -> tuple[float, float]:
+    """The home slot of the robot with 0-based index ``k`` on the site of ``n`` robots."""
+    if n > _PAPER_SLOTS:
+        # One column centred on the corridor axis, robot 1 nearest the mouth and the others
+        # alternately either side: the agents let the lower id leave first on a tie, so the
+        # first to go has the shortest way out of a long zone.
+        ys = sorted(
+            ((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
+            key=lambda y: (round(abs(y), 9), y),
+        )
+        return (-0.4, ys[k])
+    col, row = divmod(k, SLOTS_PER_COLUMN)
+    y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
+    return (-0.4 - SLOT_SPACING * col, y)
 
 
 def layout(

@@ -1,0 +1,40 @@
+"""The zone's route planner (robot_agent.zone_route) on a large swarm's site: its grid asks
+only the obstacles within reach of a cell, and must answer as the check over all of them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_agent import zone_route as Z
+from twin.protocol import site
+
+
+def test_the_grid_answers_every_cell_as_the_check_over_every_obstacle():
+    lay = site.layout(50, 1.6, 15.0)
+    rng = np.random.default_rng(3)
+    slots = [lay.home_slot(j) for j in range(1, 51)]
+    bodies = [
+        (float(x), float(y), Z.BODY_CLEAR_M)
+        for x, y in zip(
+            rng.uniform(lay.zone_x_min, 3.0, 30),
+            rng.uniform(-lay.zone_half_width, lay.zone_half_width, 30),
+            strict=True,
+        )
+    ]
+    obstacles = bodies + [(x, y, Z.PARKED_CLEAR_M) for x, y in slots]
+    grid = Z.Grid(lay, obstacles)
+    blocked = 0
+    for i in range(grid.nx):
+        for j in range(0, grid.ny, 3):
+            x, y = grid.centre(i, j)
+            free = Z._free(lay, x, y, obstacles)
+            assert grid.is_free((i, j)) == free, (i, j)
+            blocked += not free and Z._walls_free(lay, x, y)
+    assert blocked > 1000  # the obstacles were in the way of many cells, not none
+
+
+def test_a_grid_without_obstacles_is_free_but_at_the_walls():
+    lay = site.layout(5)
+    grid = Z.Grid(lay, [])
+    assert grid.is_free(grid.cell((-0.4, 0.0)))
+    assert not grid.is_free(grid.cell((lay.zone_x_min, 0.0)))
