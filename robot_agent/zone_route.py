@@ -16,7 +16,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from twin.protocol import params as P
 from twin.protocol.site import Layout
@@ -61,16 +61,20 @@ def _wrong_side(x: float, y: float, side: float) -> bool:
 
 
 def _line_free(
-    lay, a: tuple[float, float], b: tuple[float, float], obstacles, side: float = 0.0
+    free: Callable[[float, float], bool],
+    a: tuple[float, float],
+    b: tuple[float, float],
+    side: float = 0.0,
 ) -> bool:
-    """Clear all along, and (a shortcut of the grid's path) on ``side`` of the axis in the
-    corridor unless an end is already off it."""
+    """Clear all along (``free`` of each point: a :class:`Grid`'s ``point_free``), and (a
+    shortcut of the grid's path) on ``side`` of the axis in the corridor unless an end is
+    already off it."""
     keep_side = side != 0.0 and not (_wrong_side(*a, side) or _wrong_side(*b, side))
     n = max(1, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.4 * CELL_M)))
     for k in range(n + 1):
         t = k / n
         x, y = a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t
-        if not _free(lay, x, y, obstacles) or (keep_side and _wrong_side(x, y, side)):
+        if not free(x, y) or (keep_side and _wrong_side(x, y, side)):
             return False
     return True
 
@@ -148,10 +152,9 @@ def _walk_back(came: dict[tuple[int, int], tuple[int, int] | None], found: tuple
 
 
 def _string_pull(
-    lay: Layout,
+    free: Callable[[float, float], bool],
     start: tuple[float, float],
     pts: list[tuple[float, float]],
-    obstacles: Sequence[tuple[float, float, float]],
     side: float,
 ) -> list[tuple[float, float]]:
     """The grid path cut to a few waypoints: from each kept point, on to the furthest one in
@@ -161,7 +164,7 @@ def _string_pull(
     while k < len(pts) - 1:
         nxt = k + 1
         for m in range(len(pts) - 1, k, -1):
-            if _line_free(lay, here, pts[m], obstacles, side):
+            if _line_free(free, here, pts[m], side):
                 nxt = m
                 break
         out.append(pts[nxt])
@@ -200,10 +203,10 @@ class Grid:
     def is_free(self, c) -> bool:
         v = self._free.get(c)
         if v is None:
-            v = self._free[c] = self._cell_free(*self.centre(*c))
+            v = self._free[c] = self.point_free(*self.centre(*c))
         return v
 
-    def _cell_free(self, x: float, y: float) -> bool:
+    def point_free(self, x: float, y: float) -> bool:
         """``_free`` of the point, over only the obstacles less than the widest clearance away
         in x (one farther in x is farther than its clearance: the same answer)."""
         if not _walls_free(self.lay, x, y):
@@ -280,4 +283,4 @@ def plan(
     if cells is None:
         return None
     pts = [g.centre(*c) for c in cells[:-1]] + [goal]
-    return _string_pull(lay, start, pts, obstacles, side)
+    return _string_pull(g.point_free, start, pts, side)

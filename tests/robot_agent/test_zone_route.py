@@ -29,6 +29,10 @@ def test_the_grid_answers_every_cell_as_the_check_over_every_obstacle():
             x, y = grid.centre(i, j)
             free = Z._free(lay, x, y, obstacles)
             assert grid.is_free((i, j)) == free, (i, j)
+            # and off the grid's centres, where the route's shortcuts look
+            assert grid.point_free(x + 0.013, y - 0.007) == Z._free(
+                lay, x + 0.013, y - 0.007, obstacles
+            ), (i, j)
             blocked += not free and Z._walls_free(lay, x, y)
     assert blocked > 1000  # the obstacles were in the way of many cells, not none
 
