@@ -16,6 +16,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 
 from twin.protocol import params as P
@@ -236,24 +237,32 @@ class Grid:
         """Whether A* from ``start`` can reach ``goal``'s cell: the goal is in the start's
         4-connected region of free cells (A*'s diagonal steps need both orthogonal cells free,
         so they reach nothing the orthogonal ones do not)."""
-        key = self.cell(start)
+        key, target = self.cell(start), self.cell(goal)
         region = self._reach.get(key)
-        if region is None:
-            seen = set(self.starts(start))
-            todo = list(seen)
-            while todo:
-                i, j = todo.pop()
-                for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-                    if (
-                        n not in seen
-                        and 0 <= n[0] < self.nx
-                        and 0 <= n[1] < self.ny
-                        and self.is_free(n)
-                    ):
-                        seen.add(n)
-                        todo.append(n)
-            region = self._reach[key] = frozenset(seen)
-        return self.cell(goal) in region
+        if region is not None:
+            return target in region
+        # Breadth first, and done once the goal is seen: a goal a metre away is found in a
+        # few thousand cells of a large swarm's zone, not all of them. Only a region searched
+        # to its end (the goal not in it) is kept for the next goal.
+        seen = set(self.starts(start))
+        if target in seen:
+            return True
+        todo = deque(seen)
+        while todo:
+            i, j = todo.popleft()
+            for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                if (
+                    n not in seen
+                    and 0 <= n[0] < self.nx
+                    and 0 <= n[1] < self.ny
+                    and self.is_free(n)
+                ):
+                    if n == target:
+                        return True
+                    seen.add(n)
+                    todo.append(n)
+        self._reach[key] = frozenset(seen)
+        return False
 
 
 def plan(

@@ -42,3 +42,32 @@ def test_a_grid_without_obstacles_is_free_but_at_the_walls():
     grid = Z.Grid(lay, [])
     assert grid.is_free(grid.cell((-0.4, 0.0)))
     assert not grid.is_free(grid.cell((lay.zone_x_min, 0.0)))
+
+
+def _region(grid: Z.Grid, start) -> set:
+    """The start's whole 4-connected region of free cells (the search without its early end)."""
+    seen = set(grid.starts(start))
+    todo = list(seen)
+    while todo:
+        i, j = todo.pop()
+        for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+            if n not in seen and 0 <= n[0] < grid.nx and 0 <= n[1] < grid.ny and grid.is_free(n):
+                seen.add(n)
+                todo.append(n)
+    return seen
+
+
+def test_reaches_says_what_the_whole_region_says_whether_it_stops_early_or_not():
+    lay = site.layout(20, 1.6, 15.0)
+    rng = np.random.default_rng(5)
+    # a wall of bodies across the zone at x = -0.3 cuts its back off from the mouth
+    bodies = [(-0.3, float(y), Z.BODY_CLEAR_M) for y in np.arange(-4.2, 4.3, 0.15)]
+    grid, reference = Z.Grid(lay, bodies), Z.Grid(lay, bodies)
+    seen = {True: 0, False: 0}
+    for _ in range(60):
+        start = (float(rng.uniform(lay.zone_x_min, 2.5)), float(rng.uniform(-0.7, 0.7)))
+        goal = (float(rng.uniform(lay.zone_x_min, 2.5)), float(rng.uniform(-0.7, 0.7)))
+        answer = grid.reaches(start, goal)
+        assert answer == (reference.cell(goal) in _region(reference, start)), (start, goal)
+        seen[answer] += 1
+    assert seen[True] and seen[False]  # both answers were asked for
