@@ -48,15 +48,6 @@ def _walls_free(lay: Layout, x: float, y: float) -> bool:
     return True
 
 
-def _free(lay: Layout, x: float, y: float, obstacles: Sequence[tuple[float, float, float]]) -> bool:
-    if not _walls_free(lay, x, y):
-        return False
-    for ox, oy, clear in obstacles:
-        if (x - ox) ** 2 + (y - oy) ** 2 < clear * clear:
-            return False
-    return True
-
-
 def _wrong_side(x: float, y: float, side: float) -> bool:
     return x > 0.5 * CELL_M and y * side < -CELL_M
 
@@ -208,8 +199,9 @@ class Grid:
         return v
 
     def point_free(self, x: float, y: float) -> bool:
-        """``_free`` of the point, over only the obstacles less than the widest clearance away
-        in x (one farther in x is farther than its clearance: the same answer)."""
+        """Clear of the walls and of every obstacle's clearance. Only the obstacles less than
+        the widest clearance away in x are looked at (one farther in x is farther than its
+        clearance: the same answer)."""
         if not _walls_free(self.lay, x, y):
             return False
         r, by_x = self._reach_x, self._by_x
@@ -282,9 +274,9 @@ def plan(
 
     The start may itself be too near an obstacle (a robot that stopped beside a dead one): the
     search then starts from the free cells around it."""
-    if not _free(lay, goal[0], goal[1], obstacles):
-        return None
     g = grid if grid is not None else Grid(lay, obstacles)
+    if not g.point_free(*goal):
+        return None
     starts = g.starts(start)
     if not starts or not g.reaches(start, goal):
         return None

@@ -9,6 +9,13 @@ from robot_agent import zone_route as Z
 from twin.protocol import site
 
 
+def _free(lay, x, y, obstacles) -> bool:
+    """Clear of the walls and of every obstacle, each looked at: what the grid must answer."""
+    if not Z._walls_free(lay, x, y):
+        return False
+    return all((x - ox) ** 2 + (y - oy) ** 2 >= clear * clear for ox, oy, clear in obstacles)
+
+
 def test_the_grid_answers_every_cell_as_the_check_over_every_obstacle():
     lay = site.layout(50, 1.6, 15.0)
     rng = np.random.default_rng(3)
@@ -27,10 +34,10 @@ def test_the_grid_answers_every_cell_as_the_check_over_every_obstacle():
     for i in range(grid.nx):
         for j in range(0, grid.ny, 3):
             x, y = grid.centre(i, j)
-            free = Z._free(lay, x, y, obstacles)
+            free = _free(lay, x, y, obstacles)
             assert grid.is_free((i, j)) == free, (i, j)
             # and off the grid's centres, where the route's shortcuts look
-            assert grid.point_free(x + 0.013, y - 0.007) == Z._free(
+            assert grid.point_free(x + 0.013, y - 0.007) == _free(
                 lay, x + 0.013, y - 0.007, obstacles
             ), (i, j)
             blocked += not free and Z._walls_free(lay, x, y)

@@ -55,13 +55,13 @@ class Layout:
         """Parking and charging slot of robot ``robot`` (1-based) inside the zone."""
         if 1 <= robot <= self.n_robots:
             return self._slots[robot - 1]
-        return _slot(self.n_robots, robot - 1)
+        return _slots(self.n_robots, robot)[robot - 1]
 
     @functools.cached_property
     def _slots(self) -> tuple[tuple[float, float], ...]:
         # the agents ask for slots every step (their routes keep out of every other slot): a
         # 50-robot zone's column is sorted once, not at each call
-        return tuple(_slot(self.n_robots, k) for k in range(self.n_robots))
+        return _slots(self.n_robots, self.n_robots)
 
     def in_zone(self, x: float, y: float) -> bool:
         return self.zone_x_min <= x <= 0.0 and abs(y) <= self.zone_half_width
@@ -87,8 +87,8 @@ class Layout:
         ]
 
 
-def _slot(n: int, k: int) -> tuple[float, float]:
-    """The home slot of the robot with 0-based index ``k`` on the site of ``n`` robots."""
+def _slots(n: int, count: int) -> tuple[tuple[float, float], ...]:
+    """The home slots of robots 1..``count`` on the site of ``n`` robots."""
     if n > _PAPER_SLOTS:
         # One column centred on the corridor axis, robot 1 nearest the mouth and the others
         # alternately either side: the agents let the lower id leave first on a tie, so the
@@ -97,10 +97,12 @@ def _slot(n: int, k: int) -> tuple[float, float]:
             ((j - (n - 1) / 2.0) * SLOT_SPACING for j in range(n)),
             key=lambda y: (round(abs(y), 9), y),
         )
-        return (-0.4, ys[k])
-    col, row = divmod(k, SLOTS_PER_COLUMN)
-    y = (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING
-    return (-0.4 - SLOT_SPACING * col, y)
+        return tuple((-0.4, ys[k]) for k in range(count))
+    out = []
+    for k in range(count):
+        col, row = divmod(k, SLOTS_PER_COLUMN)
+        out.append((-0.4 - SLOT_SPACING * col, (row - (SLOTS_PER_COLUMN - 1) / 2.0) * SLOT_SPACING))
+    return tuple(out)
 
 
 def layout(

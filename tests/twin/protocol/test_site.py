@@ -10,7 +10,7 @@ def test_home_slots_are_each_robots_own_and_asked_again_give_the_same():
         lay = site.layout(n, 1.6, 15.0)
         slots = [lay.home_slot(j) for j in range(1, n + 1)]
         assert len(set(slots)) == n
-        assert slots == [site._slot(n, k) for k in range(n)]
+        assert tuple(slots) == site._slots(n, n)
         assert slots == [lay.home_slot(j) for j in range(1, n + 1)]
 
 
