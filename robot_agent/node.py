@@ -32,6 +32,7 @@ from twin.protocol.transport import (
     add_zenoh_args,
     encoding,
     resend_delay,
+    subscriber_callback,
     undeclare_all,
 )
 from twin.protocol.wire import (
@@ -82,6 +83,10 @@ class AgentNode:
         robot_id: this robot (1-based).
         config: the run's configuration (fetched from the world if None).
         prefix: key-expression prefix; ``run_id`` picks the run.
+        inline: its subscribers' callbacks run in the thread that delivers the message, and in
+            lockstep a frame whose step has all it needs is stepped there and then. On one
+            in-memory session (``twin.launch.runner.run_in_process``) that thread is the
+            world's own: a tick then takes no thread hand-over (about 0.1 ms each) at all.
     """
 
     def __init__(
@@ -93,6 +98,7 @@ class AgentNode:
         run_id: str = "default",
         prefix: str | None = None,
         config_timeout_s: float | None = None,
+        inline: bool = False,
     ):
         self.session = session
         self.robot_id = robot_id
@@ -115,6 +121,10 @@ class AgentNode:
         self._last_act: bytes | None = None  # the newest Act sent (answered again if asked)
         self._last_peer: tuple[int, bytes] | None = None  # the newest peer message, its tick
         self.restarts = 0  # how often the world restarted or was reset under this agent
+        self.inline = inline
+        self._step_lock = threading.Lock()  # one step at a time: the thread's or a callback's
+        self._frozen: dict[int, Peer] = {}  # lockstep: the peer messages steps use now
+        self.steps_inline = 0  # lockstep steps taken in their frame's callback (``inline``)
 
     # --- zenoh callbacks (decode and queue only) ---------------------------------------------
 
@@ -125,8 +135,32 @@ class AgentNode:
             self.rejects.reject(str(sample.key_expr), "world", e)
             return
         with self._cond:
-            self._frames.append(frame)
-            self._cond.notify_all()
+            now = self.inline and self._steps_now(frame)
+            if not now:
+                self._frames.append(frame)
+                self._cond.notify_all()
+        if now:
+            if self._step_lock.acquire(blocking=False):
+                try:
+                    self._lockstep_step(frame)
+                    self.steps_inline += 1
+                finally:
+                    self._step_lock.release()
+                return
+            with self._cond:  # its thread is in a step: the frame waits its turn there
+                self._frames.append(frame)
+                self._cond.notify_all()
+
+    def _steps_now(self, frame: SenseFrame) -> bool:
+        """Inline lockstep (under ``_cond``): may ``frame`` be stepped in its callback? Only the
+        next frame of the same world, none queued before it, and every peer message its step
+        needs already in (the snapshot would not wait); anything else goes to the thread."""
+        if self.config.clock != "lockstep" or self._frames or frame.tick <= self._last_tick:
+            return False
+        if frame.tick == 0 or not frame.peers_expected:
+            return True
+        got = self._peers.get(((frame.tick - 1) // P.PEER_EVERY) * P.PEER_EVERY, {})
+        return all(r in got for r in frame.peers_expected if r != self.robot_id)
 
     def _on_peer(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -177,10 +211,11 @@ class AgentNode:
             encoding=encoding(AgentState),
             congestion_control=zenoh.CongestionControl.DROP,
         )
+        inline = self.inline
         self._entities += [
-            s.declare_subscriber(k.sense(r), self._on_sense),
-            s.declare_subscriber(k.all_robots("peer"), self._on_peer),
-            s.declare_subscriber(k.world_run, self._on_run),
+            s.declare_subscriber(k.sense(r), subscriber_callback(self._on_sense, inline)),
+            s.declare_subscriber(k.all_robots("peer"), subscriber_callback(self._on_peer, inline)),
+            s.declare_subscriber(k.world_run, subscriber_callback(self._on_run, inline)),
         ]
         self._token = s.liveliness().declare_token(k.alive_robot(r))
 
@@ -207,14 +242,17 @@ class AgentNode:
 
     def _next_frame(self) -> SenseFrame | None:
         delay = resend_delay()
-        with self._cond:
-            while not self._frames and not self._ended and not self._stop.is_set():
-                if not self._cond.wait(delay) and self._last_peer is not None:
-                    # the world waits for someone: perhaps for a peer who waits for our
-                    # message, lost on a lossy link (nobody else would send it again)
-                    self._pub_peer.put(self._last_peer[1])
-                    delay = resend_delay(delay)
-            return self._frames.popleft() if self._frames else None
+        while True:
+            with self._cond:
+                if self._frames or self._ended or self._stop.is_set():
+                    return self._frames.popleft() if self._frames else None
+                again = None if self._cond.wait(delay) else self._last_peer
+            if again is not None:
+                # the world waits for someone: perhaps for a peer who waits for our message,
+                # lost on a lossy link (nobody else would send it again). Sent with ``_cond``
+                # released: an inline peer's callback takes its own, and may be sending to us
+                self._pub_peer.put(again[1])
+                delay = resend_delay(delay)
 
     def _peer_snapshot(self, frame: SenseFrame, frozen: dict[int, Peer]) -> dict[int, Peer]:
         """The peer messages this tick may use (lockstep): those of the last peer tick."""
@@ -227,25 +265,29 @@ class AgentNode:
         deadline = time.monotonic() + PEER_WAIT_S
         delay = resend_delay()
         again = time.monotonic() + delay
-        with self._cond:
-            while True:
+        while True:
+            resend = None
+            with self._cond:
                 got = self._peers.get(pt, {})
                 missing = [r for r in expected if r not in got]
-                if not missing or self._ended or self._stop.is_set():
-                    break
                 now = time.monotonic()
-                if now > deadline:
-                    log.warning("tick %d: peers %s never arrived; going on", frame.tick, missing)
+                if not missing or self._ended or self._stop.is_set() or now > deadline:
+                    if missing and now > deadline:
+                        log.warning("tick %d: peers %s never came; going on", frame.tick, missing)
+                    snap = {r: got[r] for r in expected if r in got}
+                    for old in [t for t in self._peers if t < pt]:
+                        del self._peers[old]
                     break
                 if now > again and self._last_peer is not None and self._last_peer[0] == pt:
-                    # they wait for ours as we wait for theirs: after a broken link, send it again
-                    self._pub_peer.put(self._last_peer[1])
+                    # they wait for ours as we wait for theirs: after a broken link, send it
+                    # again (with ``_cond`` released, as in ``_next_frame``)
+                    resend = self._last_peer[1]
                     delay = resend_delay(delay)
                     again = now + delay
-                self._cond.wait(0.05)
-            snap = {r: got[r] for r in expected if r in got}
-            for old in [t for t in self._peers if t < pt]:
-                del self._peers[old]
+                else:
+                    self._cond.wait(0.05)
+            if resend is not None:
+                self._pub_peer.put(resend)
         return snap
 
     def run(self) -> None:
@@ -286,20 +328,23 @@ class AgentNode:
         return True
 
     def _run_lockstep(self) -> None:
-        frozen: dict[int, Peer] = {}
         while not self._stop.is_set():
             frame = self._next_frame()
             if frame is None:
                 if self._ended:
                     return
                 continue
-            if self._answer_again(frame):
-                continue
-            if self._new_world(frame):
-                frozen = {}
-            if frame.peers_expected or frame.tick == 0:
-                frozen = self._peer_snapshot(frame, frozen)
-            self._publish(self.agent.step(frame, frozen))
+            with self._step_lock:
+                self._lockstep_step(frame)
+
+    def _lockstep_step(self, frame: SenseFrame) -> None:
+        if self._answer_again(frame):
+            return
+        if self._new_world(frame):
+            self._frozen = {}
+        if frame.peers_expected or frame.tick == 0:
+            self._frozen = self._peer_snapshot(frame, self._frozen)
+        self._publish(self.agent.step(frame, self._frozen))
 
     def _run_realtime(self) -> None:
         # Act on each newest frame as it arrives: the world's clock (its speed, a pause) sets the

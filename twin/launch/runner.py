@@ -41,21 +41,44 @@ def run_in_process(
     session: zenoh.Session | None = None,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """World and agents on one zenoh session (in memory unless ``session`` says otherwise)."""
+    """World and agents on one zenoh session (in memory unless ``session`` says otherwise).
+
+    Every callback runs in the thread that delivers its message (``inline``), so a lockstep tick
+    is the world's thread alone: its frames' puts step the agents, whose Acts are in before the
+    puts return. That thread is not the main one: Ctrl-C (a KeyboardInterrupt in the main
+    thread) would otherwise land inside a zenoh callback, which zenoh logs and swallows."""
     own = session is None
     if session is None:  # (own)
         session = zenoh.open(in_memory_config())
-    world_node = WorldNode(session, config, progress=progress)
-    agent_nodes = [AgentNode(session, r, config) for r in range(1, config.robots + 1)]
+    world_node = WorldNode(session, config, progress=progress, inline=True)
+    agent_nodes = [AgentNode(session, r, config, inline=True) for r in range(1, config.robots + 1)]
     threads = [
         threading.Thread(target=n.run, name=f"agent-{n.robot_id}", daemon=True) for n in agent_nodes
     ]
+    outcome: dict[str, Any] = {}
+
+    def world_loop() -> None:
+        try:
+            outcome["result"] = world_node.run()
+        except BaseException as e:  # handed to the main thread, raised there
+            outcome["error"] = e
+
+    world_thread = threading.Thread(target=world_loop, name="world", daemon=True)
     try:
         for t in threads:
             t.start()
-        return world_node.run()
+        world_thread.start()
+        while world_thread.is_alive():
+            world_thread.join(0.2)  # (a short join: the main thread stays interruptible)
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["result"]
+    except BaseException:  # Ctrl-C, SIGTERM: the run stops where it is, and has not ended
+        world_node.interrupt()
+        raise
     finally:
         world_node.close()
+        world_thread.join(10.0)
         stop_agents(agent_nodes, threads)
         if own:
             session.close()

@@ -194,6 +194,14 @@ def in_memory_config() -> zenoh.Config:
     return zenoh_config(mode="peer", listen=(), connect=())
 
 
+def subscriber_callback(callback, inline: bool):
+    """``callback`` for ``declare_subscriber``: as zenoh-python runs it by default (a thread of
+    its own, one hand-over per sample) or, ``inline``, in the thread that delivers the sample
+    (on one in-memory session: the publisher's, within its ``put``; about 2.5 us a sample
+    against 85-105 us here). An inline callback must never block for long."""
+    return zenoh.handlers.Callback(callback, indirect=False) if inline else callback
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port on ``host`` (loopback by default) that is free right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

@@ -21,7 +21,7 @@ import zenoh
 from twin import __version__
 from twin.protocol import params as P
 from twin.protocol.config import RunConfig
-from twin.protocol.transport import PublisherQoS, encoding, undeclare_all
+from twin.protocol.transport import PublisherQoS, encoding, subscriber_callback, undeclare_all
 from twin.protocol.wire import (
     Act,
     Event,
@@ -58,6 +58,8 @@ class WorldNode(CommandQueries, LockstepWait):
             show PFDDR at work); refused otherwise.
         agent_wait_s: how long to wait for every agent to join before starting anyway.
         progress: optional callback ``progress(t, duration)`` called about once a simulated second.
+        inline: the Acts' callback runs in the thread that delivers them (on one in-memory
+            session with inline agents, an Act is in before its frame's put returns).
     """
 
     def __init__(
@@ -70,8 +72,10 @@ class WorldNode(CommandQueries, LockstepWait):
         agent_wait_s: float = 120.0,
         progress: Callable[[float, float], None] | None = None,
         demo: bool = False,
+        inline: bool = False,
     ):
         self.session = session
+        self.inline = inline
         self.config = config
         self.keys = Keys(config.run_id, prefix) if prefix else Keys(config.run_id)
         self.world = World(config)
@@ -94,6 +98,7 @@ class WorldNode(CommandQueries, LockstepWait):
         self._announced = dict(self._responsive)  # what the bus was last told of each agent
         self._status = "waiting"
         self._stop = threading.Event()
+        self._interrupted = False  # stopped by ``interrupt``: the run does not end on the bus
         self._idle = threading.Event()  # set while run() is not stepping
         self._idle.set()
         self._entities: list[Any] = []
@@ -260,7 +265,9 @@ class WorldNode(CommandQueries, LockstepWait):
         self._pub_events = s.declare_publisher(k.world_events, encoding=encoding(Event), **drop)
         self._pub_run = s.declare_publisher(k.world_run, encoding=encoding(RunInfo), **reliable)
         self._entities += [
-            s.declare_subscriber(k.all_robots("act"), self._on_act),
+            s.declare_subscriber(
+                k.all_robots("act"), subscriber_callback(self._on_act, self.inline)
+            ),
             s.liveliness().declare_subscriber(k.alive_robots, self._on_alive, history=True),
         ]
         # the commands first: a client answered on world/config finds them in place
@@ -307,6 +314,12 @@ class WorldNode(CommandQueries, LockstepWait):
         self._stop.set()
         with self._cond:
             self._cond.notify_all()
+
+    def interrupt(self) -> None:
+        """Stop the run where it is, as an interrupted one: it does not end on the bus (no
+        "ended" status, no final results), and ``run`` returns the results so far."""
+        self._interrupted = True
+        self.stop()
 
     def run(self) -> dict[str, Any]:
         """Run the experiment to its end; returns the results body.
@@ -362,6 +375,8 @@ class WorldNode(CommandQueries, LockstepWait):
                     acts = {r: a for r, a in self._latest.items() if a.tick >= tick - STALE_TICKS}
             frames = self.world.step(acts)
             self._after_step()
+        if self._interrupted:
+            return self.world.results()
         self._status = "ended"
         self._publish_run()
         self._event("run_ended", 0, f"t={self.world.t:.2f}")
