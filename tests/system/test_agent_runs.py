@@ -144,3 +144,11 @@ def test_whole_runs_have_no_deadlock(config):
     result = run_direct(config)
     assert result["deadlocks"] == 0, result["deadlocked_s"]
     assert result["blocks_excavated"] > 0
+
+
+def test_the_swarm_goes_on_with_a_tunnel_found_dug():
+    """``tunnel_dug_m``: the robots drive through the dug tunnel to its face (here 1 m beyond
+    the excavation zone's start, 2.5 m from the beacon) and dig on from there."""
+    r = run_direct(RunConfig(scenario="ideal", seed=2, duration=150.0, tunnel_dug_m=1.0))
+    assert r["blocks_excavated"] >= 2, r["blocks_excavated"]
+    assert r["tunnel_max_depth_m"] >= 0.2 and r["deadlocks"] == 0

@@ -20,9 +20,15 @@ from twin.protocol.config import RunConfig
 
 
 def differing_fields(stored: dict) -> list[str]:
-    """The top-level results fields in which a rerun of ``stored``'s config differs from it."""
-    fresh = json.loads(json.dumps(run_direct(RunConfig(**stored["config"]))))
-    return sorted(k for k in set(stored) | set(fresh) if stored.get(k) != fresh.get(k))
+    """The top-level results fields in which a rerun of ``stored``'s config differs from it.
+    The configs compare as configs: a field added since the run was stored, at its default
+    (which leaves the model as it was), is no difference."""
+    config = RunConfig(**stored["config"])
+    fresh = json.loads(json.dumps(run_direct(config)))
+    same = {"config": RunConfig(**fresh["config"]) == config}
+    return sorted(
+        k for k in set(stored) | set(fresh) if not same.get(k, stored.get(k) == fresh.get(k))
+    )
 
 
 def _check(path: str) -> tuple[str, list[str]]:

@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal, TypeVar
 import msgspec
 
 from twin.protocol import params as P
+from twin.protocol import site
 from twin.protocol.wire_struct import retyped
 
 
@@ -40,6 +41,7 @@ _RULES: dict[str, tuple[str, Any]] = {
     "speed": ("float", (0.01, 1000.0)),
     "tunnel_width_m": ("float", (0.4, 4.0)),
     "soil_length_m": ("float", (0.2, 50.0)),
+    "tunnel_dug_m": ("float", (0.0, 50.0)),  # and less than ``soil_length_m``
     "fault_rate": ("float", (0.0, 1.0)),
     "combined_rate_min": ("float", (0.0, 1.0)),
     "combined_rate_max": ("float", (0.0, 1.0)),
@@ -71,6 +73,9 @@ FIELD_HELP: dict[str, str] = {
     "speed": "real-time factor with --clock realtime (2: twice as fast as real time)",
     "tunnel_width_m": "corridor width in metres (the paper: 0.8)",
     "soil_length_m": "metres of soil beyond the start of the excavation zone",
+    "tunnel_dug_m": "metres of the tunnel already dug when the run starts (whole blocks, "
+    "less than --soil-length-m): a swarm that goes on with a long tunnel, its face that far "
+    "beyond the excavation zone's start",
     "fault_rate": "probability per simulated second that a faulty subsystem's degradation "
     "coefficient dc grows by --dc-step (the paper: 0.15)",
     "combined_rate_min": "combined: lowest per-subsystem fault rate, per second",
@@ -158,6 +163,10 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         speed: real-time factor in ``realtime`` mode.
         tunnel_width_m: corridor width (paper: 0.8 m).
         soil_length_m: length of soil beyond the excavation zone start.
+        tunnel_dug_m: the tunnel as the run finds it: every row dug to this many metres beyond
+            the excavation zone's start (whole blocks; less than ``soil_length_m``), so that
+            the swarm works a face far from its zone and its beacon. Depths and blocks count
+            from there.
         fault_rate: per-second probability that a faulty dc grows by ``dc_step`` (paper: 0.15).
         combined_rate_min, combined_rate_max: range of per-subsystem rates in ``combined``.
         dc_step: dc increment (paper: 0.01).
@@ -186,6 +195,7 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     speed: float = 1.0
     tunnel_width_m: float = P.CORRIDOR_WIDTH
     soil_length_m: float = P.SOIL_LENGTH
+    tunnel_dug_m: float = 0.0
     fault_rate: float = P.FAULT_RATE
     combined_rate_min: float = P.COMBINED_RATE_RANGE[0]
     combined_rate_max: float = P.COMBINED_RATE_RANGE[1]
@@ -203,6 +213,11 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
                 msgspec.structs.force_setattr(self, name, float(getattr(self, name)))
         if self.faulty > self.robots:
             raise ConfigError(f"faulty: {self.faulty} is more than robots ({self.robots})")
+        if site.dug_columns(self.tunnel_dug_m) >= site.soil_columns(self.soil_length_m):
+            raise ConfigError(
+                f"tunnel_dug_m: {self.tunnel_dug_m} leaves no soil: it must be less than "
+                f"soil_length_m ({self.soil_length_m})"
+            )
         if self.combined_rate_min > self.combined_rate_max:
             raise ConfigError("combined_rate_min: must not exceed combined_rate_max")
 

@@ -105,6 +105,16 @@ def _slots(n: int, count: int) -> tuple[tuple[float, float], ...]:
     return tuple(out)
 
 
+def soil_columns(soil_length_m: float) -> int:
+    """Blocks along each row for ``soil_length_m`` metres of soil."""
+    return max(1, int(round(soil_length_m / P.BLOCK_SIZE)))
+
+
+def dug_columns(tunnel_dug_m: float) -> int:
+    """Whole blocks of each row already dug for a tunnel found ``tunnel_dug_m`` long."""
+    return int(tunnel_dug_m / P.BLOCK_SIZE + 1e-9)
+
+
 def layout(
     n_robots: int = P.N_ROBOTS,
     corridor_width: float = P.CORRIDOR_WIDTH,
@@ -113,7 +123,7 @@ def layout(
     """The site for ``n_robots`` robots: beyond five the zone grows sideways to give every robot
     a slot with its own way out (one column of slots, 0.4 m apart)."""
     n_rows = max(1, int(round(corridor_width / P.BLOCK_SIZE)))
-    n_cols = max(1, int(round(soil_length / P.BLOCK_SIZE)))
+    n_cols = soil_columns(soil_length)
     columns = 1 if n_robots > _PAPER_SLOTS else math.ceil(n_robots / SLOTS_PER_COLUMN)
     zone_depth = max(P.ZONE_DEPTH, 0.4 + SLOT_SPACING * columns)
     # The outermost slot stays 0.2 m inside the side walls, as the paper site's does (0.8 of 1).

@@ -58,6 +58,7 @@ class WorldHost:
     _wall_boxes: np.ndarray
     # soil, per row
     _face: list[int]  # index of the face block
+    _dug: int  # blocks of each row dug before the run (RunConfig.tunnel_dug_m)
     _face_mass: list[float]  # its remaining mass
     _soil_shapes: list[pymunk.Shape | None]
     # watches

@@ -64,8 +64,10 @@ class Soil(WorldHost):
     def tunnel_depth_m(self) -> float:
         """Depth of the tunnel dug so far: the excavated area over the corridor's width, i.e. the
         mean advance of the rows' faces from the initial face (docs/model.md)."""
-        return round(sum(self._face) * P.BLOCK_SIZE / self.layout.n_rows, 9)
+        dug = sum(self._face) - self._dug * self.layout.n_rows
+        return round(dug * P.BLOCK_SIZE / self.layout.n_rows, 9)
 
     def tunnel_max_depth_m(self) -> float:
-        """How far the deepest row's face has advanced from the initial face (x_soil)."""
-        return round(max(self._face) * P.BLOCK_SIZE, 9)
+        """How far the deepest row's face has advanced from the initial face (x_soil, or the
+        face of a tunnel found dug: ``tunnel_dug_m``)."""
+        return round((max(self._face) - self._dug) * P.BLOCK_SIZE, 9)

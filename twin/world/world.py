@@ -112,7 +112,8 @@ class World(Operations, Soil, Watches):
             space.add(seg)
         # Soil is dug only at each row's face, so a row is its face index and the face block's
         # remaining mass; pymunk and the ray caster hold one static box per row, face to end.
-        self._face = [0] * lay.n_rows
+        self._dug = site.dug_columns(self.config.tunnel_dug_m)  # the tunnel as found
+        self._face = [self._dug] * lay.n_rows
         self._face_mass = [P.BLOCK_MASS] * lay.n_rows
         self._soil_shapes: list[pymunk.Shape | None] = [None] * lay.n_rows
         self.sensors = Sensors(n, np.vstack([self._wall_boxes, np.zeros((lay.n_rows, 4))]))

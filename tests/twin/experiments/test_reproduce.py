@@ -31,3 +31,14 @@ def test_a_stored_run_reruns_identically_and_a_changed_field_is_named(tmp_path, 
 def test_the_sample_spreads_over_the_runs():
     assert sample(list(range(10)), 4) == [0, 2, 5, 7]
     assert sample(list(range(3)), 4) == [0, 1, 2]
+
+
+def test_a_run_stored_before_a_field_was_added_still_reproduces():
+    """A stored run's config lacks fields added since (``tunnel_dug_m``): at their default they
+    leave the model as it was, so the rerun is no different; a config that does differ is."""
+    config = RunConfig(scenario="combined", seed=2, duration=2.0)
+    result = json.loads(json.dumps(run_direct(config)))
+    del result["config"]["tunnel_dug_m"]
+    assert differing_fields(result) == []
+    result["config"]["tunnel_dug_m"] = 1.0
+    assert "config" in differing_fields(result)

@@ -11,7 +11,7 @@ import pytest
 from tests.helpers import act, world
 from tests.helpers import run_world as run
 from twin.protocol import params as P
-from twin.protocol.config import RunConfig
+from twin.protocol.config import ConfigError, RunConfig
 from twin.protocol.wire import Event, SenseFrame, WorldState
 from twin.world.degradation import Degradation, scenario_rates
 from twin.world.world import World
@@ -511,3 +511,37 @@ def test_results_body():
     assert set(r["robots"][0]["final_dc"]) == {"sensor", "motor_left", "motor_right", "excavation"}
     assert r["power_consumed_pct"] == pytest.approx(sum(x["energy_pct"] for x in r["robots"]))
     json.dumps(r, allow_nan=False)
+
+
+def test_a_tunnel_found_dug_starts_its_faces_there_and_counts_from_them():
+    """``tunnel_dug_m``: every row's face starts that far (whole blocks) beyond the excavation
+    zone's start; the soil before it is gone for the rays and the bodies; the blocks, depth and
+    deepest point of the run count only what the swarm digs."""
+    w = world(robots=1, tunnel_dug_m=2.1)  # 10 whole blocks
+    x_face = w.layout.x_soil + 10 * P.BLOCK_SIZE
+    assert w.world_state().soil_face_x == pytest.approx([x_face] * w.layout.n_rows)
+    r = w.results()
+    assert r["blocks_excavated"] == 0 and r["tunnel_depth_m"] == r["tunnel_max_depth_m"] == 0.0
+    # a robot drives through where the soil was, and stops at the face
+    w.place(1, w.layout.x_soil - 0.3, w.layout.row_centre(1), 0.0)
+    frames = run(w, {1: act(1, P.V_MAX)}, 1500)
+    x = w.world_state().robots[0]["x"]
+    assert x == pytest.approx(x_face - P.ROBOT_RADIUS, abs=0.01) and frames[1].tool_contact
+    while w.results()["blocks_excavated"] == 0:
+        w.step({1: act(1, excavate=True)})
+    r = w.results()
+    assert r["tunnel_max_depth_m"] == pytest.approx(P.BLOCK_SIZE)
+    assert r["tunnel_depth_m"] == pytest.approx(P.BLOCK_SIZE / w.layout.n_rows)
+    assert w.world_state().soil_face_x[1] == pytest.approx(x_face + P.BLOCK_SIZE)
+
+
+def test_a_tunnel_found_dug_must_leave_soil_and_says_so():
+    with pytest.raises(
+        ConfigError, match=r"tunnel_dug_m: 5.0 leaves no soil.*soil_length_m \(5.0\)"
+    ):
+        RunConfig(tunnel_dug_m=5.0)
+    with pytest.raises(ConfigError, match=r"tunnel_dug_m: must be a number in \[0.0, 50.0\]"):
+        RunConfig(tunnel_dug_m=-1.0)
+    assert RunConfig(tunnel_dug_m=4.8).tunnel_dug_m == 4.8  # one column left
+    # a run that does not use it keeps its digest (stored campaigns stay valid)
+    assert RunConfig(tunnel_dug_m=0.0).digest() == RunConfig().digest()
