@@ -522,3 +522,45 @@ def test_the_page_lists_a_campaign_of_an_older_model_as_stale(tmp_path):
     missing = out.read_text().split("## Missing")[1].split("## 1.")[0]
     assert "**detectors: stale**" in missing
     assert f"model version {params.MODEL_VERSION - 1}" in missing
+
+
+def _area_run(dug: float, faulty: int, pfddr: bool, unlocalised: list[float], seed=0, chain=0):
+    r = _run(scenario="sensor", pfddr=pfddr, seed=seed, robots=len(unlocalised), chain=chain)
+    r["config"] |= {"faulty": faulty, "tunnel_dug_m": dug, "tunnel_width_m": 1.6}
+    for robot, s in zip(r["robots"], unlocalised, strict=True):
+        robot["time_unlocalised_s"] = s
+    r["localisation_losses"] = sum(s > 0 for s in unlocalised)
+    return r
+
+
+def test_the_conjecture_short_and_long_tunnel_against_sensor_faults(tmp_path):
+    """Section 5: per tunnel, faulty count and PFDDR, the robots that lost their fix and their
+    time without one; the headline says from how many faulty robots more of them lose it."""
+    runs = []
+    for seed in (0, 1):
+        runs += [
+            _area_run(0.0, 0, False, [0, 0, 0, 0], seed),
+            _area_run(0.0, 2, False, [0, 0, 0, 5.0], seed),
+            _area_run(0.0, 4, False, [0, 0, 3.0, 5.0], seed),
+            _area_run(8.0, 0, False, [0, 0, 0, 2.0], seed, chain=3),
+            _area_run(8.0, 2, False, [0, 1.0, 4.0, 2.0], seed, chain=5),
+            _area_run(8.0, 4, False, [1.0, 1.0, 4.0, 2.0], seed),
+            _area_run(8.0, 2, True, [0, 0, 0, 1.0], seed),
+        ]
+    _store(tmp_path, "sensor_area", runs)
+    out = tmp_path / "docs" / "beyond.md"
+    assert cli(["beyond", "--results", str(tmp_path), "--out", str(out)]) == 0
+    page = out.read_text()
+    assert "## 5. The conjecture: sensor faults on a larger area" in page
+    assert (
+        "| long (found dug 8 m) | 2 | off | 2 | 3.0 ± 0.0 | 7 ± 0 | 3.0 ± 0.0 | 5.0 ± 0.0 |" in page
+    )
+    assert "| short | 4 | off | 2 | 2.0 ± 0.0 | 8 ± 0 |" in page
+    assert (
+        "**The conjecture** (sensor faults on a larger area, PFDDR off): short tunnel: 0.0 "
+        "robots lose their fix with no fault, at least one more from 2 sensor-faulty on; long "
+        "(found dug 8 m) tunnel: 1.0 robots lose their fix with no fault, at least one more "
+        "from 2 sensor-faulty on." in page
+    )
+    assert (tmp_path / "figures" / "conjecture.png").is_file()
+    assert "campaigns/sensor_area.toml" in page

@@ -28,6 +28,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from twin.experiments.beyond.conjecture import AREA_CMD, section_conjecture
 from twin.experiments.beyond.markdown import DETECTORS_CMD, PAGE_CMD, RTF_CMD, SCALING_CMD, Page
 from twin.experiments.beyond.markdown import fmt as fmt
 from twin.experiments.beyond.read import read_runs
@@ -72,6 +73,7 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
     page = Page(results, out)
     det_runs, det_bad = read_runs(results / "detectors" / "runs")
     sc_runs, sc_bad = read_runs(results / "scaling" / "runs")
+    area_runs, area_bad = read_runs(results / "sensor_area" / "runs")
     if det_runs:
         section_detectors(page, det_runs)
     else:
@@ -83,23 +85,37 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
             f"(`{page.cmd(DETECTORS_CMD)}`)",
         )
     section_scaling(page, sc_runs)
-    made = {name: made_by(results / name) for name in ("detectors", "scaling")}
-    rerun = {"detectors": DETECTORS_CMD, "scaling": SCALING_CMD}
+    section_conjecture(page, area_runs)
+    stored = {"detectors": det_runs, "scaling": sc_runs, "sensor_area": area_runs}
+    made = {
+        name: made_by(results / name) for name in stored if stored[name] or name != "sensor_area"
+    }
+    rerun = {"detectors": DETECTORS_CMD, "scaling": SCALING_CMD, "sensor_area": AREA_CMD}
     for name, (code, current) in made.items():
-        if not current and (det_runs if name == "detectors" else sc_runs):
+        if not current and stored[name]:
             page.missing.insert(
                 0,
                 f"**{name}: stale**, its runs were made by {code}, not the "
                 f"current model: rerun it (`{page.cmd(rerun[name])}`)",
             )
-    for name, bad in (("detectors", det_bad), ("scaling", sc_bad)):
+    for name, bad in (("detectors", det_bad), ("scaling", sc_bad), ("sensor_area", area_bad)):
         if bad:
             page.missing.append(
                 f"{name}: {len(bad)} unreadable run files ({', '.join(bad[:5])}"
                 f"{', ...' if len(bad) > 5 else ''})"
             )
 
-    head = [
+    head = _head(page, made, {k: len(v) for k, v in stored.items()})
+    head += ["", "## Headline", ""]
+    head += [f"- {h}" for h in page.headline] or ["- _No results yet._"]
+    head += ["", "## Missing", ""]
+    head += [f"- {m}" for m in page.missing] or ["- Nothing: every part has its runs."]
+    return "\n".join(head + page.lines) + "\n", page.missing
+
+
+def _head(page: Page, made: dict[str, tuple[str, bool]], counts: dict[str, int]) -> list[str]:
+    """The page's title, how to regenerate it, how to read it and which code made it."""
+    return [
         "# Beyond the paper",
         "",
         "Issue 6: the reactive FDDR baseline the paper promises, periodic self-diagnosis, a "
@@ -109,8 +125,9 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
         "Regenerate (each campaign resumes from what is stored):",
         "",
         "```",
-        f"{page.cmd(DETECTORS_CMD)}   # items 1-3: {len(det_runs)} runs stored",
-        f"{page.cmd(SCALING_CMD)}     # item 4: {len(sc_runs)} runs stored",
+        f"{page.cmd(DETECTORS_CMD)}   # items 1-3: {counts['detectors']} runs stored",
+        f"{page.cmd(SCALING_CMD)}     # item 4: {counts['scaling']} runs stored",
+        f"{page.cmd(AREA_CMD)}     # the conjecture: {counts['sensor_area']} runs stored",
         f"{page.cmd(RTF_CMD)}   # item 4: real-time factor",
         f"{page.cmd(PAGE_CMD)}   # this page",
         "```",
@@ -121,11 +138,6 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
         "",
         "Made by: " + "; ".join(f"{name}, {code}" for name, (code, _) in made.items()) + ".",
     ]
-    head += ["", "## Headline", ""]
-    head += [f"- {h}" for h in page.headline] or ["- _No results yet._"]
-    head += ["", "## Missing", ""]
-    head += [f"- {m}" for m in page.missing] or ["- Nothing: every part has its runs."]
-    return "\n".join(head + page.lines) + "\n", page.missing
 
 
 def write(results: str | Path, out: str | Path) -> list[str]:
