@@ -553,7 +553,8 @@ def test_the_conjecture_short_and_long_tunnel_against_sensor_faults(tmp_path):
     page = out.read_text()
     assert "## 5. The conjecture: sensor faults on a larger area" in page
     assert (
-        "| long (found dug 8 m) | 2 | off | 2 | 3.0 ± 0.0 | 7 ± 0 | 3.0 ± 0.0 | 5.0 ± 0.0 |" in page
+        "| long (found dug 8 m) | 2 | off | 2 | 3.0 ± 0.0 | 7 ± 0 | 3.0 ± 0.0 | 5.0 ± 0.0 "
+        "| 20.0 ± 0.0 | 0.0 ± 0.0 |" in page
     )
     assert "| short | 4 | off | 2 | 2.0 ± 0.0 | 8 ± 0 |" in page
     assert (

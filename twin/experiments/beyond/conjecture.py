@@ -32,6 +32,7 @@ GETTERS = {
     "losses": METRIC_GETTERS["localisation_losses"],
     "chain_breaks": METRIC_GETTERS["chain_breaks"],
     "blocks": METRIC_GETTERS["blocks"],
+    "depleted": METRIC_GETTERS["depleted"],
 }
 PANELS = (
     ("robots_unlocalised", "robots that lost their fix"),
@@ -145,7 +146,9 @@ def section_conjecture(page: Page, runs: list[dict]) -> None:
         f"({' / '.join(map(str, sizes))} robots, {' / '.join(f'{d:g}' for d in durations)} s) on "
         "a short tunnel and going on with a long one, its face far beyond the beacon's reach "
         "(a robot there localises only through a chain of robots). A robot *lost its fix* when "
-        "it was unlocalised at some time of the run; mean ± sd over seeds.",
+        "it was unlocalised at some time of the run; mean ± sd over seeds. Where the long "
+        "tunnel loses fixes with no fault at all, the chain rule as the paper states it is why: "
+        "it counts robots about to head home as links (`docs/model.md`, section 7).",
         "",
     ]
     rows = [
@@ -159,6 +162,7 @@ def section_conjecture(page: Page, runs: list[dict]) -> None:
             fmt(values(rs, GETTERS["losses"])),
             fmt(values(rs, GETTERS["chain_breaks"])),
             fmt(values(rs, GETTERS["blocks"])),
+            fmt(values(rs, GETTERS["depleted"])),
         ]
         for (dug, faulty, pf), rs in sorted(groups.items())
     ]
@@ -173,6 +177,7 @@ def section_conjecture(page: Page, runs: list[dict]) -> None:
             "localisation losses",
             "comm-chain breaks",
             "blocks",
+            "robots depleted",
         ],
         rows,
     )
