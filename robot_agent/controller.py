@@ -149,6 +149,7 @@ class Controller(Trips):
         self._barred_val = False
         # periodic self-diagnosis: a dig-tool check at the slot (robot_agent.diagnostics)
         self.check = ToolCheck() if config.diagnostics == "periodic" else None
+        self.staying_links = config.chain_links == "staying"  # robot_agent.traffic.chain_gap_m
         self.checking = False  # this step's excavate command is a tool check
 
     def _draw_face_y(self) -> float:

@@ -51,19 +51,25 @@ ABREAST_M = 2.0 * P.ROBOT_RADIUS + 0.02
 _BX, _BY = P.BEACON_XY
 
 
-def chain_gap_m(loc, peers: Mapping[int, Peer]) -> float:
+#: the links ``chain_links = "staying"`` counts: robots on their way out or held on it (those
+#: digging or heading home are about to leave, and a robot that came out to them loses its fix)
+STAYING_LINKS = frozenset(("to_face",))
+
+
+def chain_gap_m(loc, peers: Mapping[int, Peer], staying: bool = False) -> float:
     """Distance from this robot's estimate to its nearest neighbour with an unbroken link to the
     reference, judged on the positions robots share (their peer messages), not on what this
     robot still hears: the beacon, or a localised, living neighbour nearer the beacon than this
     robot (the links the localiser may use: no loop through robots further out). A robot whose
     neighbours' ultrasound no longer reaches it can thus drift out of what it hears and lose its
-    fix, the failure the paper describes."""
+    fix, the failure the paper describes. ``staying``: only the beacon and robots in
+    ``STAYING_LINKS`` are links (``RunConfig.chain_links``)."""
     x, y = loc.x, loc.y
     best2 = (x - _BX) ** 2 + (y - _BY) ** 2
     lim = math.sqrt(best2) - POTENTIAL_MARGIN_M
     lim2 = lim * lim if lim > 0.0 else -1.0
     for p in peers.values():
-        if not p.localised or p.state == DEAD:
+        if not p.localised or p.state == DEAD or (staying and p.state not in STAYING_LINKS):
             continue
         px, py = p.x, p.y
         if (px - _BX) ** 2 + (py - _BY) ** 2 >= lim2:

@@ -65,6 +65,7 @@ class Trips(ZoneTraffic):
     barred: bool  # dead robots bar the corridor: the robot waits at its slot
     _stranded: bool  # it cannot even get home: it waits where it is
     _spacing_hold: bool
+    staying_links: bool  # the chain rule counts only robots that stay (RunConfig.chain_links)
     _yielding: bool  # backing out of a homeward robot's path
     _departed: bool  # has set off from its slot
     _retreat: bool  # back to the slot: one coming home met in the aisle goes first
@@ -102,7 +103,10 @@ class Trips(ZoneTraffic):
         # this one block.
         near = ahead2_out < limit * limit and x >= MOUTH_X
         spacing = self._spacing_hold = near
-        chain = task == TO_FACE and chain_gap_m(loc, peers) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
+        chain = (
+            task == TO_FACE
+            and chain_gap_m(loc, peers, self.staying_links) >= P.CHAIN_DISTANCE - CHAIN_MARGIN_M
+        )
         if chain and self._all_standing(peers):
             # held by the chain rule with no robot left that could come and extend the chain
             # (all dead, immobile or waiting for a person): nothing more to dig from here

@@ -112,6 +112,18 @@ def test_the_chain_rule_is_judged_on_shared_positions_not_on_what_is_heard():
     assert rear_clear(_Loc(1.0, 0.0), {2: peer(2, (0.5, 0.05))}) is True
 
 
+def test_with_staying_links_the_chain_counts_no_robot_that_is_about_to_leave():
+    """``chain_links = "staying"``: a robot digging or heading home is no link (it will leave,
+    and one that came out to it loses its fix); one heading out or held on its way is."""
+    loc = _Loc(5.0, 0.0)
+    for state in ("excavate", "return"):
+        leaving = {2: peer(2, (4.0, 0.0), state=state), 3: peer(3, (2.5, 0.0))}
+        assert chain_gap_m(loc, leaving) == pytest.approx(1.0)  # the paper's rule: any link
+        assert chain_gap_m(loc, leaving, staying=True) == pytest.approx(2.5)  # robot 3
+    held = {2: peer(2, (4.0, 0.0), state="to_face")}
+    assert chain_gap_m(loc, held, staying=True) == pytest.approx(1.0)
+
+
 def _dead(*xys):
     return {10 + k: peer(10 + k, xy, state="dead") for k, xy in enumerate(xys)}
 

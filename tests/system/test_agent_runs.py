@@ -152,3 +152,15 @@ def test_the_swarm_goes_on_with_a_tunnel_found_dug():
     r = run_direct(RunConfig(scenario="ideal", seed=2, duration=150.0, tunnel_dug_m=1.0))
     assert r["blocks_excavated"] >= 2, r["blocks_excavated"]
     assert r["tunnel_max_depth_m"] >= 0.2 and r["deadlocks"] == 0
+
+
+def test_in_a_long_tunnel_a_chain_of_staying_links_holds():
+    """A face 7.5 m from the beacon: with the paper's chain rule a robot that came out to one
+    digging there loses its fix once that one heads home; counting only robots that stay as
+    links (``chain_links = "staying"``), the relay chain never breaks."""
+    base = dict(scenario="ideal", duration=300.0, seed=1, tunnel_dug_m=6.0, soil_length_m=8.0)
+    paper = run_direct(RunConfig(**base))
+    staying = run_direct(RunConfig(chain_links="staying", **base))
+    assert paper["comm_chain_breaks"] > 0 and paper["localisation_losses"] > 0
+    assert staying["comm_chain_breaks"] == 0 and staying["localisation_losses"] == 0
+    assert staying["blocks_excavated"] >= 1 and staying["deadlocks"] == 0

@@ -51,6 +51,7 @@ _RULES: dict[str, tuple[str, Any]] = {
     "run_id": ("str", 64),
     "diagnostics": ("choice", ("off", "periodic")),
     "spacing_patience_s": ("float", (0.0, 3600.0)),
+    "chain_links": ("choice", ("any", "staying")),
 }
 
 #: each field's rule, for the wire's description of a config (twin.protocol.wire_records)
@@ -89,6 +90,10 @@ FIELD_HELP: dict[str, str] = {
     "run_id": "names this run on the bus (a key-expression chunk)",
     "diagnostics": "periodic: a robot regularly checks its dig tool while charging; off: as "
     "in the paper",
+    "chain_links": "which neighbours the chain rule counts as links: any localised one nearer "
+    "the beacon (the paper's rule as written), or staying: only the beacon and robots heading "
+    "out or held there, not those digging or heading home, which are about to leave (a relay "
+    "chain that holds in a long tunnel, docs/model.md section 7)",
     "spacing_patience_s": "no longer has any effect (kept for scripts): robots heading home "
     "never hold an outgoing one, by rule (docs/model.md, Traffic)",
 }
@@ -179,6 +184,9 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         diagnostics: ``periodic`` self-diagnosis: a robot regularly runs a short check of the
             actuators it uses rarely (the dig tool, while charging) into the same arrays;
             ``off`` as in the paper.
+        chain_links: the chain rule's links: ``any`` localised neighbour nearer the beacon (the
+            paper's rule as written) or ``staying``: the beacon and robots heading out (or held
+            on their way out), not robots digging or heading home, which are about to leave.
         spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
             still load): since model version 2 robots heading home never hold an outgoing robot
             by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
@@ -205,6 +213,7 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     run_id: str = "default"
     diagnostics: str = "off"
     spacing_patience_s: float = 0.0
+    chain_links: str = "any"
 
     def __post_init__(self) -> None:
         for name in self.__struct_fields__:

@@ -546,7 +546,11 @@ def test_the_conjecture_short_and_long_tunnel_against_sensor_faults(tmp_path):
             _area_run(8.0, 2, False, [0, 1.0, 4.0, 2.0], seed, chain=5),
             _area_run(8.0, 4, False, [1.0, 1.0, 4.0, 2.0], seed),
             _area_run(8.0, 2, True, [0, 0, 0, 1.0], seed),
+            _area_run(8.0, 0, False, [0, 0, 0, 0], seed) | {"chain": "staying"},
         ]
+    for r in runs:
+        if r.pop("chain", None):
+            r["config"]["chain_links"] = "staying"
     _store(tmp_path, "sensor_area", runs)
     out = tmp_path / "docs" / "beyond.md"
     assert cli(["beyond", "--results", str(tmp_path), "--out", str(out)]) == 0
@@ -557,11 +561,13 @@ def test_the_conjecture_short_and_long_tunnel_against_sensor_faults(tmp_path):
         "| 20.0 ± 0.0 | 0.0 ± 0.0 |" in page
     )
     assert "| short | 4 | off | 2 | 2.0 ± 0.0 | 8 ± 0 |" in page
+    assert "| long (found dug 8 m), staying links | 0 | off | 2 | 0.0 ± 0.0 | 0 ± 0 |" in page
     assert (
         "**The conjecture** (sensor faults on a larger area, PFDDR off): short tunnel: 0.0 "
         "robots lose their fix with no fault, at least one more from 2 sensor-faulty on; long "
         "(found dug 8 m) tunnel: 1.0 robots lose their fix with no fault, at least one more "
-        "from 2 sensor-faulty on." in page
+        "from 2 sensor-faulty on; long (found dug 8 m) tunnel, staying links: 0.0 robots lose "
+        "their fix with no fault, no more with any." in page
     )
     assert (tmp_path / "figures" / "conjecture.png").is_file()
     assert "campaigns/sensor_area.toml" in page

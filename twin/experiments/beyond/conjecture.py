@@ -41,14 +41,15 @@ PANELS = (
     ("blocks", "blocks"),
 )
 
-Key = tuple[float, int, bool]  # (tunnel found dug, m; sensor-faulty robots; PFDDR)
+#: (the tunnel: metres found dug and the chain rule's links; sensor-faulty robots; PFDDR)
+Key = tuple[tuple[float, str], int, bool]
 
 
 def _groups(runs: list[dict]) -> dict[Key, list[dict]]:
     out: dict[Key, list[dict]] = {}
     for r in runs:
         key = (
-            float(cfg(r, "tunnel_dug_m", 0.0)),
+            (float(cfg(r, "tunnel_dug_m", 0.0)), str(cfg(r, "chain_links", "any"))),
             int(cfg(r, "faulty", 0)),
             bool(cfg(r, "pfddr", True)),
         )
@@ -56,8 +57,12 @@ def _groups(runs: list[dict]) -> dict[Key, list[dict]]:
     return out
 
 
-def _tunnel(dug: float) -> str:
-    return f"long (found dug {dug:g} m)" if dug > 0.0 else "short"
+def _tunnel(site: tuple[float, str], noun: str = "") -> str:
+    """``short`` or ``long (found dug 8 m)`` (with ``noun`` after it), and the chain rule's
+    links when they are not the paper's."""
+    dug, links = site
+    name = (f"long (found dug {dug:g} m)" if dug > 0.0 else "short") + noun
+    return name if links == "any" else f"{name}, {links} links"
 
 
 def _mean(rs: list[dict], key: str) -> float | None:
@@ -70,13 +75,13 @@ def fig_conjecture(groups: dict[Key, list[dict]]) -> Figure:
 
     fig = Figure(figsize=(12, 7), layout="constrained")
     axes = fig.subplots(2, 2).ravel()
-    lines = sorted({(dug, pf) for dug, _, pf in groups})
+    lines = sorted({(site, pf) for site, _, pf in groups})
     colours = ("tab:blue", "tab:cyan", "tab:red", "tab:orange")
     for ax, (key, ylabel) in zip(axes, PANELS, strict=True):
-        for k, (dug, pf) in enumerate(lines):
+        for k, (site, pf) in enumerate(lines):
             pts = []
-            for faulty in sorted({f for d, f, p in groups if (d, p) == (dug, pf)}):
-                m = mean_sd(values(groups[dug, faulty, pf], GETTERS[key]))
+            for faulty in sorted({f for d, f, p in groups if (d, p) == (site, pf)}):
+                m = mean_sd(values(groups[site, faulty, pf], GETTERS[key]))
                 if m is not None:
                     pts.append((faulty, m))
             if not pts:
@@ -89,7 +94,7 @@ def fig_conjecture(groups: dict[Key, list[dict]]) -> Figure:
                 linestyle="-" if pf else "--",
                 color=colours[k % len(colours)],
                 capsize=3,
-                label=f"{_tunnel(dug)} tunnel, PFDDR {'on' if pf else 'off'}",
+                label=f"{_tunnel(site, ' tunnel')}, PFDDR {'on' if pf else 'off'}",
             )
         ax.set_xlabel("sensor-faulty robots")
         ax.set_ylabel(ylabel)
@@ -104,18 +109,18 @@ def _headline(page: Page, groups: dict[Key, list[dict]]) -> None:
     """The conjecture answered from the figures, PFDDR off: how many robots lose their fix with
     no fault, and the fewest faulty robots with which more of them do, on each tunnel."""
     parts = []
-    for dug in sorted({d for d, _, _ in groups}):
-        counts = sorted(f for d, f, p in groups if d == dug and not p)
-        base = _mean(groups[dug, 0, False], "robots_unlocalised") if 0 in counts else None
+    for site in sorted({d for d, _, _ in groups}):
+        counts = sorted(f for d, f, p in groups if d == site and not p)
+        base = _mean(groups[site, 0, False], "robots_unlocalised") if 0 in counts else None
         if base is None:
             continue
         worse = [
             f
             for f in counts
-            if f > 0 and (_mean(groups[dug, f, False], "robots_unlocalised") or 0.0) >= base + 1.0
+            if f > 0 and (_mean(groups[site, f, False], "robots_unlocalised") or 0.0) >= base + 1.0
         ]
         parts.append(
-            f"{_tunnel(dug)} tunnel: {base:.1f} robots lose their fix with no fault, "
+            f"{_tunnel(site, ' tunnel')}: {base:.1f} robots lose their fix with no fault, "
             + (
                 f"at least one more from {worse[0]} sensor-faulty on"
                 if worse
@@ -153,7 +158,7 @@ def section_conjecture(page: Page, runs: list[dict]) -> None:
     ]
     rows = [
         [
-            _tunnel(dug),
+            _tunnel(site),
             str(faulty),
             "on" if pf else "off",
             str(len(rs)),
@@ -164,7 +169,7 @@ def section_conjecture(page: Page, runs: list[dict]) -> None:
             fmt(values(rs, GETTERS["blocks"])),
             fmt(values(rs, GETTERS["depleted"])),
         ]
-        for (dug, faulty, pf), rs in sorted(groups.items())
+        for (site, faulty, pf), rs in sorted(groups.items())
     ]
     L += md_table(
         [
