@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from twin.experiments.beyond.markdown import Page, fmt, md_table
+from twin.experiments.beyond.plots import label_panel
 from twin.experiments.beyond.stats import METRIC_GETTERS, cfg, mean_sd, values
 
 if TYPE_CHECKING:
@@ -96,11 +97,7 @@ def fig_conjecture(groups: dict[Key, list[dict]]) -> Figure:
                 capsize=3,
                 label=f"{_tunnel(site, ' tunnel')}, PFDDR {'on' if pf else 'off'}",
             )
-        ax.set_xlabel("sensor-faulty robots")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize="small")
+        label_panel(ax, "sensor-faulty robots", ylabel)
     fig.suptitle("sensor faults on a short and a long tunnel: mean ± sd over seeds")
     return fig
 

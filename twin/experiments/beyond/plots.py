@@ -241,13 +241,18 @@ def fig_scaling(runs: list[dict]) -> Figure:
         ax.set_xscale("log")
         ax.set_xticks(sizes, [str(n) for n in sizes])
         ax.minorticks_off()
-        ax.set_xlabel("robots")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize="small")
+        label_panel(ax, "robots", ylabel)
     fig.suptitle("swarm size: mean ± sd over seeds")
     return fig
+
+
+def label_panel(ax, xlabel: str, ylabel: str) -> None:
+    """A panel's axis labels, grid and (if it has lines) a small legend."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small")
 
 
 def fig_rtf(rows: list[dict]) -> Figure:
