@@ -21,13 +21,12 @@ from twin.protocol.config import RunConfig
 
 def differing_fields(stored: dict) -> list[str]:
     """The top-level results fields in which a rerun of ``stored``'s config differs from it.
-    The configs compare as configs: a field added since the run was stored, at its default
-    (which leaves the model as it was), is no difference."""
-    config = RunConfig(**stored["config"])
-    fresh = json.loads(json.dumps(run_direct(config)))
-    same = {"config": RunConfig(**fresh["config"]) == config}
+    The rerun's config is the stored one by construction, so it is not compared: its dict
+    holds fields added since the run was stored, at their defaults (which leave the model as
+    it was)."""
+    fresh = json.loads(json.dumps(run_direct(RunConfig(**stored["config"]))))
     return sorted(
-        k for k in set(stored) | set(fresh) if not same.get(k, stored.get(k) == fresh.get(k))
+        k for k in (set(stored) | set(fresh)) - {"config"} if stored.get(k) != fresh.get(k)
     )
 
 

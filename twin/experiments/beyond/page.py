@@ -71,9 +71,11 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
     """The page's markdown (figures written on the way) and the list of what is missing."""
     results, out = Path(results), Path(out)
     page = Page(results, out)
-    det_runs, det_bad = read_runs(results / "detectors" / "runs")
-    sc_runs, sc_bad = read_runs(results / "scaling" / "runs")
-    area_runs, area_bad = read_runs(results / "sensor_area" / "runs")
+    read = {
+        name: read_runs(results / name / "runs") for name in ("detectors", "scaling", "sensor_area")
+    }
+    stored = {name: runs for name, (runs, _) in read.items()}
+    det_runs, sc_runs, area_runs = stored["detectors"], stored["scaling"], stored["sensor_area"]
     if det_runs:
         section_detectors(page, det_runs)
     else:
@@ -86,7 +88,6 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
         )
     section_scaling(page, sc_runs)
     section_conjecture(page, area_runs)
-    stored = {"detectors": det_runs, "scaling": sc_runs, "sensor_area": area_runs}
     made = {
         name: made_by(results / name) for name in stored if stored[name] or name != "sensor_area"
     }
@@ -98,7 +99,7 @@ def build(results: str | Path, out: str | Path) -> tuple[str, list[str]]:
                 f"**{name}: stale**, its runs were made by {code}, not the "
                 f"current model: rerun it (`{page.cmd(rerun[name])}`)",
             )
-    for name, bad in (("detectors", det_bad), ("scaling", sc_bad), ("sensor_area", area_bad)):
+    for name, (_, bad) in read.items():
         if bad:
             page.missing.append(
                 f"{name}: {len(bad)} unreadable run files ({', '.join(bad[:5])}"
