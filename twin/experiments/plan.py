@@ -13,7 +13,10 @@
 
 ``grid`` may also be an array of tables (``[[grid]]``): the runs are then the union of each
 table's combinations (each over ``[base]``), a configuration listed twice run once -- a design like
-"controls with pfddr off, plus each detector with pfddr on" wastes no run. A top-level
+"controls with pfddr off, plus each detector with pfddr on" wastes no run. A ``[[grid]]`` table
+may set its own ``replicates = N`` (an integer, not a list) for its points, in place of the
+top-level count: replicate ``r`` of a point has the same seed whatever the count, so raising it
+keeps every stored run (a point listed in two tables gets the larger count). A top-level
 ``paired = ["detector", "pfddr"]`` leaves those fields out of the seed derivation: runs that differ
 only in them share their world seed per replicate (paired comparisons, the same degradation
 rates). Without ``paired`` seeds are derived as always.
@@ -84,11 +87,23 @@ def _grid_tables(grid: Any) -> list[tuple[str, dict]]:
             "grid: must be a table ([grid]) or a non-empty array of tables ([[grid]])"
         )
     for section, table in tables:
-        _check_table(section, table)
+        if "replicates" in table:
+            if section == "grid":
+                raise CampaignError("grid.replicates: a [grid] table uses the top-level replicates")
+            _replicates(f"{section}.replicates", table["replicates"])
+        _check_table(section, {k: v for k, v in table.items() if k != "replicates"})
         for k, values in table.items():
+            if k == "replicates":
+                continue
             if not isinstance(values, list) or not values:
                 raise CampaignError(f"{section}.{k}: must be a non-empty list")
     return tables
+
+
+def _replicates(where: str, value: Any) -> int:
+    if type(value) is not int or not 1 <= value <= 10_000:
+        raise CampaignError(f"{where}: must be an integer in [1, 10000], got {value!r}")
+    return value
 
 
 def _paired(doc: dict) -> tuple[str, ...]:
@@ -114,10 +129,8 @@ def load(text: str) -> Campaign:
     if unknown:
         raise CampaignError(f"{unknown[0]}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
     name = doc.get("name", "campaign")
-    replicates = doc.get("replicates", 1)
+    replicates = _replicates("replicates", doc.get("replicates", 1))
     seed = doc.get("seed", 0)
-    if type(replicates) is not int or not 1 <= replicates <= 10_000:
-        raise CampaignError(f"replicates: must be an integer in [1, 10000], got {replicates!r}")
     if type(seed) is not int or seed < 0:
         raise CampaignError(f"seed: must be a non-negative integer, got {seed!r}")
     paired = _paired(doc)
@@ -132,8 +145,10 @@ def load(text: str) -> Campaign:
     tables = _grid_tables(doc.get("grid", {}))
     several = isinstance(doc.get("grid"), list)  # one [grid] table expands exactly as it did
     configs: list[RunConfig] = []
-    seen: set[str] = set()
-    for section, grid in tables:
+    counts: dict[str, int] = {}  # digest -> replicates of that point
+    for section, table in tables:
+        grid = {k: v for k, v in table.items() if k != "replicates"}
+        count = table.get("replicates", replicates)
         keys = sorted(grid)
         for point in itertools.product(*(grid[k] for k in keys)):
             fields = {**base, **dict(zip(keys, point, strict=True)), "run_id": "campaign"}
@@ -143,16 +158,17 @@ def load(text: str) -> Campaign:
                 where = ", ".join(f"{k}={v!r}" for k, v in zip(keys, point, strict=True))
                 label = "grid point" if section == "grid" else f"{section} point"
                 raise CampaignError(f"{label} {where or '(base)'}: {e}") from None
-            if several:
+            digest = config.digest()
+            if several and digest in counts:
                 # the same configuration from two tables is one run (seed not yet set: equal)
-                if config.digest() in seen:
-                    continue
-                seen.add(config.digest())
+                counts[digest] = max(counts[digest], count)
+                continue
+            counts[digest] = count
             configs.append(config)
     runs = [
         config.replace(seed=derive_seed(seed, config, r, paired))
         for config in configs
-        for r in range(replicates)
+        for r in range(counts[config.digest()])
     ]
     return Campaign(name=name, runs=runs)
 

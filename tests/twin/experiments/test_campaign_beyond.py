@@ -159,3 +159,50 @@ def test_the_scaling_campaign_file_pairs_pfddr_off_and_on():
         seeds.setdefault(c.robots, {}).setdefault(c.pfddr, []).append(c.seed)
     assert all(by[False] == by[True] for by in seeds.values())
     assert len({c.digest() for c in camp.runs}) == len(camp.runs)
+
+
+PER_TABLE = """
+replicates = 1
+[base]
+robots = 2
+duration = 5
+scenario = "combined"
+[[grid]]
+robots = [50]
+[[grid]]
+robots = [5, 10]
+scenario = ["combined", "ideal"]
+replicates = 3
+[[grid]]
+robots = [10]
+scenario = ["ideal"]
+replicates = 4
+"""
+
+
+def test_a_grid_table_may_set_its_own_replicates_and_raising_them_keeps_the_stored_seeds():
+    camp = C.load(PER_TABLE)
+    count = {}
+    for c in camp.runs:
+        count[(c.robots, c.scenario)] = count.get((c.robots, c.scenario), 0) + 1
+    # the top level's 1 for the first table, 3 for the second; a point in two tables: the larger
+    assert count == {(50, "combined"): 1, (5, "combined"): 3, (5, "ideal"): 3,
+                     (10, "combined"): 3, (10, "ideal"): 4}  # fmt: skip
+    # replicate r of a point has one seed whatever the count: a first replicate run before the
+    # count was raised is still the campaign's
+    before = C.load(PER_TABLE.replace("replicates = 3\n", ""))
+    seeds_now = {(c.robots, c.scenario, c.seed) for c in camp.runs}
+    assert {(c.robots, c.scenario, c.seed) for c in before.runs} <= seeds_now
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[[grid]]\nrobots = [5]\nreplicates = 0\n", "grid[1].replicates: must be an integer"),
+        ("[[grid]]\nrobots = [5]\nreplicates = [2]\n", "grid[1].replicates: must be an integer"),
+        ("[grid]\nrobots = [5]\nreplicates = 2\n", "grid.replicates: a [grid] table uses"),
+    ],
+)
+def test_a_bad_table_replicates_is_named(text, message):
+    with pytest.raises(C.CampaignError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        C.load(text)
