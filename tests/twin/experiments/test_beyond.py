@@ -321,7 +321,10 @@ def test_old_runs_without_the_new_fields(tmp_path):
     text, _ = B.build(tmp_path, tmp_path / "beyond.md")
     assert "| detection to repair, s | - | - |" in text
     assert "| detections never repaired | 0 | - |" in text  # none to repair | not recorded
-    assert "| 5 | off | 2 | 20.0 ± 0.0 | 0.00 ± 0.00 | - | - | 1000 ± 0 |" in text
+    assert (
+        "| 5 | off | 2 | 20.0 ± 0.0 | 4.00 ± 0.00 | 50.0 ± 0.0 | 0.00 ± 0.00 | - | - | 1000 ± 0 |"
+        in text
+    )
 
 
 def test_scaling_and_the_real_time_factor(tmp_path):
@@ -397,9 +400,13 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     )
     text, missing = B.build(tmp_path, tmp_path / "beyond.md")
     assert "`combined`, 3600 s simulated, corridor 1.6 m" in text
-    # 20 robots, PFDDR on: blocks 90, 91, 92; chain breaks 20, 21, 22; losses 0, 2, 4
-    assert "| 20 | on | 3 | 91.0 ± 1.0 | 0.00 ± 0.00 | 21.0 ± 1.0 | 2.0 ± 2.0 |" in text
-    assert "| 20 | off | 3 | 81.0 ± 1.0 | 1.00 ± 0.00 |" in text
+    # 20 robots, PFDDR on: blocks 90, 91, 92 (per robot 4.5, 4.55, 4.6; energy 1000 % over
+    # them); chain breaks 20, 21, 22; losses 0, 2, 4; no deadlocks field: 0
+    assert (
+        "| 20 | on | 3 | 91.0 ± 1.0 | 4.55 ± 0.05 | 11.0 ± 0.1 | 0.00 ± 0.00 | 21.0 ± 1.0 "
+        "| 2.0 ± 2.0 | 1000 ± 0 | 0 |"
+    ) in text
+    assert "| 20 | off | 3 | 81.0 ± 1.0 | 4.05 ± 0.05 | 12.3 ± 0.2 | 1.00 ± 0.00 |" in text
     assert "| robots | direct | lockstep | realtime | realtime-1x |" in text
     assert "| 5 | 40.00 | 12.50 | 9.00 (slow) | 1.00 (keeps up) |" in text
     assert "| 50 | 3.25 | - | - | - |" in text
@@ -571,3 +578,73 @@ def test_the_conjecture_short_and_long_tunnel_against_sensor_faults(tmp_path):
     )
     assert (tmp_path / "figures" / "conjecture.png").is_file()
     assert "campaigns/sensor_area.toml" in page
+
+
+def _grid(ideal, on_blocks, off_blocks, on_depleted=0, sizes=(5, 10, 20, 50), seeds=3, **kw):
+    """Scaling runs: ``ideal``, ``on_blocks``, ``off_blocks`` map a size to its blocks."""
+    return [
+        _run(
+            scen,
+            pfddr=pf,
+            robots=n,
+            seed=s,
+            duration=3600.0,
+            width=1.6,
+            blocks=b[n],
+            depleted=on_depleted if pf else 2,
+            **kw,
+        )  # fmt: skip
+        for scen, pf, b in (
+            ("ideal", False, ideal),
+            ("combined", True, on_blocks),
+            ("combined", False, off_blocks),
+        )  # fmt: skip
+        for n in sizes
+        for s in range(seeds)
+    ]
+
+
+def test_the_scaling_targets_are_judged_on_the_stored_runs():
+    from twin.experiments.beyond.scaling import scaling_targets
+
+    ideal = {5: 80, 10: 150, 20: 230, 50: 400}  # 1.88x, 2.88x, 5.0x
+    runs = _grid(ideal, {5: 60, 10: 90, 20: 100, 50: 70}, {5: 50, 10: 95, 20: 80, 50: 60})
+    for r in runs:
+        r["deadlocks"] = 0
+    got = {t.name: (t.value, t.met) for t in scaling_targets(runs)}
+    assert got["ideal blocks at 10 robots ≥ 1.8× those at 5"] == (
+        "1.88× (150.0 against 80.0)",
+        True,
+    )
+    assert got["ideal blocks at 20 robots ≥ 3× those at 5"][1] is False  # 2.88x
+    assert got["ideal blocks at 50 robots ≥ 5× those at 5"][1] is True
+    assert got["combined with PFDDR: 0 robots depleted at every size"] == (
+        "5: 0, 10: 0, 20: 0, 50: 0", True)  # fmt: skip
+    more = got["combined: blocks with PFDDR ≥ without at every size (on / off)"]
+    assert more == ("5: 60.0 / 50.0, 10: 90.0 / 95.0, 20: 100.0 / 80.0, 50: 70.0 / 60.0", False)
+    assert got["0 deadlocks in every scaling run"] == ("0 in 36 runs", True)
+    assert got["≥ 3 seeds per size and arm"] == ("all", True)
+
+
+def test_scaling_targets_without_their_runs_are_undecided_never_met():
+    from twin.experiments.beyond.scaling import scaling_targets
+
+    blocks = {5: 80, 10: 150, 20: 250}
+    runs = _grid(blocks, blocks, blocks, sizes=(5, 10, 20), seeds=2)
+    runs[0]["deadlocks"] = 1  # one run deadlocked once; the others carry no field
+    got = {t.name: (t.value, t.met) for t in scaling_targets(runs)}
+    assert got["ideal blocks at 50 robots ≥ 5× those at 5"] == ("no ideal runs at 5 and 50", None)
+    # no runs at 50: nothing failed, so not decided
+    dep = got["combined with PFDDR: 0 robots depleted at every size"]
+    assert dep == ("5: 0, 10: 0, 20: 0; no runs at 50", None)
+    assert got["0 deadlocks in every scaling run"] == ("1 in 1 runs (17 without the field)", False)
+    seeds_value, seeds_met = got["≥ 3 seeds per size and arm"]
+    assert (
+        seeds_met is False
+        and "5 ideal: 2" in seeds_value
+        and "50 combined PFDDR on: 0" in seeds_value
+    )
+    # a size with a robot depleted under PFDDR fails, whatever is absent
+    bad = _grid(blocks, blocks, blocks, on_depleted=1, sizes=(5,), seeds=1)
+    got = {t.name: t.met for t in scaling_targets(bad)}
+    assert got["combined with PFDDR: 0 robots depleted at every size"] is False

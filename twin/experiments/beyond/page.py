@@ -32,7 +32,8 @@ from twin.experiments.beyond.conjecture import AREA_CMD, section_conjecture
 from twin.experiments.beyond.markdown import DETECTORS_CMD, PAGE_CMD, RTF_CMD, SCALING_CMD, Page
 from twin.experiments.beyond.markdown import fmt as fmt
 from twin.experiments.beyond.read import read_runs
-from twin.experiments.beyond.sections import section_detectors, section_scaling
+from twin.experiments.beyond.scaling import section_scaling
+from twin.experiments.beyond.sections import section_detectors
 from twin.experiments.beyond.stats import CONTROL as CONTROL
 from twin.experiments.beyond.stats import MEDIAN as MEDIAN
 from twin.experiments.beyond.stats import REACTIVE as REACTIVE

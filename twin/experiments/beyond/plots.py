@@ -192,6 +192,8 @@ def fig_excavation(arms: list[Arm], combined: dict[Arm, list[dict]]) -> Figure |
 
 SCALING_PANELS = (
     ("blocks", "blocks excavated"),
+    ("blocks_per_robot", "blocks per robot"),
+    ("energy_per_block", "energy per block (% of a battery)"),
     ("depleted", "robots depleted"),
     ("chain_breaks", "comm-chain breaks"),
     ("localisation_losses", "localisation losses"),
@@ -204,8 +206,8 @@ def fig_scaling(runs: list[dict]) -> Figure:
     variant = scaling_variant(runs)
     variants = sorted({variant(r) for r in runs})
     colours = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown")
-    fig = Figure(figsize=(12, 7), layout="constrained")
-    axes = fig.subplots(2, 2).ravel()
+    fig = Figure(figsize=(15, 8), layout="constrained")
+    axes = fig.subplots(2, 3).ravel()
     sizes = sorted({int(cfg(r, "robots", 0)) for r in runs})
     lines = [(v, pf) for v in variants for pf in (False, True)]
     for ax, (key, ylabel) in zip(axes, SCALING_PANELS, strict=True):

@@ -1,23 +1,18 @@
-"""The beyond-the-paper page's sections: items 1-3 (detectors) and item 4 (scaling, real-time
-factor), written into a ``Page`` from the stored runs, with their headline lines and what is
-missing."""
+"""The beyond-the-paper page's sections on detectors (items 1-3), written into a ``Page`` from the
+stored runs, with their headline lines and what is missing (item 4, scaling:
+:mod:`twin.experiments.beyond.scaling`)."""
 
 from __future__ import annotations
 
-import math
-
 from twin.experiments.beyond.markdown import (
     DETECTORS_CMD,
-    RTF_CMD,
-    SCALING_CMD,
     Page,
     arm_rows,
     fmt,
     md_table,
     pct,
 )
-from twin.experiments.beyond.plots import fig_compare, fig_excavation, fig_rtf, fig_scaling
-from twin.experiments.beyond.read import read_rtf
+from twin.experiments.beyond.plots import fig_compare, fig_excavation
 from twin.experiments.beyond.stats import (
     ARM_ORDER,
     CONTROL,
@@ -37,9 +32,7 @@ from twin.experiments.beyond.stats import (
     false_alarms,
     label,
     mean_sd,
-    rtf_modes,
     run_mean_dc,
-    scaling_variant,
     share_below,
     targets,
     values,
@@ -227,138 +220,3 @@ def section_detectors(page: Page, runs: list[dict]) -> None:
     others = sorted({cfg(r, "scenario", "?") for r in runs} - {"combined", "ideal"})
     if others:
         L += ["", f"(Runs of other scenarios in the store, not used here: {', '.join(others)}.)"]
-
-
-def _scaling_headline(page: Page, groups: dict[tuple[str, int, bool], list[dict]]) -> None:
-    """The headline at the largest swarm run, and the swarm sizes of the campaign not run yet."""
-    big = max(n for _, n, _ in groups)
-    parts = []
-    for v, n, pf in sorted(groups):
-        if n == big:
-            rs = groups[v, n, pf]
-            b = mean_sd(values(rs, METRIC_GETTERS["blocks"]))
-            parts.append(
-                f"PFDDR {'on' if pf else 'off'}{f' ({v})' if v else ''}: "
-                + (f"{b[0]:.1f} blocks" if b else "-")
-                + ", "
-                f"{sum(values(rs, METRIC_GETTERS['depleted'])):.0f} depleted in "
-                f"{len(rs)} runs"
-            )
-    page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
-    have = {(n, pf) for _, n, pf in groups}
-    absent = [
-        f"{want} robots PFDDR {'on' if pf else 'off'}"
-        for want in (5, 10, 20, 50)
-        for pf in (False, True)
-        if (want, pf) not in have
-    ]
-    if absent:
-        page.missing.append(f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)")
-
-
-def _scaling_table(page: Page, runs: list[dict]) -> None:
-    """Item 4's table, figure and headline of metrics against swarm size (``runs`` not empty)."""
-    L = page.lines
-    durations = sorted({float(cfg(r, "duration", 0)) for r in runs})
-    widths = sorted({float(cfg(r, "tunnel_width_m", 0)) for r in runs})
-    scen = sorted({str(cfg(r, "scenario", "?")) for r in runs})
-    L += [
-        f"Scenario {', '.join(f'`{s}`' for s in scen)}, "
-        f"{' / '.join(f'{d:g}' for d in durations)} s simulated, corridor "
-        f"{' / '.join(f'{w:g}' for w in widths)} m; mean ± sd over seeds.",
-        "",
-    ]
-    variant = scaling_variant(runs)
-    groups: dict[tuple[str, int, bool], list[dict]] = {}
-    for r in runs:
-        groups.setdefault(
-            (variant(r), int(cfg(r, "robots", 0)), bool(cfg(r, "pfddr", True))), []
-        ).append(r)
-    several = len({v for v, _, _ in groups}) > 1
-    rows = []
-    for (v, n, pf), rs in sorted(groups.items()):
-        rows.append(
-            [v] * several
-            + [
-                str(n),
-                "on" if pf else "off",
-                str(len(rs)),
-                fmt(values(rs, METRIC_GETTERS["blocks"])),
-                fmt(values(rs, METRIC_GETTERS["depleted"]), 2),
-                fmt(values(rs, METRIC_GETTERS["chain_breaks"])),
-                fmt(values(rs, METRIC_GETTERS["localisation_losses"])),
-                fmt(values(rs, METRIC_GETTERS["power"]), 0),
-            ]
-        )
-    L += md_table(
-        ["variant"] * several
-        + [
-            "robots",
-            "PFDDR",
-            "runs",
-            "blocks",
-            "robots depleted",
-            "comm-chain breaks",
-            "localisation losses",
-            "power %",
-        ],
-        rows,
-    )
-    page.figure(fig_scaling(runs), "scaling", "scaling: metrics against swarm size")
-    _scaling_headline(page, groups)
-
-
-def _rtf_table(page: Page) -> None:
-    """The real-time factor against swarm size, from ``rtf.json`` of ``bench.scaling``."""
-    L = page.lines
-    rtf_json, rtf_png = page.results / "rtf.json", page.results / "rtf.png"
-    doc = read_rtf(rtf_json) if rtf_json.is_file() else None
-    if doc is None:
-        why = "unreadable" if rtf_json.is_file() else "absent"
-        L += [f"_`{rtf_json.as_posix()}` is {why}._"]
-        page.missing.append(
-            f"real-time factor: `{rtf_json.as_posix()}` {why} (`{page.cmd(RTF_CMD)}`)"
-        )
-    else:
-        rows, host = doc
-        modes, ns = rtf_modes(rows), sorted({r["robots"] for r in rows})
-        by = {(r["robots"], r["mode"]): r for r in rows}
-
-        def cell(n: int, m: str) -> str:
-            r = by.get((n, m))
-            if r is None or math.isnan(r["rtf"]):
-                return "-"
-            tag = {True: " (keeps up)", False: " (slow)"}.get(r["keeps_up"], "")
-            return f"{r['rtf']:.2f}{tag}"
-
-        L += [
-            "Simulated seconds per wall-clock second (> 1: faster than real time), "
-            "`bench.scaling`" + (f" on {host}" if host else "") + ". `direct`: one thread, no "
-            "transport (what campaigns run); `lockstep`: agent processes over zenoh; "
-            "`realtime`: paced to the wall clock at the speed asked (keeps up: reached 95% "
-            "of it).",
-            "",
-        ]
-        L += md_table(["robots", *modes], [[str(n)] + [cell(n, m) for m in modes] for n in ns])
-        if rtf_png.is_file():
-            L += ["", f"![real-time factor against swarm size]({page.link(rtf_png)})"]
-        else:
-            page.figure(fig_rtf(rows), "rtf", "real-time factor against swarm size")
-        page.headline.append(
-            "**Real-time factor** at {} robots: {}.".format(
-                ns[-1], ", ".join(f"{m} {cell(ns[-1], m)}" for m in modes if cell(ns[-1], m) != "-")
-            )
-        )
-
-
-def section_scaling(page: Page, runs: list[dict]) -> None:
-    L = page.lines
-    L += ["", "## 4. Scaling: swarm size", ""]
-    if not runs:
-        L += ["_No scaling runs yet._"]
-        page.missing.append(f"scaling: no runs (`{page.cmd(SCALING_CMD)}`)")
-    else:
-        _scaling_table(page, runs)
-
-    L += ["", "### Real-time factor against swarm size", ""]
-    _rtf_table(page)

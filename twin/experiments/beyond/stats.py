@@ -138,7 +138,15 @@ METRIC_GETTERS = {
     "depleted": lambda r: r.get("robots_depleted"),
     "chain_breaks": lambda r: r.get("comm_chain_breaks"),
     "localisation_losses": lambda r: r.get("localisation_losses"),
+    "deadlocks": lambda r: r.get("deadlocks"),
+    "blocks_per_robot": lambda r: _per(r.get("blocks_excavated"), cfg(r, "robots", None)),
+    # the swarm's energy (% of one battery) per block dug; a run that dug none has no figure
+    "energy_per_block": lambda r: _per(r.get("power_consumed_pct"), r.get("blocks_excavated")),
 }
+
+
+def _per(x: Any, n: Any) -> float | None:
+    return None if x is None or not n else float(x) / float(n)
 
 
 @dataclass(frozen=True)
