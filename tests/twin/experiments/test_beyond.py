@@ -412,7 +412,11 @@ def test_scaling_and_the_real_time_factor(tmp_path):
     assert "| 50 | 3.25 | - | - | - |" in text
     assert "**Real-time factor** at 50 robots: direct 3.25." in text
     assert "on x86_64, 2 cores" in text and "`realtime` asked" not in text  # none in the file
-    assert any("50 robots PFDDR off, 50 robots PFDDR on" in m for m in missing)
+    assert any(
+        "5 robots ideal, 10 robots ideal, 20 robots ideal, 50 robots ideal, "
+        "50 robots combined PFDDR off, 50 robots combined PFDDR on" in m
+        for m in missing
+    )
     assert any("1 unreadable run files (broken.json)" in m for m in missing)
     assert not any("rtf" in m for m in missing)
     for stem in ("scaling", "rtf"):
@@ -633,7 +637,7 @@ def test_scaling_targets_without_their_runs_are_undecided_never_met():
     runs = _grid(blocks, blocks, blocks, sizes=(5, 10, 20), seeds=2)
     runs[0]["deadlocks"] = 1  # one run deadlocked once; the others carry no field
     got = {t.name: (t.value, t.met) for t in scaling_targets(runs)}
-    assert got["ideal blocks at 50 robots ≥ 5× those at 5"] == ("no ideal runs at 5 and 50", None)
+    assert got["ideal blocks at 50 robots ≥ 5× those at 5"] == ("no ideal runs at 50", None)
     # no runs at 50: nothing failed, so not decided
     dep = got["combined with PFDDR: 0 robots depleted at every size"]
     assert dep == ("5: 0, 10: 0, 20: 0; no runs at 50", None)

@@ -156,9 +156,18 @@ def test_the_scaling_campaign_file_pairs_pfddr_off_and_on():
     assert {c.robots for c in camp.runs} == {5, 10, 20, 50}
     seeds: dict[int, dict[bool, list[int]]] = {}
     for c in camp.runs:
-        seeds.setdefault(c.robots, {}).setdefault(c.pfddr, []).append(c.seed)
+        if c.scenario == "combined":
+            seeds.setdefault(c.robots, {}).setdefault(c.pfddr, []).append(c.seed)
     assert all(by[False] == by[True] for by in seeds.values())
     assert len({c.digest() for c in camp.runs}) == len(camp.runs)
+    # the study's three arms, at least three seeds each below 50 robots (issue 15)
+    arms: dict[tuple, int] = {}
+    for c in camp.runs:
+        key = (c.robots, c.scenario, c.pfddr)
+        arms[key] = arms.get(key, 0) + 1
+    for n in (5, 10, 20):
+        for arm in (("ideal", False), ("combined", False), ("combined", True)):
+            assert arms[(n, *arm)] >= 3
 
 
 PER_TABLE = """

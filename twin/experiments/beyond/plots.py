@@ -230,6 +230,8 @@ def fig_scaling(runs: list[dict]) -> Figure:
             # a small sideways shift keeps equal means of the lines all visible
             shift = 1.0 + 0.06 * (k - (len(lines) - 1) / 2) / max(1, len(lines) - 1)
             name = ("PFDDR" if pf else "no PFDDR") + (f" ({v})" if v else "")
+            if v == "scenario ideal":
+                name = "ideal control"
             ax.errorbar(
                 [n * shift for n, _ in pts],
                 [m[0] for _, m in pts],

@@ -25,6 +25,9 @@ MIN_SEEDS = 3
 IDEAL_GAIN = {10: 1.8, 20: 3.0, 50: 5.0}
 
 Group = tuple[str, int, bool]  # (scenario, robots, pfddr)
+#: the study's arms (campaigns/scaling.toml): the ideal control, combined without and with PFDDR
+ARMS = {"ideal": ("ideal", False), "combined PFDDR off": ("combined", False),
+        "combined PFDDR on": ("combined", True)}  # fmt: skip
 
 
 def scaling_groups(runs: list[dict]) -> dict[Group, list[dict]]:
@@ -51,7 +54,7 @@ def _gain_targets(groups: dict[Group, list[dict]]) -> list[Target]:
         name = f"ideal blocks at {n} robots ≥ {gain:g}× those at 5"
         top = _mean(_ideal(groups, n), "blocks")
         if base is None or top is None or base <= 0:
-            out.append(Target(name, "no ideal runs at 5 and " + str(n), None))
+            out.append(Target(name, f"no ideal runs at {5 if base is None else n}", None))
         else:
             value = f"{top / base:.2f}× ({top:.1f} against {base:.1f})"
             out.append(Target(name, value, top / base >= gain))
@@ -101,12 +104,10 @@ def scaling_targets(runs: list[dict]) -> list[Target]:
             False if dl > 0 else (None if unmeasured or not measured else True),
         )
     )
-    arms = {"ideal": ("ideal", False), "combined PFDDR off": ("combined", False),
-            "combined PFDDR on": ("combined", True)}  # fmt: skip
     short = [
         f"{n} {name}: {len(groups.get((s, n, pf), []))}"
         for n in SIZES
-        for name, (s, pf) in arms.items()
+        for name, (s, pf) in ARMS.items()
         if len(groups.get((s, n, pf), [])) < MIN_SEEDS
     ]
     out.append(
@@ -153,10 +154,12 @@ def _scaling_table(page: Page, runs: list[dict]) -> None:
     L += md_table(["target", "measured", "verdict"], [[t.name, t.value, t.verdict] for t in found])
     met = sum(t.met is True for t in found)
     page.headline.append(f"**Scaling targets** (issue 15): {met} of {len(found)} met.")
-    _scaling_headline(page, groups)
+    _scaling_headline(page, groups, scaling_groups(runs))
 
 
-def _scaling_headline(page: Page, groups: dict[tuple[str, int, bool], list[dict]]) -> None:
+def _scaling_headline(
+    page: Page, groups: dict[tuple[str, int, bool], list[dict]], stored: dict[Group, list[dict]]
+) -> None:
     """The headline at the largest swarm run, and the swarm sizes of the campaign not run yet."""
     big = max(n for _, n, _ in groups)
     parts = []
@@ -172,12 +175,11 @@ def _scaling_headline(page: Page, groups: dict[tuple[str, int, bool], list[dict]
                 f"{len(rs)} runs"
             )
     page.headline.append(f"**Scaling** at {big} robots: " + "; ".join(parts) + ".")
-    have = {(n, pf) for _, n, pf in groups}
     absent = [
-        f"{want} robots PFDDR {'on' if pf else 'off'}"
+        f"{want} robots {name}"
         for want in SIZES
-        for pf in (False, True)
-        if (want, pf) not in have
+        for name, (s, pf) in ARMS.items()
+        if not stored.get((s, want, pf))
     ]
     if absent:
         page.missing.append(f"scaling: no runs of {', '.join(absent)} (`{page.cmd(SCALING_CMD)}`)")

@@ -214,10 +214,18 @@ _NOT_VARIANT = {"robots", "pfddr", "seed", "run_id", "clock", "speed"}
 
 def scaling_variant(runs: list[dict]) -> Callable[[dict], str]:
     """What else varies between the scaling runs (scenario, corridor...) as a short text; ""
-    for the plain robots x PFDDR design."""
+    for the plain robots x PFDDR design. A field a run's config lacks (stored before the field
+    existed) is at its default, as the run was."""
+    from twin.protocol.config import RunConfig
+
+    default = RunConfig().to_dict()
+
+    def get(r: dict, k: str) -> Any:
+        return cfg(r, k, default.get(k, "-"))
+
     keys = sorted({k for r in runs for k in r.get("config", {})} - _NOT_VARIANT)
-    varying = [k for k in keys if len({json.dumps(cfg(r, k, None)) for r in runs}) > 1]
-    return lambda r: ", ".join(f"{k} {cfg(r, k, '-')}" for k in varying)
+    varying = [k for k in keys if len({json.dumps(get(r, k)) for r in runs}) > 1]
+    return lambda r: ", ".join(f"{k} {get(r, k)}" for k in varying)
 
 
 RTF_MODES = ("direct", "lockstep", "realtime", "realtime-1x")
