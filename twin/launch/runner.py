@@ -128,6 +128,21 @@ def agent_groups(robots: int, per_process: int = 1) -> list[list[int]]:
     return [ids[i : i + per_process] for i in range(0, robots, per_process)]
 
 
+#: How much lower the agent processes run than the world beside them (``os.nice``). The world is
+#: the twin's clock: when a machine has fewer cores than processes, a realtime world that waits
+#: its turn behind thirty agents falls behind the wall clock, while an agent that waits a little
+#: still answers in time (it steps the newest frame). Measured (realtime at 1x, 30 robots, a
+#: process each, 2 cores, docs/performance.md): the world kept 0.80-0.98 of the wall clock with
+#: the agents at its own priority, 0.98-1.00 with them 5 lower, their Acts as fresh (1.9 ticks).
+AGENT_NICENESS = 5
+
+
+def _agent_child() -> None:  # runs in the child between fork and exec
+    _die_with_parent()
+    with contextlib.suppress(OSError):
+        os.nice(AGENT_NICENESS)
+
+
 def spawn_agents(
     config: RunConfig,
     endpoint: str,
@@ -136,7 +151,8 @@ def spawn_agents(
     per_process: int = 1,
 ) -> list[subprocess.Popen]:
     """Start the agent processes: one per robot, or one per ``per_process`` robots (their
-    robots: :func:`agent_groups`). Call before opening zenoh in this process."""
+    robots: :func:`agent_groups`), ``AGENT_NICENESS`` below this process. Call before opening
+    zenoh in this process."""
     env = dict(os.environ, SWARM_TWIN_LOG=log_level)
     procs = []
     for robots in agent_groups(config.robots, per_process):
@@ -145,7 +161,7 @@ def spawn_agents(
                 agents_command(robots, config, endpoint, prefix),
                 stdin=subprocess.DEVNULL,
                 env=env,
-                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+                preexec_fn=_agent_child if sys.platform.startswith("linux") else None,
             )
         )
     return procs

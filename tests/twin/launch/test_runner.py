@@ -1,0 +1,33 @@
+"""The agent processes the launcher starts run below the world's priority (the world is the
+clock: ``twin.launch.runner.AGENT_NICENESS``)."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import pytest
+
+from twin.launch import runner
+from twin.protocol.config import RunConfig
+from twin.protocol.transport import free_tcp_endpoint
+
+
+def _niceness(pid: int) -> int:
+    with open(f"/proc/{pid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[16])  # field 19: nice
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_agent_processes_run_below_the_worlds_priority(run_id):
+    config = RunConfig(robots=3, duration=1.0, run_id=run_id)
+    # nobody listens on the endpoint: the agents only have to exist to be looked at
+    procs = runner.spawn_agents(config, free_tcp_endpoint(), per_process=2)
+    try:
+        assert len(procs) == 2  # robots 1-2 in one process, 3 in another
+        mine = _niceness(os.getpid())
+        want = min(19, mine + runner.AGENT_NICENESS)
+        assert [_niceness(p.pid) for p in procs] == [want, want]
+    finally:
+        runner.stop_processes(procs)
+    assert all(p.returncode is not None for p in procs)
