@@ -134,6 +134,9 @@ def agent_groups(robots: int, per_process: int = 1) -> list[list[int]]:
 #: still answers in time (it steps the newest frame). Measured (realtime at 1x, 30 robots, a
 #: process each, 2 cores, docs/performance.md): the world kept 0.80-0.98 of the wall clock with
 #: the agents at its own priority, 0.98-1.00 with them 5 lower, their Acts as fresh (1.9 ticks).
+#: Realtime runs only: in lockstep the world waits for every agent anyway, and agents below the
+#: priority of other work on a busy machine made a lockstep run under 8 CPU hogs 2.7 times
+#: slower (tests/system/test_load.py, 27 s against 10).
 AGENT_NICENESS = 5
 
 
@@ -151,9 +154,11 @@ def spawn_agents(
     per_process: int = 1,
 ) -> list[subprocess.Popen]:
     """Start the agent processes: one per robot, or one per ``per_process`` robots (their
-    robots: :func:`agent_groups`), ``AGENT_NICENESS`` below this process. Call before opening
-    zenoh in this process."""
+    robots: :func:`agent_groups`), in a realtime run ``AGENT_NICENESS`` below this process.
+    Call before opening zenoh in this process."""
     env = dict(os.environ, SWARM_TWIN_LOG=log_level)
+    linux = sys.platform.startswith("linux")
+    child = _agent_child if config.clock == "realtime" else _die_with_parent
     procs = []
     for robots in agent_groups(config.robots, per_process):
         procs.append(
@@ -161,7 +166,7 @@ def spawn_agents(
                 agents_command(robots, config, endpoint, prefix),
                 stdin=subprocess.DEVNULL,
                 env=env,
-                preexec_fn=_agent_child if sys.platform.startswith("linux") else None,
+                preexec_fn=child if linux else None,
             )
         )
     return procs
