@@ -7,6 +7,7 @@ raises :class:`WireError`; no other exception type, no hang, no absurd allocatio
 from __future__ import annotations
 
 import copy
+import gc
 import logging
 import math
 import re
@@ -794,7 +795,10 @@ def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int
     Python or C, it made: a measure of its work that does not depend on the machine's load.
     Counted on a second decode: the first of a class in a process also fills its caches (an
     error path's first use), hundreds of calls that a worker which ran no other wire test
-    before this one counted (635 for a SenseFrame), and that no later message pays."""
+    before this one counted (635 for a SenseFrame), and that no later message pays. The cyclic
+    garbage collector is off while counting: a collection the decoder's allocations trigger
+    calls whatever ``gc.callbacks`` another test left registered in this worker (a Dask
+    cluster's), no work of the decoder's (once 66 calls for an Act against its 8)."""
     calls = 0
 
     def count(frame, event, arg) -> None:
@@ -806,6 +810,8 @@ def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int
         W.decode(cls, payload)
     except W.WireError:
         pass
+    was_enabled = gc.isenabled()
+    gc.disable()
     sys.setprofile(count)
     try:
         W.decode(cls, payload)
@@ -813,6 +819,8 @@ def _decode_counting_calls(cls, payload: bytes) -> tuple[W.WireError | None, int
         return e, calls
     finally:
         sys.setprofile(None)
+        if was_enabled:
+            gc.enable()
     return None, calls
 
 
