@@ -61,10 +61,17 @@ class _Clock:
 
 
 def measure(
-    mode: str, robots: int, duration: float, speed: float, seed: int, agents_per_process: int = 1
+    mode: str,
+    robots: int,
+    duration: float,
+    speed: float,
+    seed: int,
+    agents_per_process: int = 1,
+    agent_niceness: int = 0,
 ) -> dict[str, Any]:
     """One run; returns its real-time factor, wall time and a few outcomes (agent processes
-    of ``agents_per_process`` robots each, in the multi-process modes)."""
+    of ``agents_per_process`` robots each, ``agent_niceness`` below this one, in the
+    multi-process modes)."""
     clock = "realtime" if mode.startswith("realtime") else "lockstep"
     config = RunConfig(
         **SITE,
@@ -78,7 +85,11 @@ def measure(
     progress = _Clock()
     runner: Callable[..., dict[str, Any]] = run_direct if mode == "direct" else run_multiprocess
     t0, c0 = time.perf_counter(), time.process_time()
-    kw = {} if mode == "direct" else {"agents_per_process": agents_per_process}
+    kw = (
+        {}
+        if mode == "direct"
+        else {"agents_per_process": agents_per_process, "agent_niceness": agent_niceness}
+    )
     result = runner(config, progress=progress, **kw)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = {

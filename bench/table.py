@@ -12,6 +12,8 @@ combined, PFDDR, the paper's site, unless the row says otherwise):
 * ``lockstep``: the world and one agent OS process per robot over zenoh on loopback;
 * ``realtime-N``: the realtime clock at 1x with N robots, one process per agent: does it keep
   up (at least 95 % of the wall clock)?
+* ``realtime-30-niced``: ``realtime-30`` with the agent processes 5 below the world's priority
+  (``twin.launch.runner.AGENT_NICENESS``, not the default);
 * ``realtime-50-hosted``: the same with 50 robots, all their agents in one agent process
   (``--agents-per-process 50``), each agent still on its own zenoh session (on 2 cores the
   fewer agent processes the better: docs/performance.md);
@@ -51,6 +53,7 @@ class Row:
     duration: float  # simulated seconds (--quick: a fifth)
     transport: str  # direct, in-memory, lockstep, realtime
     agents_per_process: int = 1
+    agent_niceness: int = 0  # the agents this far below the world (twin.launch.runner)
 
 
 ROWS = [
@@ -61,6 +64,16 @@ ROWS = [
     Row("realtime-20", "realtime at 1x, 20 robots, a process each", 1.0, 20, 10.0, "realtime"),
     Row("realtime-30", "realtime at 1x, 30 robots, a process each", 1.0, 30, 10.0, "realtime"),
     Row("realtime-50", "realtime at 1x, 50 robots, a process each", 1.0, 50, 10.0, "realtime"),
+    Row(
+        "realtime-30-niced",
+        "realtime at 1x, 30 robots, a process each, agents 5 below",
+        1.0,
+        30,
+        10.0,
+        "realtime",
+        1,
+        5,
+    ),  # fmt: skip
     Row(
         "realtime-50-hosted",
         "realtime at 1x, 50 robots, 10 agents per process",
@@ -83,7 +96,9 @@ def measure(row: Row, duration: float) -> dict[str, Any]:
     from twin.protocol.config import RunConfig
 
     if row.transport == "realtime":
-        r = scaling_measure("realtime-1x", row.robots, duration, 1.0, 1, row.agents_per_process)
+        r = scaling_measure(
+            "realtime-1x", row.robots, duration, 1.0, 1, row.agents_per_process, row.agent_niceness
+        )
         factor, ok = r["rtf"], bool(r["rtf"] >= KEEPS_UP)
     else:
         site = SITE if row.robots > 5 else {"scenario": "combined", "pfddr": True}

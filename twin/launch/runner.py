@@ -128,22 +128,26 @@ def agent_groups(robots: int, per_process: int = 1) -> list[list[int]]:
     return [ids[i : i + per_process] for i in range(0, robots, per_process)]
 
 
-#: How much lower the agent processes run than the world beside them (``os.nice``). The world is
-#: the twin's clock: when a machine has fewer cores than processes, a realtime world that waits
-#: its turn behind thirty agents falls behind the wall clock, while an agent that waits a little
-#: still answers in time (it steps the newest frame). Measured (realtime at 1x, 30 robots, a
-#: process each, 2 cores, docs/performance.md): the world kept 0.80-0.98 of the wall clock with
-#: the agents at its own priority, 0.98-1.00 with them 5 lower, their Acts as fresh (1.9 ticks).
-#: Realtime runs only: in lockstep the world waits for every agent anyway, and agents below the
-#: priority of other work on a busy machine made a lockstep run under 8 CPU hogs 2.7 times
-#: slower (tests/system/test_load.py, 27 s against 10).
+#: How much lower ``spawn_agents(..., niceness=AGENT_NICENESS)`` starts the agent processes than
+#: the world beside them (``os.nice``), for a realtime swarm larger than the machine's cores serve
+#: at one priority. The world is the twin's clock: waiting its turn behind thirty agents it falls
+#: behind the wall clock, while an agent that waits a little still answers in time (it steps the
+#: newest frame). Measured (realtime at 1x, 30 robots, a process each, 2 cores,
+#: docs/performance.md): the world kept 0.80-0.98 of the wall clock at one priority, 0.98-1.00
+#: with the agents 5 lower, their Acts as fresh (1.9 ticks). Not the default: below the priority
+#: of other work on a busy machine the agents are the ones that fall behind (a lockstep run under
+#: 8 CPU hogs took 2.7 times as long; the realtime fault tests, two side by side, 68 s against
+#: 60), and a twin whose agents lag is wrong where one whose world lags is only slow.
 AGENT_NICENESS = 5
 
 
-def _agent_child() -> None:  # runs in the child between fork and exec
-    _die_with_parent()
-    with contextlib.suppress(OSError):
-        os.nice(AGENT_NICENESS)
+def _niced_child(niceness: int) -> Callable[[], None]:
+    def child() -> None:  # runs in the child between fork and exec
+        _die_with_parent()
+        with contextlib.suppress(OSError):
+            os.nice(niceness)
+
+    return child
 
 
 def spawn_agents(
@@ -152,13 +156,14 @@ def spawn_agents(
     prefix: str | None = None,
     log_level: str = "WARNING",
     per_process: int = 1,
+    niceness: int = 0,
 ) -> list[subprocess.Popen]:
     """Start the agent processes: one per robot, or one per ``per_process`` robots (their
-    robots: :func:`agent_groups`), in a realtime run ``AGENT_NICENESS`` below this process.
+    robots: :func:`agent_groups`), ``niceness`` below this process (see ``AGENT_NICENESS``).
     Call before opening zenoh in this process."""
     env = dict(os.environ, SWARM_TWIN_LOG=log_level)
     linux = sys.platform.startswith("linux")
-    child = _agent_child if config.clock == "realtime" else _die_with_parent
+    child = _niced_child(niceness) if niceness > 0 else _die_with_parent
     procs = []
     for robots in agent_groups(config.robots, per_process):
         procs.append(
@@ -217,6 +222,7 @@ def run_multiprocess(
     attach: Callable[[zenoh.Session], contextlib.AbstractContextManager] | None = None,
     agent_wait_s: float = 120.0,
     agents_per_process: int = 1,
+    agent_niceness: int = 0,
 ) -> dict[str, Any]:
     """World here, one agent OS process per robot (or per ``agents_per_process`` robots),
     over zenoh on loopback.
@@ -229,7 +235,9 @@ def run_multiprocess(
     endpoints = list(listen) or [free_tcp_endpoint()]
     agent_endpoint = endpoints[0].replace("0.0.0.0", "127.0.0.1")
     groups = agent_groups(config.robots, agents_per_process)
-    procs = spawn_agents(config, agent_endpoint, prefix, log_level, agents_per_process)
+    procs = spawn_agents(
+        config, agent_endpoint, prefix, log_level, agents_per_process, agent_niceness
+    )
     try:
         conf = zenoh_config(
             mode="router", listen=endpoints, connect=connect, config_file=config_file
