@@ -76,8 +76,9 @@ def _check_table(section: str, table: Any) -> None:
             raise CampaignError(f"{section}.{k}: not a run option (options: {_options_text()})")
 
 
-def _grid_tables(grid: Any) -> list[tuple[str, dict]]:
-    """``[grid]`` or ``[[grid]]`` as (name for messages, table) pairs."""
+def _grid_tables(grid: Any, replicates: int) -> list[tuple[str, dict, int]]:
+    """``[grid]`` or ``[[grid]]`` as (name for messages, run options, replicates) triples: a
+    ``[[grid]]`` table's own ``replicates``, else the top-level ``replicates``."""
     if isinstance(grid, dict):
         tables = [("grid", grid)]
     elif isinstance(grid, list) and grid:
@@ -86,18 +87,20 @@ def _grid_tables(grid: Any) -> list[tuple[str, dict]]:
         raise CampaignError(
             "grid: must be a table ([grid]) or a non-empty array of tables ([[grid]])"
         )
+    out = []
     for section, table in tables:
+        options = {k: v for k, v in table.items() if k != "replicates"}
+        count = replicates
         if "replicates" in table:
             if section == "grid":
                 raise CampaignError("grid.replicates: a [grid] table uses the top-level replicates")
-            _replicates(f"{section}.replicates", table["replicates"])
-        _check_table(section, {k: v for k, v in table.items() if k != "replicates"})
-        for k, values in table.items():
-            if k == "replicates":
-                continue
+            count = _replicates(f"{section}.replicates", table["replicates"])
+        _check_table(section, options)
+        for k, values in options.items():
             if not isinstance(values, list) or not values:
                 raise CampaignError(f"{section}.{k}: must be a non-empty list")
-    return tables
+        out.append((section, options, count))
+    return out
 
 
 def _replicates(where: str, value: Any) -> int:
@@ -142,13 +145,11 @@ def load(text: str) -> Campaign:
         )
     base = doc.get("base", {})
     _check_table("base", base)
-    tables = _grid_tables(doc.get("grid", {}))
+    tables = _grid_tables(doc.get("grid", {}), replicates)
     several = isinstance(doc.get("grid"), list)  # one [grid] table expands exactly as it did
-    configs: list[RunConfig] = []
-    counts: dict[str, int] = {}  # digest -> replicates of that point
-    for section, table in tables:
-        grid = {k: v for k, v in table.items() if k != "replicates"}
-        count = table.get("replicates", replicates)
+    points: list[tuple[RunConfig, int]] = []  # each configuration and its replicates
+    index: dict[str, int] = {}  # digest -> its place in points
+    for section, grid, count in tables:
         keys = sorted(grid)
         for point in itertools.product(*(grid[k] for k in keys)):
             fields = {**base, **dict(zip(keys, point, strict=True)), "run_id": "campaign"}
@@ -159,16 +160,17 @@ def load(text: str) -> Campaign:
                 label = "grid point" if section == "grid" else f"{section} point"
                 raise CampaignError(f"{label} {where or '(base)'}: {e}") from None
             digest = config.digest()
-            if several and digest in counts:
+            if several and digest in index:
                 # the same configuration from two tables is one run (seed not yet set: equal)
-                counts[digest] = max(counts[digest], count)
+                i = index[digest]
+                points[i] = (config, max(points[i][1], count))
                 continue
-            counts[digest] = count
-            configs.append(config)
+            index[digest] = len(points)
+            points.append((config, count))
     runs = [
         config.replace(seed=derive_seed(seed, config, r, paired))
-        for config in configs
-        for r in range(counts[config.digest()])
+        for config, count in points
+        for r in range(count)
     ]
     return Campaign(name=name, runs=runs)
 

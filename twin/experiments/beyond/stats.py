@@ -22,6 +22,7 @@ from functools import partial
 from typing import Any
 
 from twin.protocol import params as P
+from twin.protocol.config import RunConfig
 
 SUBSYSTEMS = P.SUBSYSTEMS
 LATE_DC = 0.3  # the paper's "caught late" line and the trend detector's horizon
@@ -216,8 +217,6 @@ def scaling_variant(runs: list[dict]) -> Callable[[dict], str]:
     """What else varies between the scaling runs (scenario, corridor...) as a short text; ""
     for the plain robots x PFDDR design. A field a run's config lacks (stored before the field
     existed) is at its default, as the run was."""
-    from twin.protocol.config import RunConfig
-
     default = RunConfig().to_dict()
 
     def get(r: dict, k: str) -> Any:
