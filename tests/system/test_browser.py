@@ -308,10 +308,20 @@ def test_operator_services_a_degraded_robot_and_the_world_resets_its_dc(twin, br
     ), "the world did not raise robot 1's sensor dc to 1"
     raised_t, raised_wall = twin.latest().t, time.monotonic()
 
-    # PFDDR flags it, and the robot waits at its slot in the operator's queue
-    waits = twin.wait(
-        lambda: (s := twin.latest()) is not None and s.robots[0]["waiting_operator"], 300.0
-    )
+    # PFDDR flags it, and the robot waits at its slot in the operator's queue. The world counts a
+    # flagged robot standing anywhere in the zone as waiting (twin.world.world), as it is for a
+    # moment when it stops in the aisle on its way to its slot (on a slow machine for long
+    # enough that the page shows it); the robot's own state says it has parked to wait.
+    def parked_waiting() -> bool:
+        s, a = twin.latest(), twin.agent1
+        return (
+            s is not None
+            and s.robots[0]["waiting_operator"]
+            and a is not None
+            and a.state == "wait_operator"
+        )
+
+    waits = twin.wait(parked_waiting, 300.0)
     s = twin.latest()
     assert waits, f"robot 1 never waited: {s.robots[0]}, robot 5 {s.robots[4]}, agent {twin.agent1}"
     assert s.robots[0]["in_zone"]
