@@ -55,7 +55,7 @@ def subscribe(endpoint: str, how: str, seconds: float) -> str:
     s = _session(endpoint, False)
     n, stop = 0, time.monotonic() + seconds
     if how == "cond":
-        cond, queue = threading.Condition(), collections.deque(maxlen=64)
+        cond, queue = threading.Condition(), collections.deque[bytes](maxlen=64)
 
         def on_sample(sample: zenoh.Sample) -> None:
             b = sample.payload.to_bytes()
