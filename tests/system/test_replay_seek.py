@@ -58,6 +58,18 @@ def _settle(listener, since: int, quiet_s: float = 0.5, timeout: float = 60.0) -
     raise AssertionError("the bus never went quiet")
 
 
+def _quiet(listener, quiet_s: float = 1.0, timeout: float = 60.0) -> int:
+    """Wait until no sample has come for ``quiet_s``; the number of samples then."""
+    deadline = time.monotonic() + timeout
+    n = listener.count()
+    while time.monotonic() < deadline:
+        time.sleep(quiet_s)
+        if listener.count() == n:
+            return n
+        n = listener.count()
+    raise AssertionError("the bus never went quiet")
+
+
 def _world_ts(samples, root: str) -> list[float]:
     return [wire.decode(wire.WorldState, p).t for k, p in samples if k == f"{root}/world/state"]
 
@@ -103,8 +115,7 @@ def test_a_seek_back_while_playing_plays_the_recording_again_from_there(recorded
         while replay.status().position_s < 10.0 and time.monotonic() < deadline:
             time.sleep(0.05)
         listener.command("pause")
-        time.sleep(1.0)  # (what was in flight)
-        n = listener.count()
+        n = _quiet(listener)  # (what was in flight: on a loaded machine, more than a second)
         s = listener.command("seek", payload=_seek(2.0))
         assert s.position_s == pytest.approx(2.0) and s.seeks == 2
         listener.command("resume")
