@@ -71,8 +71,7 @@ ROWS = [
         30,
         10.0,
         "realtime",
-        1,
-        5,
+        agent_niceness=5,
     ),  # fmt: skip
     Row(
         "realtime-50-hosted",

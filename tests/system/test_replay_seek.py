@@ -49,13 +49,7 @@ def _settle(listener, since: int, quiet_s: float = 0.5, timeout: float = 60.0) -
     while listener.count() == since:
         assert time.monotonic() < deadline, "nothing came"
         time.sleep(0.05)
-    n = listener.count()
-    while time.monotonic() < deadline:
-        time.sleep(quiet_s)
-        if listener.count() == n:
-            return n
-        n = listener.count()
-    raise AssertionError("the bus never went quiet")
+    return _quiet(listener, quiet_s, deadline - time.monotonic())
 
 
 def _quiet(listener, quiet_s: float = 1.0, timeout: float = 60.0) -> int:
