@@ -11,8 +11,8 @@ Two sensors (paper, "Swarm Robot Model"):
 This is the world's hot path (every control step, every robot), so nothing here calls pymunk:
 pymunk's ``segment_query_first`` costs about 7 µs a ray (pymunk 7, measured on the project's
 2-core machine). Static obstacles are axis-aligned boxes (walls are boxes of zero thickness)
-and robots are circles; both are tested against every ray with a handful of numpy operations
-on preallocated arrays.
+and robots are circles; both are tested against every ray by the compiled kernels of
+:mod:`twin.world.kernels`.
 
 The generic functions :func:`ray_boxes` and :func:`ray_circles` are the reference the fast
 :class:`Sensors` is tested against.
@@ -20,21 +20,18 @@ The generic functions :func:`ray_boxes` and :func:`ray_circles` are the referenc
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from twin.protocol import params as P
 from twin.protocol.wire import SenseFrame
+from twin.world import kernels
 
 N_RAYS = len(P.PROXIMITY_ANGLES)
 _TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN
-_TAU = 2.0 * math.pi
-_PI = math.pi
 FAR_BOX = (1e6, 1e6, 1e6, 1e6)  # where an obstacle that no longer exists is parked
 _NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
-_RB_PYTHON_MAX = 8  # range and bearing pair by pair in Python up to this many robots
 
 #: SenseFrame's fields in the order the world passes them positionally (checked at import).
 FRAME_FIELDS = (
@@ -146,24 +143,9 @@ def tool_contact(
     return best
 
 
-def _any_pair_within(xs: Sequence[float], ys: Sequence[float], reach: float) -> bool:
-    """Whether any two of the points are closer than ``reach`` (cheap early exit, pure Python)."""
-    r2, n = reach * reach, len(xs)
-    for i in range(n - 1):
-        xi, yi = xs[i], ys[i]
-        for j in range(i + 1, n):
-            dx, dy = xs[j] - xi, ys[j] - yi
-            if dx * dx + dy * dy < r2:
-                return True
-    return False
-
-
 class Sensors:
-    """Proximity and range-and-bearing readings of ``n`` robots, with preallocated constants.
-
-    The layout is chosen for numpy's per-call overhead, which dominates at these sizes: every
-    per-ray quantity is expanded once with ``take``/``repeat`` so that the bulk of the work is
-    same-shape operations (broadcasting and in-place broadcasting cost 3-10x more per call).
+    """Proximity and range-and-bearing readings of ``n`` robots, computed by the compiled
+    kernels of :mod:`twin.world.kernels` into preallocated arrays.
 
     Args:
         n: number of robots (all circles of radius ``ROBOT_RADIUS``).
@@ -174,30 +156,22 @@ class Sensors:
     def __init__(self, n: int, boxes: np.ndarray):
         b = np.asarray(boxes, dtype=float).reshape(-1, 4)
         self.n, self.m, self.r = n, b.shape[0], P.ROBOT_RADIUS
-        n_rays = n * N_RAYS
-        self._robot_of_ray = np.repeat(np.arange(n), N_RAYS)  # ray k: robot k // 7, angle k % 7
-        self._ray_angle = np.tile(np.asarray(P.PROXIMITY_ANGLES), n)
-        # One np.sin gives both direction components: sin(a + pi/2) = cos(a).
-        self._robot_of_ray2 = np.tile(self._robot_of_ray, (2, 1))
-        self._ray_angle2 = np.array([self._ray_angle + 0.5 * math.pi, self._ray_angle])
-        # Arrays are (obstacle, ray): per-ray vectors broadcast along contiguous rows and the
-        # closest obstacle is a reduction over axis 0, both the cheap directions for numpy.
-        self._b = np.empty((2, 2 * self.m, n_rays))  # (axis x/y, lo boxes + hi boxes, ray)
-        self._t = np.empty((self.m + n, n_rays))  # distance of each ray to each obstacle
+        self._angles = np.asarray(P.PROXIMITY_ANGLES, dtype=float)
+        self._boxes = np.empty((2, 2 * self.m))  # (x / y, lower corners then upper)
         for k in range(self.m):
             self.set_box(k, b[k])
-        # A ray never hits its own body: inf where robot j owns ray k, else -r^2 (see below).
-        self._k_add = np.full((n, n_rays), -self.r * self.r)
-        self._k_add[self._robot_of_ray, np.arange(n_rays)] = np.inf
-        # Range and bearing: emitter j+1 is robot j; a receiver never hears itself.
-        self._self_rb = np.zeros((n, n + 1))
-        self._self_rb[np.arange(n), np.arange(n) + 1] = np.inf
+        self._prox = np.empty((n, N_RAYS))
+        # range and bearing: emitter 0 is the beacon, emitter j + 1 robot j
+        self._emitter = np.empty((n, n + 1), dtype=np.int64)
+        self._range = np.empty((n, n + 1))
+        self._bearing = np.empty((n, n + 1))
         self._beacon = [float(P.BEACON_XY[0])], [float(P.BEACON_XY[1])]
+        self._squared = n <= kernels.RB_SQUARED_MAX
 
     def set_box(self, k: int, box: Sequence[float]) -> None:
         """Replace static box ``k`` (``[x0, y0, x1, y1]``; :data:`FAR_BOX` removes it)."""
         x0, y0, x1, y1 = box
-        b, m = self._b, self.m
+        b, m = self._boxes, self.m
         b[0, k], b[0, m + k], b[1, k], b[1, m + k] = x0, x1, y0, y1
 
     def proximity(
@@ -208,49 +182,17 @@ class Sensors:
         Rays start on the body surface in directions ``th + PROXIMITY_ANGLES``; every robot body
         other than the ray's own is an obstacle.
         """
-        n, r, m = self.n, self.r, self.m
-        c = np.array([xs, ys])  # (2, n)
-        u = np.sin(th.take(self._robot_of_ray2) + self._ray_angle2)  # (2, rays): cos, sin
-        cr = c.take(self._robot_of_ray, axis=1)  # centre of each ray's robot
-        o = r * u
-        o += cr  # ray origins on the body surface
-        inv = u + _TINY
-        np.divide(1.0, inv, out=inv)
-        tt = self._b - o[:, None, :]
-        tt *= inv[:, None, :]  # slab parameters (axis, side and box, ray)
-        near = np.minimum(tt[:, :m], tt[:, m:])  # (axis, box, ray): entering each slab
-        far = np.maximum(tt[:, :m], tt[:, m:])  # and leaving it
-        t_all = self._t  # rows: boxes, then robot bodies; columns: rays
-        t_box = t_all[:m]
-        np.maximum(near[0], near[1], out=t_box)
-        t_far = np.minimum(far[0], far[1])
-        np.maximum(t_box, 0.0, out=t_box)
-        np.putmask(t_box, t_far < t_box, np.inf)
-        if not _any_pair_within(xs, ys, P.PROXIMITY_RANGE + 2.0 * r):
-            # no body is within any ray's reach: walls and soil only
-            res = np.minimum.reduce(t_box, axis=0)
-            np.minimum(res, P.PROXIMITY_RANGE, out=res)
-            return res.reshape(n, N_RAYS).tolist()
-        # Robot circles. A ray leaves its robot's centre radially, so with D = c_j - c_ray and
-        # p = D.u the ray-circle quadratic reduces to disc = p^2 - (|D|^2 - r^2), t = p - r - sqrt.
-        d = c[:, :, None] - cr[:, None, :]  # (2, n, rays)
-        du = d * u[:, None, :]
-        p = du[0] + du[1]
-        d *= d
-        k = d[0] + d[1]
-        k += self._k_add
-        disc = p * np.abs(p)
-        disc -= k  # negative when the centre is behind the ray or the ray passes it by
-        t_bot = t_all[m:]
-        np.abs(disc, out=t_bot)
-        np.sqrt(t_bot, out=t_bot)
-        np.subtract(p, t_bot, out=t_bot)
-        t_bot -= r
-        np.maximum(t_bot, 0.0, out=t_bot)
-        np.putmask(t_bot, disc < 0.0, np.inf)
-        res = np.minimum.reduce(t_all, axis=0)
-        np.minimum(res, P.PROXIMITY_RANGE, out=res)
-        return res.reshape(n, N_RAYS).tolist()
+        kernels.proximity_rays(
+            np.array(xs, dtype=float),
+            np.array(ys, dtype=float),
+            np.asarray(th, dtype=float),
+            self._angles,
+            self._boxes,
+            self.r,
+            P.PROXIMITY_RANGE,
+            self._prox,
+        )
+        return self._prox.tolist()
 
     def range_and_bearing(
         self,
@@ -273,52 +215,22 @@ class Sensors:
         Returns:
             One list per robot, entries sorted by emitter id.
         """
-        if self.n <= _RB_PYTHON_MAX:
-            return self._rb_python(xs, ys, th.tolist(), emit_range, z.tolist(), receiving)
-        return self._rb_numpy(xs, ys, th, emit_range, z, receiving)
-
-    def _rb_numpy(self, xs, ys, th, emit_range, z, receiving) -> list[list[tuple]]:
-        """Vectorised over all pairs: cheaper than Python loops from about ten robots up."""
-        ex = np.array(self._beacon[0] + list(xs))
-        ey = np.array(self._beacon[1] + list(ys))
-        dx = ex - ex[1:, None]
-        dy = ey - ey[1:, None]
-        dist = np.sqrt(dx * dx + dy * dy + self._self_rb)
-        heard = dist < np.array(emit_range)
-        rng_m = P.RB_RANGE_ERROR * z[0]
-        rng_m += 1.0
-        rng_m *= dist
-        np.maximum(rng_m, 0.0, out=rng_m)  # a range is never negative, whatever the draw
-        bearing = P.RB_BEARING_ERROR_RAD * z[1]
-        bearing += np.arctan2(dy, dx)
-        bearing -= th[:, None]
-        js = range(self.n + 1)
+        counts = kernels.range_and_bearing(
+            np.array(self._beacon[0] + list(xs)),
+            np.array(self._beacon[1] + list(ys)),
+            np.asarray(th, dtype=float),
+            np.array(emit_range, dtype=float),
+            np.asarray(z, dtype=float),
+            np.array(receiving, dtype=np.bool_),
+            P.RB_RANGE_ERROR,
+            P.RB_BEARING_ERROR_RAD,
+            self._squared,
+            self._emitter,
+            self._range,
+            self._bearing,
+        ).tolist()
+        es, rs, bs = self._emitter.tolist(), self._range.tolist(), self._bearing.tolist()
         return [
-            [(j, rr[j], (bb[j] + _PI) % _TAU - _PI) for j in js if h[j]] if receiving[i] else []
-            for i, (h, rr, bb) in enumerate(
-                zip(heard.tolist(), rng_m.tolist(), bearing.tolist(), strict=True)
-            )
+            list(zip(es[i][:c], rs[i][:c], bs[i][:c], strict=True)) if c else []
+            for i, c in enumerate(counts)
         ]
-
-    def _rb_python(self, xs, ys, th, emit_range, z, receiving) -> list[list[tuple]]:
-        """Pair by pair: for a handful of robots, numpy's per-call overhead costs more."""
-        ex, ey = self._beacon[0] + list(xs), self._beacon[1] + list(ys)
-        r2 = [d * d if d > 0.0 else -1.0 for d in emit_range]
-        e_r, e_b, js = P.RB_RANGE_ERROR, P.RB_BEARING_ERROR_RAD, range(self.n + 1)
-        out = []
-        for i in range(self.n):
-            entries: list[tuple] = []
-            out.append(entries)
-            if not receiving[i]:
-                continue
-            xi, yi, ti, zr, zb = xs[i], ys[i], th[i], z[0][i], z[1][i]
-            for j in js:
-                if j == i + 1:
-                    continue
-                dx, dy = ex[j] - xi, ey[j] - yi
-                d2 = dx * dx + dy * dy
-                if d2 < r2[j]:
-                    d = math.sqrt(d2) * (1.0 + e_r * zr[j])
-                    b = math.atan2(dy, dx) - ti + e_b * zb[j]
-                    entries.append((j, d if d > 0.0 else 0.0, (b + _PI) % _TAU - _PI))
-        return out

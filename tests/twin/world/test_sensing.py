@@ -221,18 +221,25 @@ def test_range_and_bearing_noise_scales_range_and_shifts_bearing():
     assert -math.pi <= bearing <= math.pi
 
 
-def test_range_and_bearing_python_and_numpy_paths_agree():
+def test_range_and_bearing_orders_of_arithmetic_agree():
+    """The squared-distance order (up to RB_SQUARED_MAX robots) and the other one differ in the
+    last bit at most (tests/twin/world/test_kernels.py checks each bit for bit)."""
+    from twin.world import kernels
+
     rng = np.random.default_rng(3)
-    for n in (1, 3, 6):
+    for n in (1, 3, 6, 9, 12):
         s = Sensors(n, np.array([FAR_BOX]))
+        t = Sensors(n, np.array([FAR_BOX]))
+        t._squared = not s._squared
+        assert s._squared == (n <= kernels.RB_SQUARED_MAX)
         for _ in range(30):
             xs, ys = rng.uniform(-2, 2, n).tolist(), rng.uniform(-2, 2, n).tolist()
             th = rng.uniform(-math.pi, math.pi, n)
             emit = [P.D_MAX, *rng.uniform(-1.0, 2.5, n).tolist()]
             z = rng.standard_normal((2, n, n + 1))
             recv = (rng.random(n) < 0.8).tolist()
-            a = s._rb_python(xs, ys, th.tolist(), emit, z.tolist(), recv)
-            b = s._rb_numpy(xs, ys, th, emit, z, recv)
+            a = s.range_and_bearing(xs, ys, th, emit, z, recv)
+            b = t.range_and_bearing(xs, ys, th, emit, z, recv)
             assert [[e[0] for e in r] for r in a] == [[e[0] for e in r] for r in b]
             for ra, rb in zip(a, b, strict=True):
                 for ea, eb in zip(ra, rb, strict=True):
