@@ -65,7 +65,7 @@ from robot_agent.states import (  # noqa: F401  (the state names are part of thi
 )
 from robot_agent.traffic import IMMOBILE, barred_x  # noqa: F401  (IMMOBILE: a state of this API)
 from robot_agent.trips import Trips
-from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X
+from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X, peers_key
 from twin.protocol import params as P
 from twin.protocol import site
 from twin.protocol.config import RunConfig
@@ -134,6 +134,8 @@ class Controller(Trips):
         self._waited = 0
         self._leave_key: int | None = None
         self._leaving_since: dict[int, int] = {}
+        self._leavers_seen: tuple = ()
+        self._mouth_seen: tuple = ()  # the peer messages ``_mouth_dead`` was judged on
         self._route_dead: frozenset[int] = frozenset()  # dead robots the zone route avoids
         # Dead robots bar the corridor (robot_agent.traffic.barred_x): the trip is given up and
         # the robot waits at its slot for a person to clear the tunnel; ``_stranded``: it
@@ -179,7 +181,10 @@ class Controller(Trips):
         if self.task == RETURN:
             self._meter.add(f.power, f.wheel_mps)
         self._peers = peers
-        self._mouth_dead, self._mouth_hi = self._mouth_passage(peers)
+        key = peers_key(peers)
+        if key != self._mouth_seen:  # (the messages change at peer ticks only)
+            self._mouth_seen = key
+            self._mouth_dead, self._mouth_hi = self._mouth_passage(peers)
         must_return = self.need_charge or bool(flags) or f.recall or self.barred
         task = self.task = self._transition(f, loc, flags, must_return)
         self.hold = ""
