@@ -29,7 +29,17 @@ _TAU = 2.0 * math.pi
 RB_SQUARED_MAX = 8  # up to this many robots: the squared-distance order (see the docstring)
 
 
-@numba.njit(cache=True, nogil=True)
+def _compiled(kernel):
+    """``kernel`` compiled, its machine code cached beside this file (or, if that is read-only,
+    in the user's cache); with nowhere writable to cache it (a read-only install and home),
+    compiled afresh by each process rather than not at all."""
+    try:
+        return numba.njit(cache=True, nogil=True)(kernel)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return numba.njit(nogil=True)(kernel)
+
+
+@_compiled
 def proximity_rays(xs, ys, th, angles, boxes, radius, max_range, out):  # pragma: no cover
     """Each robot's rays (directions ``th + angles``, from its body surface) against every box
     (``boxes``: (2, 2M), lower corners then upper, x row then y row) and every other robot's
@@ -84,7 +94,7 @@ def proximity_rays(xs, ys, th, angles, boxes, radius, max_range, out):  # pragma
             out[i, a] = min(best, max_range)
 
 
-@numba.njit(cache=True, nogil=True)
+@_compiled
 def range_and_bearing(
     ex, ey, th, emit, z, receiving, range_error, bearing_error, squared, emitter, rng, bearing
 ):  # pragma: no cover

@@ -129,3 +129,29 @@ def test_range_and_bearing_is_the_reference_bit_for_bit(n):
             want = rb_reference(xs, ys, th.tolist(), emit, z.tolist(), recv, s._squared)
             assert got == want
             assert all(isinstance(e[0], int) for r in got for e in r)
+
+
+def test_with_nowhere_to_cache_the_kernels_still_compile_and_read_the_same(monkeypatch):
+    """A read-only install and home leave numba no cache: the world still starts."""
+    import importlib
+
+    import numba
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if impl is None:
+        pytest.skip("this numba keeps its cache locators elsewhere")
+    monkeypatch.setattr(impl, "_locator_classes", [])  # numba: "no locator available"
+    with pytest.raises(RuntimeError, match="no locator"):
+        numba.njit(cache=True)(lambda: 1)
+    try:
+        fresh = importlib.reload(kernels)
+        xs, ys, th = np.array([0.5]), np.array([0.0]), np.array([0.0])
+        out = np.empty((1, N_RAYS))
+        boxes = np.array([[1.0, 1.0], [-1.0, 1.0]])  # one box: x in [1, 1], y in [-1, 1]
+        fresh.proximity_rays(xs, ys, th, np.asarray(P.PROXIMITY_ANGLES), boxes, R, 2.0, out)
+        ahead = list(P.PROXIMITY_ANGLES).index(0.0)
+        assert out[0, ahead] == pytest.approx(0.5 - R)
+    finally:
+        monkeypatch.undo()
+        importlib.reload(kernels)
