@@ -66,7 +66,8 @@ class RobotAgent:
         self.config = config
         self.rng = np.random.default_rng([config.seed, robot_id])
         lay = site.layout(config.robots, config.tunnel_width_m, config.soil_length_m)
-        self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id))
+        two_way = config.fix_links == "two_way"
+        self.localisation = ChainLocaliser(robot_id, lay.home_slot(robot_id), two_way)
         self.pfddr = make_detector(robot_id, config)  # the paper's PFDDR by default
         self.controller = Controller(robot_id, config, self.rng)
         self._wheel_cmd = (0.0, 0.0)

@@ -12,6 +12,9 @@ knows only its sensor frame and its neighbours' peer messages:
   weighted by ``1 / ((r^2 + eps) (hops + 1))`` (near and short-chained references are better)
   and the estimate moves ``FIX_GAIN`` of the way to their mean each step: a complementary filter
   that trusts odometry at high frequency and the chain at low frequency;
+* two-way links (``RunConfig.fix_links = "two_way"``, not the default): a reference counts only
+  if it also hears this robot (the beacon's reply, a neighbour's ``heard`` list), so a robot
+  whose own emitter has faded below its neighbours' distance loses its fix;
 * hops = 1 + the fewest hops among the references used; localised = a fix within the last
   ``FIX_TIMEOUT_S`` (1 s). An unlocalised robot reports hops ``HOPS_CAP`` and is no reference.
 
@@ -58,6 +61,9 @@ class ChainLocaliser:
     Args:
         robot_id: this robot's id (its own emitter id, never a reference).
         start_xy: the known start position (the robot's home slot).
+        two_way: a reference gives a fix only over a link that works both ways: the beacon if
+            its reply says it heard this robot (``SenseFrame.beacon_heard``), a neighbour if
+            its last peer message lists this robot as heard (``RunConfig.fix_links``).
 
     Attributes:
         x, y: position estimate (m, site frame).
@@ -69,8 +75,9 @@ class ChainLocaliser:
         heard: ids of the robots heard this step (sorted, as the world sends them).
     """
 
-    def __init__(self, robot_id: int, start_xy: tuple[float, float]):
+    def __init__(self, robot_id: int, start_xy: tuple[float, float], two_way: bool = False):
         self.robot_id = robot_id
+        self.two_way = two_way
         self.x, self.y = float(start_xy[0]), float(start_xy[1])
         self.heading = 0.0
         self.localised = True  # it knows its start slot
@@ -109,11 +116,14 @@ class ChainLocaliser:
         sw = sx = sy = 0.0
         min_hops = HOPS_CAP
         nearest2 = math.inf
+        two_way = self.two_way
         for emitter, r, b in frame.rb:
             a = h + b
             rx = r * _cos(a)
             ry = r * _sin(a)
             if emitter == _BEACON:
+                if two_way and not frame.beacon_heard:
+                    continue
                 px, py, hops = _BX, _BY, 0
             else:
                 if emitter == me:
@@ -129,6 +139,8 @@ class ChainLocaliser:
                 peer = peers.get(emitter)
                 if peer is None or not peer.localised or peer.hops >= HOPS_CAP - 1:
                     continue
+                if two_way and me not in peer.heard:
+                    continue  # it does not hear this robot: a link one way only
                 px, py, hops = peer.x, peer.y, peer.hops
                 if px * px + py * py >= lim2:  # not upstream of me: could close a loop
                     continue

@@ -12,7 +12,9 @@ from twin.protocol import params as P
 from twin.protocol.wire import Peer, SenseFrame
 
 
-def frame(tick: int, heading: float = 0.0, rb=(), wheels=(0.0, 0.0)) -> SenseFrame:
+def frame(
+    tick: int, heading: float = 0.0, rb=(), wheels=(0.0, 0.0), beacon_heard: bool = True
+) -> SenseFrame:
     return SenseFrame(
         tick,
         tick * P.DT,
@@ -33,6 +35,7 @@ def frame(tick: int, heading: float = 0.0, rb=(), wheels=(0.0, 0.0)) -> SenseFra
         False,
         False,
         [],
+        beacon_heard,
     )
 
 
@@ -150,3 +153,34 @@ def test_weights_prefer_near_references():
         loc.update(frame(k, 0.0, [biased, receipt(2, me, 0.0, (0.7, 0.0))]), peers)
     assert abs(loc.x - me[0]) < 0.1
     assert loc.hops == 1
+
+
+# --- two-way links (RunConfig.fix_links = "two_way") -----------------------------------------
+
+
+def test_two_way_the_beacon_gives_a_fix_only_while_it_hears_the_robot():
+    """The robot hears the beacon (2.5 m, never degraded) but its own faded emitter no longer
+    reaches it: one way only, no fix; the one-way localiser keeps its fix from the same frames."""
+    me = (1.8, 0.0)
+    two, one = ChainLocaliser(1, me, two_way=True), ChainLocaliser(1, me)
+    for k in range(FIX_TIMEOUT_STEPS + 1):
+        f = frame(k, 0.0, [receipt(0, me, 0.0, P.BEACON_XY)], beacon_heard=False)
+        two.update(f, {})
+        one.update(f, {})
+    assert not two.localised and two.hops == HOPS_CAP
+    assert one.localised and one.hops == 1
+    two.update(frame(FIX_TIMEOUT_STEPS + 1, 0.0, [receipt(0, me, 0.0, P.BEACON_XY)]), {})
+    assert two.localised and two.hops == 1  # the beacon heard it again
+
+
+def test_two_way_a_neighbour_that_does_not_hear_the_robot_is_no_reference():
+    me, mate = (3.0, 0.0), (1.6, 0.0)
+    deaf = {2: peer(2, *mate)}  # its heard list does not name robot 1
+    hears = {2: Peer(0, 2, *mate, 0.0, True, 1, [1], "to_face", [], 1.0)}
+    loc = ChainLocaliser(1, me, two_way=True)
+    for k in range(FIX_TIMEOUT_STEPS + 1):
+        loc.update(frame(k, 0.0, [receipt(2, me, 0.0, mate)], beacon_heard=False), deaf)
+    assert not loc.localised
+    assert 2 in loc.neighbours  # still heard: the spacing rule needs it
+    loc.update(frame(FIX_TIMEOUT_STEPS + 1, 0.0, [receipt(2, me, 0.0, mate)]), hears)
+    assert loc.localised and loc.hops == 2

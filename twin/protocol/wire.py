@@ -117,6 +117,8 @@ class SenseFrame(Message):
     ``power``: measured draw this step ``[wheel_left, wheel_right, sensing, excavation]`` P0/s.
     ``peers_expected``: in lockstep, the robots whose peer message of the last peer tick was sent
     (the agent waits for those before it acts, so runs are deterministic).
+    ``beacon_heard``: the reference beacon received this robot's emission this step (its
+    confirmation, as a neighbour's ``Peer.heard`` is; absent from older senders: false).
     """
 
     tick: int
@@ -138,6 +140,7 @@ class SenseFrame(Message):
     waiting_operator: bool
     recall: bool
     peers_expected: list
+    beacon_heard: bool = False
 
     SCHEMA: ClassVar[dict[str, Any]] = {
         "tick": TICK,
@@ -159,6 +162,7 @@ class SenseFrame(Message):
         "waiting_operator": Bool,
         "recall": Bool,
         "peers_expected": ListOf(ROBOT, MAX_ROBOT_ID),
+        "beacon_heard": Bool,
     }
 
 

@@ -37,7 +37,7 @@ _NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
 FRAME_FIELDS = (
     "tick", "t", "robot", "alive", "proximity_m", "heading_rad", "wheel_mps", "battery",
     "payload", "tool_contact", "excavating", "power", "rb", "charging", "maintenance", "serviced",
-    "waiting_operator", "recall", "peers_expected",
+    "waiting_operator", "recall", "peers_expected", "beacon_heard",
 )  # fmt: skip
 if SenseFrame.__struct_fields__ != FRAME_FIELDS:
     raise ImportError(
@@ -49,7 +49,7 @@ def dead_frame(tick: int, t: float, robot: int, payload: float) -> SenseFrame:
     """The frame of a depleted robot: it senses and emits nothing, but its frame still goes out."""
     return SenseFrame(
         tick, t, robot, False, list(_NOTHING), 0.0, [0.0, 0.0], 0.0, payload, False, False,
-        [0.0, 0.0, 0.0, 0.0], [], False, [], [], False, False, [],
+        [0.0, 0.0, 0.0, 0.0], [], False, [], [], False, False, [], False,
     )  # fmt: skip
 
 

@@ -53,6 +53,7 @@ _Z_ACT, _Z_SENSE = 7, 2
 _TAU = 2.0 * math.pi
 _REACH = P.ROBOT_RADIUS + P.TOOL_REACH
 _V_MAX, _DT = P.V_MAX, P.DT
+_BX, _BY = P.BEACON_XY  # the beacon: its reply says whether it heard a robot (negative: silent)
 _speed_factor, _wheel_power = equations.wheel_speed_factor, equations.wheel_power
 _sensing_power, _excavation_power = equations.sensing_power, equations.excavation_power
 # skip pymunk's per-attribute __setattr__ hook (ignore: mypy takes a class's property for a getter)
@@ -343,6 +344,7 @@ class World(Operations, Soil, Watches):
                 rb[i], self._charging[i], list(queue[i]), serviced, self._waiting[i],
                 self.recall[i],
                 [],  # peers_expected: filled by the transport shell
+                (xs[i] - _BX) ** 2 + (ys[i] - _BY) ** 2 < emit[i + 1] * abs(emit[i + 1]),  # heard
             )  # fmt: skip
         return frames
 

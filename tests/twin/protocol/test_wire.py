@@ -74,6 +74,7 @@ def sample(cls):
             waiting_operator=True,
             recall=False,
             peers_expected=[1, 2, 4, 5],
+            beacon_heard=True,
         )
     if cls is W.Act:
         return W.Act(
@@ -684,6 +685,16 @@ def test_bytes_map_keys_do_not_count_as_field_names():
 def test_fields_with_defaults_may_be_omitted():
     cmd = W.decode(W.MaintainCommand, msgpack.packb({"v": 1, "robot": 3}))
     assert cmd == W.MaintainCommand(robot=3)
+
+
+def test_a_frame_from_before_the_beacons_reply_decodes_as_not_heard():
+    """``SenseFrame.beacon_heard`` was added later: a frame without it (an older world, a
+    recording) decodes with it false, on both decoders."""
+    d = msgpack.unpackb(sample(W.SenseFrame).to_msgpack())
+    del d["beacon_heard"]
+    frame = W.decode(W.SenseFrame, msgpack.packb(d), robot=3)
+    assert frame.beacon_heard is False and frame.peers_expected == [1, 2, 4, 5]
+    assert W.SenseFrame.from_msgpack(msgpack.packb(d)).beacon_heard is False
 
 
 # --- field-value mutations (hypothesis) ------------------------------------------------------

@@ -155,6 +155,21 @@ def test_rb_respects_degraded_emitter_range_and_beacon():
     assert 0 not in [e[0] for e in w.step({})[2].rb]
 
 
+def test_the_beacon_replies_whether_it_heard_each_robot():
+    """``beacon_heard``: the robot's own (degraded) emission reached the beacon this step."""
+    w = world(robots=3)
+    w.place(1, 0.0, -1.5)  # 1.5 m from the beacon, emitting 2.5 m
+    w.place(2, 0.0, -1.0)  # 1.0 m away, its emitter faded to about 0.5 m
+    w.place(3, 0.0, -2.6)  # beyond 2.5 m
+    w.degradation.dc[1][0] = 2.0
+    for _ in range(20):
+        frames = w.step({})
+        assert [frames[r].beacon_heard for r in (1, 2, 3)] == [True, False, False]
+        assert 0 in [e[0] for e in frames[2].rb]  # robot 2 still hears the beacon: one way
+    w.responsive[0] = False  # an unresponsive robot emits nothing
+    assert not w.step({})[1].beacon_heard
+
+
 def test_unresponsive_robot_stops_and_goes_silent():
     w = world(robots=2)
     w.place(2, -0.4, -0.4)
