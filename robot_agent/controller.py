@@ -63,9 +63,13 @@ from robot_agent.states import (  # noqa: F401  (the state names are part of thi
     TO_FACE,
     WAIT_OPERATOR,
 )
-from robot_agent.traffic import IMMOBILE, barred_x  # noqa: F401  (IMMOBILE: a state of this API)
+from robot_agent.traffic import (  # noqa: F401  (IMMOBILE: a state of this API)
+    IMMOBILE,
+    barred_x,
+    peers_key,
+)
 from robot_agent.trips import Trips
-from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X, peers_key
+from robot_agent.zone_traffic import MOUTH_CLEAR_X, MOUTH_X
 from twin.protocol import params as P
 from twin.protocol import site
 from twin.protocol.config import RunConfig
@@ -134,7 +138,6 @@ class Controller(Trips):
         self._waited = 0
         self._leave_key: int | None = None
         self._leaving_since: dict[int, int] = {}
-        self._leavers_seen: tuple = ()
         self._mouth_seen: tuple = ()  # the peer messages ``_mouth_dead`` was judged on
         self._route_dead: frozenset[int] = frozenset()  # dead robots the zone route avoids
         # Dead robots bar the corridor (robot_agent.traffic.barred_x): the trip is given up and

@@ -97,17 +97,7 @@ class ChainLocaliser:
         """Predict by odometry, then correct with this frame's range-and-bearing receipts."""
         tick = frame.tick
         h = frame.heading_rad
-        if self.last_fix_tick is None:
-            self.last_fix_tick = tick
-        # The world moves the body along the heading it had when the act was applied.
-        hp = self._prev_heading if self._prev_heading is not None else h
-        self._prev_heading = h
-        self.heading = h
-        wl, wr = frame.wheel_mps
-        d = 0.5 * (wl + wr) * _DT
-        x = self.x + d * _cos(hp)
-        y = self.y + d * _sin(hp)
-
+        x, y = self._predict(frame, tick, h)
         lim = _sqrt(x * x + y * y) - POTENTIAL_MARGIN_M
         lim2 = lim * lim if lim > 0.0 else -1.0
         me = self.robot_id
@@ -157,6 +147,18 @@ class ChainLocaliser:
                 nearest2 = d2
         self.heard = heard
         self._correct(tick, x, y, sw, sx, sy, min_hops, nearest2)
+
+    def _predict(self, frame: SenseFrame, tick: int, h: float) -> tuple[float, float]:
+        """The position by odometry from the last estimate (the heading is the IMU's)."""
+        if self.last_fix_tick is None:
+            self.last_fix_tick = tick
+        # The world moves the body along the heading it had when the act was applied.
+        hp = self._prev_heading if self._prev_heading is not None else h
+        self._prev_heading = h
+        self.heading = h
+        wl, wr = frame.wheel_mps
+        d = 0.5 * (wl + wr) * _DT
+        return self.x + d * _cos(hp), self.y + d * _sin(hp)
 
     def _correct(
         self,

@@ -56,6 +56,12 @@ _BX, _BY = P.BEACON_XY
 STAYING_LINKS = frozenset(("to_face",))
 
 
+def peers_key(peers) -> tuple:
+    """What a step's peer messages are, to tell whether they changed since the last step (they
+    change at peer ticks only): equal messages compare equal, the same ones at once."""
+    return tuple(peers), tuple(peers.values())
+
+
 def chain_gap_m(loc, peers: Mapping[int, Peer], staying: bool = False) -> float:
     """Distance from this robot's estimate to its nearest neighbour with an unbroken link to the
     reference, judged on the positions robots share (their peer messages), not on what this

@@ -41,13 +41,6 @@ ASIDE_Y = 0.6
 _atan2 = math.atan2
 
 
-def peers_key(peers) -> tuple:
-    """What a step's peer messages are, to tell whether they changed since the last step: they
-    change at peer ticks only, and the work done on them alone need not be redone in between
-    (equal messages compare equal, the same ones at once)."""
-    return tuple(peers), tuple(peers.values())
-
-
 class ZoneTraffic(Motion):
     """The zone's traffic rules and routes; mixed into the controller, which holds the state.
 
@@ -64,7 +57,6 @@ class ZoneTraffic(Motion):
     _wp_i: int  # the waypoint of ``_wps`` being approached
     _leave_key: int | None  # since which peer tick this robot has waited to leave
     _leaving_since: dict[int, int]  # since which peer tick each other robot has
-    _leavers_seen: tuple  # the peer messages ``_leaving_since`` was last brought up to date with
     _mouth_dead: frozenset[int]  # dead robots in the mouth or the aisle (``_mouth_passage``)
     _mouth_hi: float  # the end of the one-way passage they leave
     _route_dead: frozenset[int]  # the dead robots the zone route avoids
@@ -74,10 +66,6 @@ class ZoneTraffic(Motion):
 
     def _track_leavers(self, peers) -> None:
         """Since which peer tick each peer has been in ``leave_zone`` (first come, first out)."""
-        key = peers_key(peers)
-        if key == self._leavers_seen:
-            return  # the same messages as last time: nothing new
-        self._leavers_seen = key
         since = self._leaving_since
         for j, p in peers.items():
             if p.state == LEAVE_ZONE:
@@ -137,10 +125,8 @@ class ZoneTraffic(Motion):
         beside one): only a person can free it, so it stands, out of the others' reckoning
         (they pass it as an obstacle or give up their trip), and waits for one. It tries again
         once the dead robots near it change (a person moved one, or another died there)."""
-        if self.immobile:
-            return False  # its own wheels hold it: it keeps trying, as the paper's robots do
-        if self._trapped_by is None and self._trap_tries < TRAP_TRIES:
-            return False  # (the common case: no need to look for bodies near it)
+        if self.immobile or self._trapped_by is None and self._trap_tries < TRAP_TRIES:
+            return False  # immobile, its wheels hold it (it keeps trying); or too few attempts
         x, y = loc.x, loc.y
         # which bodies, not in which of those states: one that flips between immobile and
         # standing for a person has not moved

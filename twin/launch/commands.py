@@ -16,7 +16,7 @@ import sys
 from twin.launch import cli
 from twin.launch.run_progress import run_progress
 from twin.protocol.config import _RULES, ConfigError, RunConfig
-from twin.protocol.process import run_entry, terminate_as_interrupt
+from twin.protocol.process import interrupted, run_entry, terminate_as_interrupt
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -44,14 +44,15 @@ def _check_out(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``--out`` is checked before the run: a bad path fails at once, not after the work."""
     from twin.experiments.files import unwritable
 
-    why = args.out and unwritable(args.out)
-    if why:
+    if why := args.out and unwritable(args.out):
         p.error(f"argument --out: {why}")
 
 
 def _write_out(args: argparse.Namespace, result: dict) -> int:
     from twin.experiments.files import save_result
 
+    if interrupted():  # (Ctrl-C that a native call swallowed ended the loop early: no result)
+        raise KeyboardInterrupt
     if not args.out:
         return 0
     where = save_result(args.out, result)
@@ -395,6 +396,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry(argv: list[str] | None = None) -> None:
-    """The process entry point: ``main``, then exit without interpreter finalisation
-    (:func:`twin.protocol.process.run_entry`)."""
+    """The process entry: ``main``, then exit without finalisation (``process.run_entry``)."""
     run_entry(main, argv)

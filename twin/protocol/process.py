@@ -19,16 +19,34 @@ from collections.abc import Callable
 LOG_LEVELS = ["DEBUG", "INFO", "WARNING", "ERROR"]
 
 
+_interrupted = False
+
+
+def interrupted() -> bool:
+    """Did this process get Ctrl-C (SIGINT) or SIGTERM? True even where the KeyboardInterrupt
+    it raised was lost on its way (a native call that turned it into an error of its own): a
+    run that ends then is an interrupted one, whose results must not be written as a whole
+    run's."""
+    return _interrupted
+
+
+def interrupt(signum=None, frame=None) -> None:
+    """SIGINT handler (installed by :func:`run_entry`): note it, then raise KeyboardInterrupt."""
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
 def terminate_as_interrupt(signum, frame) -> None:
     """SIGTERM handler: the same clean path as Ctrl-C."""
-    raise KeyboardInterrupt
+    interrupt(signum, frame)
 
 
 def run_entry(main: Callable[[list[str] | None], int], argv: list[str] | None) -> None:
     """``main(argv)``, then ``os._exit`` with its code (see the module docstring)."""
     # Ctrl-C stops every command, even one started where SIGINT is ignored (a background job
     # of a shell without job control, nohup-style launchers): Python installs no handler then
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, interrupt)
     try:
         code = main(argv)
     except SystemExit as e:  # argparse errors and --help

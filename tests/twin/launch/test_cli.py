@@ -185,6 +185,25 @@ def test_ctrl_c_stops_everything(tmp_path, run_id):
     assert not out.exists()  # an interrupted run writes no (partial) result
 
 
+def test_a_run_that_ends_after_ctrl_c_was_lost_is_still_interrupted(tmp_path, monkeypatch):
+    """Ctrl-C whose KeyboardInterrupt a native call swallowed (the loop then ends early, as if
+    done): the run still exits 130 and writes no result (seen once in a loaded suite)."""
+    from twin.launch import commands
+    from twin.protocol import process
+
+    out = tmp_path / "r.json"
+    with pytest.raises(KeyboardInterrupt):
+        process.interrupt()  # what the SIGINT handler does
+    try:
+        assert process.interrupted()
+        argv = ["run", "--in-process", "--transport", "direct", "--duration", "0.5", "-q"]
+        assert commands.main([*argv, "--out", str(out)]) == 130
+        assert not out.exists()
+    finally:
+        monkeypatch.setattr(process, "_interrupted", False)
+    assert commands.main([*argv, "--out", str(out)]) == 0 and out.exists()
+
+
 def test_shipped_single_host_configs_load():
     from twin.protocol.transport import zenoh_config
 
