@@ -34,6 +34,11 @@ def _run(config: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     return config, run_direct(RunConfig(**config))
 
 
+def _key(config: dict[str, Any]) -> tuple:
+    """A run of the campaign: its experiment and seed (what pairs a rerun with its stored run)."""
+    return config["scenario"], config["faulty"], config["pfddr"], config["seed"]
+
+
 def _line(label: str, s: dict[str, float]) -> str:
     return f"{label} " + " ".join(f"{k} {v:.3g}" for k, v in s.items())
 
@@ -54,11 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="a campaign's runs/ folder")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    stored = {
-        (c["scenario"], c["faulty"], c["pfddr"], c["seed"]): summarise(run)
-        for run in read_runs(args.runs)[0]
-        for c in [run["config"]]
-    }
+    stored = {_key(run["config"]): summarise(run) for run in read_runs(args.runs)[0]}
     configs = [
         dict(c, fix_links=args.fix_links)
         for c in stored_configs(args.runs, args.experiments, args.seeds)
@@ -68,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         for config, result in pool.imap(_run, configs):
             name = f"{config['scenario']}:{config['faulty']}:{int(config['pfddr'])}"
             new = summarise(result)
-            old = stored[(config["scenario"], config["faulty"], config["pfddr"], config["seed"])]
+            old = stored[_key(config)]
             rows.setdefault(name, []).append((new, old))
             seed = str(config["seed"])[:8]
             print(_line(f"{name:14s} seed {seed:8s} {args.fix_links}", new), flush=True)

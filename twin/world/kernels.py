@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-_TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN
+TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN
 _PI = math.pi
 _TAU = 2.0 * math.pi
 RB_SQUARED_MAX = 8  # up to this many robots: the squared-distance order (see the docstring)
@@ -60,8 +60,8 @@ def proximity_rays(xs, ys, th, angles, boxes, radius, max_range, out):  # pragma
             u1 = math.sin(th[i] + angles[a])
             o0 = radius * u0 + cx
             o1 = radius * u1 + cy
-            i0 = 1.0 / (u0 + _TINY)
-            i1 = 1.0 / (u1 + _TINY)
+            i0 = 1.0 / (u0 + TINY)
+            i1 = 1.0 / (u1 + TINY)
             best = np.inf
             for k in range(m):  # slab test: entering both slabs before leaving either
                 ta = (boxes[0, k] - o0) * i0

@@ -29,7 +29,6 @@ from twin.protocol.wire import SenseFrame
 from twin.world import kernels
 
 N_RAYS = len(P.PROXIMITY_ANGLES)
-_TINY = 1e-300  # added to ray directions so 1/d is finite; 0 * 1e300 stays 0, never NaN
 FAR_BOX = (1e6, 1e6, 1e6, 1e6)  # where an obstacle that no longer exists is parked
 _NOTHING = [P.PROXIMITY_RANGE] * N_RAYS
 
@@ -83,7 +82,7 @@ def ray_boxes(ox, oy, ux, uy, boxes) -> np.ndarray:
     b = np.asarray(boxes, dtype=float).reshape(-1, 4)
     if b.shape[0] == 0:
         return np.full(ox.shape[0], np.inf)
-    ix, iy = 1.0 / (ux + _TINY), 1.0 / (uy + _TINY)
+    ix, iy = 1.0 / (ux + kernels.TINY), 1.0 / (uy + kernels.TINY)
     tx0, tx1 = (b[:, 0] - ox) * ix, (b[:, 2] - ox) * ix
     ty0, ty1 = (b[:, 1] - oy) * iy, (b[:, 3] - oy) * iy
     t_near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))

@@ -15,7 +15,7 @@ from twin.world.sensing import N_RAYS
 from twin.world.world import World
 
 R = P.ROBOT_RADIUS
-TINY = 1e-300
+TINY = kernels.TINY
 
 
 def proximity_reference(xs, ys, th, boxes):
