@@ -12,7 +12,7 @@ knows only its sensor frame and its neighbours' peer messages:
   weighted by ``1 / ((r^2 + eps) (hops + 1))`` (near and short-chained references are better)
   and the estimate moves ``FIX_GAIN`` of the way to their mean each step: a complementary filter
   that trusts odometry at high frequency and the chain at low frequency;
-* two-way links (``RunConfig.fix_links = "two_way"``, not the default): a reference counts only
+* two-way links (``RunConfig.fix_links = "two_way"``, the default): a reference counts only
   if it also hears this robot (the beacon's reply, a neighbour's ``heard`` list), so a robot
   whose own emitter has faded below its neighbours' distance loses its fix;
 * hops = 1 + the fewest hops among the references used; localised = a fix within the last
@@ -63,7 +63,8 @@ class ChainLocaliser:
         start_xy: the known start position (the robot's home slot).
         two_way: a reference gives a fix only over a link that works both ways: the beacon if
             its reply says it heard this robot (``SenseFrame.beacon_heard``), a neighbour if
-            its last peer message lists this robot as heard (``RunConfig.fix_links``).
+            its last peer message lists this robot as heard (``RunConfig.fix_links``, the
+            default); false: any reference heard (``one_way``).
 
     Attributes:
         x, y: position estimate (m, site frame).
@@ -75,7 +76,7 @@ class ChainLocaliser:
         heard: ids of the robots heard this step (sorted, as the world sends them).
     """
 
-    def __init__(self, robot_id: int, start_xy: tuple[float, float], two_way: bool = False):
+    def __init__(self, robot_id: int, start_xy: tuple[float, float], two_way: bool = True):
         self.robot_id = robot_id
         self.two_way = two_way
         self.x, self.y = float(start_xy[0]), float(start_xy[1])

@@ -61,11 +61,12 @@ CFG = RunConfig()
 
 
 def frame_at(tick: int, xy, heading: float = 0.0, others=None, **kw) -> SenseFrame:
-    """Robot 1 at ``xy``: hears the beacon (within range) and ``others`` ({id: (x, y)}) exactly."""
+    """Robot 1 at ``xy``: hears the beacon (within range) and ``others`` ({id: (x, y)}) exactly;
+    the beacon hears it back (equal ranges) unless ``beacon_heard`` says otherwise."""
     rb = []
-    emitters = ([(0, P.BEACON_XY)] if math.hypot(*xy) < P.D_MAX else []) + sorted(
-        (others or {}).items()
-    )
+    near_beacon = math.hypot(*xy) < P.D_MAX
+    kw.setdefault("beacon_heard", near_beacon)
+    emitters = ([(0, P.BEACON_XY)] if near_beacon else []) + sorted((others or {}).items())
     for j, (ox, oy) in emitters:
         dx, dy = ox - xy[0], oy - xy[1]
         b = math.atan2(dy, dx) - heading

@@ -49,8 +49,9 @@ def receipt(emitter: int, me, heading: float, other, noise=None) -> list:
     return [emitter, r, (b + math.pi) % (2.0 * math.pi) - math.pi]
 
 
-def peer(robot: int, x: float, y: float, hops: int = 1, localised: bool = True) -> Peer:
-    return Peer(0, robot, x, y, 0.0, localised, hops, [], "to_face", [], 1.0)
+def peer(robot: int, x: float, y: float, hops: int = 1, localised: bool = True, heard=(1,)) -> Peer:
+    """A neighbour's peer message; by default it hears robot 1 (the link works both ways)."""
+    return Peer(0, robot, x, y, 0.0, localised, hops, list(heard), "to_face", [], 1.0)
 
 
 def test_exact_beacon_fixes_converge_to_truth():
@@ -132,8 +133,8 @@ def test_two_robots_that_lose_the_beacon_do_not_keep_each_other_localised():
     a, b = ChainLocaliser(1, a_pos), ChainLocaliser(2, b_pos)
     for k in range(3 * FIX_TIMEOUT_STEPS):
         beacon = k < 50  # a sees the beacon only for the first half second
-        pa = Peer(k, 1, a.x, a.y, 0.0, a.localised, a.hops, [], "to_face", [], 1.0)
-        pb = Peer(k, 2, b.x, b.y, 0.0, b.localised, b.hops, [], "to_face", [], 1.0)
+        pa = Peer(k, 1, a.x, a.y, 0.0, a.localised, a.hops, [2], "to_face", [], 1.0)
+        pb = Peer(k, 2, b.x, b.y, 0.0, b.localised, b.hops, [1], "to_face", [], 1.0)
         rb_a = [receipt(2, a_pos, 0.0, b_pos)]
         if beacon:
             rb_a.append(receipt(0, a_pos, 0.0, P.BEACON_XY))
@@ -155,14 +156,14 @@ def test_weights_prefer_near_references():
     assert loc.hops == 1
 
 
-# --- two-way links (RunConfig.fix_links = "two_way") -----------------------------------------
+# --- two-way links (RunConfig.fix_links = "two_way", the default) ------------------------------
 
 
 def test_two_way_the_beacon_gives_a_fix_only_while_it_hears_the_robot():
     """The robot hears the beacon (2.5 m, never degraded) but its own faded emitter no longer
     reaches it: one way only, no fix; the one-way localiser keeps its fix from the same frames."""
     me = (1.8, 0.0)
-    two, one = ChainLocaliser(1, me, two_way=True), ChainLocaliser(1, me)
+    two, one = ChainLocaliser(1, me), ChainLocaliser(1, me, two_way=False)
     for k in range(FIX_TIMEOUT_STEPS + 1):
         f = frame(k, 0.0, [receipt(0, me, 0.0, P.BEACON_XY)], beacon_heard=False)
         two.update(f, {})
@@ -175,9 +176,9 @@ def test_two_way_the_beacon_gives_a_fix_only_while_it_hears_the_robot():
 
 def test_two_way_a_neighbour_that_does_not_hear_the_robot_is_no_reference():
     me, mate = (3.0, 0.0), (1.6, 0.0)
-    deaf = {2: peer(2, *mate)}  # its heard list does not name robot 1
-    hears = {2: Peer(0, 2, *mate, 0.0, True, 1, [1], "to_face", [], 1.0)}
-    loc = ChainLocaliser(1, me, two_way=True)
+    deaf = {2: peer(2, *mate, heard=[])}  # its heard list does not name robot 1
+    hears = {2: peer(2, *mate)}
+    loc = ChainLocaliser(1, me)
     for k in range(FIX_TIMEOUT_STEPS + 1):
         loc.update(frame(k, 0.0, [receipt(2, me, 0.0, mate)], beacon_heard=False), deaf)
     assert not loc.localised

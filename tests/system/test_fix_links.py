@@ -22,8 +22,8 @@ def _unlocalised(result) -> int:
 
 
 def test_with_two_way_links_faded_emitters_lose_their_fix_and_with_one_way_they_do_not():
-    one = run_direct(RunConfig(duration=FADE_S, **FAST_FADE))
-    two = run_direct(RunConfig(duration=FADE_S, fix_links="two_way", **FAST_FADE))
+    one = run_direct(RunConfig(duration=FADE_S, fix_links="one_way", **FAST_FADE))
+    two = run_direct(RunConfig(duration=FADE_S, **FAST_FADE))  # two-way: the model
     assert _unlocalised(one) == 0  # one way: the beacon is heard from anywhere near the zone
     assert _unlocalised(two) >= 3
     assert two["localisation_losses"] >= 3
@@ -32,7 +32,7 @@ def test_with_two_way_links_faded_emitters_lose_their_fix_and_with_one_way_they_
 def test_the_trial_pairs_each_run_with_its_stored_one(tmp_path, capsys):
     runs = tmp_path / "runs"
     runs.mkdir()
-    config = RunConfig(duration=FADE_S, **FAST_FADE)
+    config = RunConfig(duration=FADE_S, fix_links="one_way", **FAST_FADE)  # as model version 8
     stored = json.loads(json.dumps(run_direct(config)))
     (runs / "a.json").write_text(json.dumps(stored))
     args = ["--runs", str(runs), "--seeds", "1", "--workers", "1", "--experiments", "sensor:5:0"]

@@ -95,10 +95,11 @@ FIELD_HELP: dict[str, str] = {
     "the beacon (the paper's rule as written), or staying: only the beacon and robots heading "
     "out or held there, not those digging or heading home, which are about to leave (a relay "
     "chain that holds in a long tunnel, docs/model.md section 7)",
-    "fix_links": "which receipts give a robot a fix: one_way, any reference it hears (the "
-    "beacon, or a localised neighbour nearer it), or two_way: only a reference that also "
-    "confirms hearing this robot (a neighbour's heard list, the beacon's reply), so a robot "
-    "whose own emitter has faded loses its fix (docs/model.md section 6)",
+    "fix_links": "which receipts give a robot a fix: two_way (the model since version 9): only "
+    "a reference that also confirms hearing this robot (a neighbour's heard list, the beacon's "
+    "reply), so a robot whose own emitter has faded loses its fix; or one_way, any reference "
+    "it hears (the beacon, or a localised neighbour nearer it; model version 8 and before; "
+    "docs/model.md section 6)",
     "spacing_patience_s": "no longer has any effect (kept for scripts): robots heading home "
     "never hold an outgoing one, by rule (docs/model.md, Traffic)",
 }
@@ -192,10 +193,11 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         chain_links: the chain rule's links: ``any`` localised neighbour nearer the beacon (the
             paper's rule as written) or ``staying``: the beacon and robots heading out (or held
             on their way out), not robots digging or heading home, which are about to leave.
-        fix_links: which range-and-bearing receipts give a fix: ``one_way``, any reference
-            heard (the beacon, or a localised neighbour nearer it; every stored run), or
-            ``two_way``: only a reference that also confirms hearing this robot, over the link
-            the paper calls "an unbroken communication link" read as one that works both ways.
+        fix_links: which range-and-bearing receipts give a fix: ``two_way`` (the model since
+            version 9), only a reference that also confirms hearing this robot, over the link
+            the paper calls "an unbroken communication link" read as one that works both ways;
+            or ``one_way``, any reference heard (the beacon, or a localised neighbour nearer
+            it; model version 8 and before).
         spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
             still load): since model version 2 robots heading home never hold an outgoing robot
             by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
@@ -223,7 +225,7 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     diagnostics: str = "off"
     spacing_patience_s: float = 0.0
     chain_links: str = "any"
-    fix_links: str = "one_way"
+    fix_links: str = "two_way"
 
     def __post_init__(self) -> None:
         for name in self.__struct_fields__:

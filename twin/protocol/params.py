@@ -24,7 +24,9 @@ import math
 #:    nearest place first (robot_agent.home_reserve); the others wait at the mouth for it.
 #: 8: issue 11: the trap rule counts only attempts made on wheels that move the robot, and a new
 #:    task begins a new row of them (a robot home on failing wheels was held as trapped at once).
-MODEL_VERSION = 8
+#: 9: issue 11: a fix only over a link that works both ways (``RunConfig.fix_links = "two_way"``
+#:    the default): a robot whose emitter has faded loses its fix, as in the paper.
+MODEL_VERSION = 9
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.

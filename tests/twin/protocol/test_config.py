@@ -411,9 +411,9 @@ def test_digests_and_derived_seeds_are_pinned():
     from twin.experiments.plan import derive_seed
 
     c = RunConfig()
-    assert (c.digest(), derive_seed(0, c, 0)) == ("a72e793a9e900d8d", 292458246946133436)
+    assert (c.digest(), derive_seed(0, c, 0)) == ("3fbf567d8e5f894d", 292458246946133436)
     c = RunConfig(scenario="motor", faulty=3, pfddr=False, seed=7)
-    assert (c.digest(), derive_seed(1, c, 2)) == ("b2e87200ae2c8407", 75999302670107103)
+    assert (c.digest(), derive_seed(1, c, 2)) == ("ca2de9b4a358aa12", 75999302670107103)
 
 
 # --- RunConfig as a msgspec Struct (issue 16) ----------------------------------------------------
