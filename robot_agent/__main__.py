@@ -11,8 +11,7 @@ import os
 import signal
 import sys
 
-from robot_agent.host import run_agent
-from robot_agent.node import add_agent_args
+from robot_agent.host import add_agent_args, run_agent
 from twin.protocol.process import LOG_LEVELS, run_entry, terminate_as_interrupt
 
 

@@ -19,7 +19,8 @@ import threading
 import zenoh
 
 from robot_agent.node import AgentNode
-from twin.protocol.transport import config_from_args
+from twin.protocol.args import robot_id, robot_ids, typed
+from twin.protocol.transport import add_zenoh_args, config_from_args
 
 log = logging.getLogger("robot_agent.host")
 
@@ -87,3 +88,25 @@ def _serve(node: AgentNode) -> None:
         node.run()
     except Exception:  # one agent's bug must not take the others down; the world sees it lost
         log.exception("robot %d: the agent stopped", node.robot_id)
+
+
+def add_agent_args(p: argparse.ArgumentParser) -> None:
+    """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--id", type=robot_id, help="robot id, 1..N")
+    which.add_argument(
+        "--ids",
+        type=robot_ids,
+        metavar="SPEC",
+        help="several robots' agents in this one process, each with its own zenoh session, "
+        "keys and liveliness token, e.g. 1-10 or 1,3,5-7 (for swarms larger than the "
+        "machine's cores; needs --connect, not --listen)",
+    )
+    p.add_argument(
+        "--run-id",
+        default="default",
+        type=typed("run_id"),
+        help="the run to join, as the world names it (default: default)",
+    )
+    add_zenoh_args(p, "client")
+    p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")

@@ -15,7 +15,6 @@ Lockstep determinism: at tick k the agent uses the peer messages of the last pee
 
 from __future__ import annotations
 
-import argparse
 import logging
 import threading
 import time
@@ -25,11 +24,9 @@ import zenoh
 
 from robot_agent.agent import RobotAgent
 from twin.protocol import params as P
-from twin.protocol.args import robot_id, robot_ids, typed
 from twin.protocol.config import RunConfig
 from twin.protocol.transport import (
     PublisherQoS,
-    add_zenoh_args,
     encoding,
     resend_delay,
     subscriber_callback,
@@ -251,8 +248,20 @@ class AgentNode:
                 # the world waits for someone: perhaps for a peer who waits for our message,
                 # lost on a lossy link (nobody else would send it again). Sent with ``_cond``
                 # released: an inline peer's callback takes its own, and may be sending to us
-                self._pub_peer.put(again[1])
+                self._resend_peer(again)
                 delay = resend_delay(delay)
+
+    def _resend_peer(self, again: tuple[int, bytes]) -> None:
+        """Send our last peer message again, unless a step has been taken since it was read or
+        is being taken: an inline step (in a frame's delivery, another thread) publishes a newer
+        one, and this copy, sent after it, would take the peer channel back in time."""
+        if not self._step_lock.acquire(blocking=False):
+            return
+        try:
+            if self._last_peer is again:
+                self._pub_peer.put(again[1])
+        finally:
+            self._step_lock.release()
 
     def _peer_snapshot(self, frame: SenseFrame, frozen: dict[int, Peer]) -> dict[int, Peer]:
         """The peer messages this tick may use (lockstep): those of the last peer tick."""
@@ -375,25 +384,3 @@ class AgentNode:
             self._token.undeclare()
         except Exception:
             pass
-
-
-def add_agent_args(p: argparse.ArgumentParser) -> None:
-    """The flags of one agent process (``swarm-twin agent``, ``python -m robot_agent``)."""
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--id", type=robot_id, help="robot id, 1..N")
-    which.add_argument(
-        "--ids",
-        type=robot_ids,
-        metavar="SPEC",
-        help="several robots' agents in this one process, each with its own zenoh session, "
-        "keys and liveliness token, e.g. 1-10 or 1,3,5-7 (for swarms larger than the "
-        "machine's cores; needs --connect, not --listen)",
-    )
-    p.add_argument(
-        "--run-id",
-        default="default",
-        type=typed("run_id"),
-        help="the run to join, as the world names it (default: default)",
-    )
-    add_zenoh_args(p, "client")
-    p.add_argument("--prefix", default=None, help="key-expression prefix (default: swarm/@v1)")

@@ -117,3 +117,36 @@ def test_in_process_lockstep_steps_every_agent_inline_and_equals_direct(run_id):
             stop_agents(agents, threads)
     assert [a.steps_inline for a in agents] == [200] * config.robots
     assert dumps_result(result) == dumps_result(run_direct(config))
+
+
+def test_a_peer_message_is_sent_again_only_while_it_is_still_the_newest(run_id):
+    """The agent's thread, idle, sends its last peer message again (a lossy link may have lost
+    it), but an inline step in a frame's delivery may meanwhile have published a newer one: a
+    copy sent after it would take the channel back in time (a recording once held robot 1's
+    peer message of tick 40 after that of tick 50)."""
+    config = RunConfig(robots=1, run_id=run_id)
+    keys = Keys(run_id)
+    with zenoh.open(in_memory_config()) as session:
+        ticks: list[int] = []
+        on_peer = subscriber_callback(
+            lambda s: ticks.append(decode(Peer, s.payload.to_bytes()).tick), True
+        )
+        session.declare_subscriber(keys.peer(1), on_peer)
+        node = AgentNode(session, 1, config, inline=True)
+        node._declare()
+        try:
+            sense = session.declare_publisher(keys.sense(1))
+            sense.put(sense_frame(0).to_msgpack())
+            read_before = node._last_peer  # what the idle thread read, before the next step
+            for tick in range(1, 11):
+                sense.put(sense_frame(tick).to_msgpack())
+            assert node.steps_inline == 11 and ticks == [0, 10]
+            node._resend_peer(read_before)
+            assert ticks == [0, 10]  # stale: not sent
+            with node._step_lock:  # a step in progress will publish its own
+                node._resend_peer(node._last_peer)
+            assert ticks == [0, 10]
+            node._resend_peer(node._last_peer)
+            assert ticks == [0, 10, 10]
+        finally:
+            node.close()

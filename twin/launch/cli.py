@@ -156,7 +156,7 @@ def _add_replay(sub) -> None:
 
 def _add_world_and_agent(sub) -> None:
     """The processes of one run, each alone: the world, one agent."""
-    from robot_agent.node import add_agent_args
+    from robot_agent.host import add_agent_args
 
     world = sub.add_parser("world", help="run the world process alone")
     add_config_args(world)
