@@ -308,13 +308,17 @@ class Replay(ReplayQueries):
         seek (its instant)."""
         last_status = 0.0
         for channel, message in self.rec.messages(start_ns=start_ns):
-            self._wait_until(message.log_time)
-            if self._stop.is_set():
-                return None
-            if (seek := self._take_seek()) is not None:
-                return seek
-            self._publish(channel, message.data)
-            self.sent += 1
+            # published under the lock the commands take (an RLock: the calls below take it
+            # again): a pause or a seek is then wholly before this message or wholly after it,
+            # never between the check and the put (a state of before a seek once came after it)
+            with self._cv:
+                self._wait_until(message.log_time)
+                if self._stop.is_set():
+                    return None
+                if (seek := self._take_seek()) is not None:
+                    return seek
+                self._publish(channel, message.data)
+                self.sent += 1
             now = time.monotonic()
             if now - last_status >= STATUS_EVERY_S and self.progress is not None:
                 last_status = now
