@@ -9,7 +9,8 @@ same order give the same outputs, bit for bit. The agent imports only the publis
 :class:`~twin.protocol.wire.Peer` messages, nothing else.
 
 Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
-handshake runs at peer ticks, completed maintenance clears flags, the drive watch reads the
+handshake runs at peer ticks (every step with averaged handshake states), completed maintenance
+clears flags, the drive watch reads the
 encoders (``robot_agent.drive_watch``), then the controller acts. At
 peer ticks (``tick % PEER_EVERY == 0``) the agent also emits its peer message (self-estimated
 state, 10 Hz) and its telemetry.
@@ -76,6 +77,8 @@ class RobotAgent:
         # optional detector hooks (robot_agent.detectors.factory): the check's draws, the localiser
         self._record_check = getattr(self.pfddr, "tool_check", None)
         self._after_loc = getattr(self.pfddr, "after_localisation", None)
+        # the paper's PFDDR may handshake every step (RunConfig.handshake_states); the others not
+        self._handshake_every_step = getattr(self.pfddr, "averaged_handshakes", False)
         self._state = self.controller.task
 
     @property
@@ -126,7 +129,7 @@ class RobotAgent:
         loc.update(sense, peers)
         if self._after_loc is not None:
             self._after_loc(loc)
-        if peer_tick:
+        if peer_tick or self._handshake_every_step:
             pf.handshake(sense, peers)
         self.drive.observe(self._wheel_cmd, sense.wheel_mps)
 

@@ -12,8 +12,12 @@ Detection arrays (``ARRAY_NAMES``) and what one recorded state is:
   range and bearing (the beacon excluded) within ``CHAIN_DISTANCE`` (2 m) whose latest peer
   message exists: the neighbour confirms when this robot's id is in its ``Peer.heard``. "If any
   neighbour within 2m does not confirm, the robot writes a 1 to the array, otherwise it writes a
-  0"; nothing is written when no neighbour is within 2 m. No averaging: the handshake is itself
-  a 10 Hz state.
+  0"; nothing is written when no neighbour is within 2 m. By default no averaging: the
+  handshake of a peer tick is itself a 10 Hz state. With ``RunConfig.handshake_states =
+  "averaged"`` the robot handshakes every control step (against the neighbours' latest
+  ``heard`` lists) and a state is the mean of 10 consecutive handshakes, as "Every state
+  recorded into the array is averaged over 10" says of every array; a step with no neighbour
+  near begins a state afresh.
 * ``excavation``: mean excavation draw ``power[3]`` over 10 steps on which the robot dug (or,
   with ``diagnostics`` periodic, ran the tool for a check: :meth:`Pfddr.tool_check`).
 * ``motor_{single,both}_{empty,loaded}``: "power consumption varies significantly depending on
@@ -180,6 +184,10 @@ class Pfddr:
         self._exc_sum = 0.0
         self._exc_n = 0
         self._sensor_since = -1  # peer messages before this tick predate the last sensor service
+        #: a handshake every step, a state the mean of 10 (RunConfig.handshake_states)
+        self.averaged_handshakes = config.handshake_states == "averaged"
+        self._hs_n = 0
+        self._hs_sum = 0.0
 
     # --- recording ----------------------------------------------------------------------------
 
@@ -235,10 +243,23 @@ class Pfddr:
             self._exc_n = 0
 
     def handshake(self, frame: SenseFrame, peers: Mapping[int, Peer]) -> None:
-        """One sensing-handshake state, at a peer tick (see the module docstring)."""
+        """One handshake (see the module docstring): a state of its own at a peer tick, or,
+        with ``averaged`` handshake states, one step of the 10 whose mean is a state."""
         state = handshake_state(self.robot_id, frame, peers, P.CHAIN_DISTANCE, self._sensor_since)
-        if state is not None:
-            self._record(self.arrays[SENSOR_ARRAY], state)
+        if not self.averaged_handshakes:
+            if state is not None:
+                self._record(self.arrays[SENSOR_ARRAY], state)
+            return
+        if state is None:  # no neighbour near: not handshaking, a state begins afresh
+            self._hs_n = 0
+            self._hs_sum = 0.0
+            return
+        self._hs_sum += state
+        self._hs_n += 1
+        if self._hs_n == P.RECORD_EVERY:
+            self._record(self.arrays[SENSOR_ARRAY], self._hs_sum / P.RECORD_EVERY)
+            self._hs_n = 0
+            self._hs_sum = 0.0
 
     def _record(self, array: DetectionArray, state: float) -> None:
         array.record(state)
@@ -261,6 +282,8 @@ class Pfddr:
                 self._loco_n = 0
             elif s == "sensor":
                 self._sensor_since = tick
+                self._hs_n = 0
+                self._hs_sum = 0.0
             elif s == "excavation":
                 self._exc_n = 0
                 self._exc_sum = 0.0

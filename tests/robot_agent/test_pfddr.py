@@ -207,6 +207,57 @@ def test_handshake_needs_a_majority_of_failures():
     assert pf.flags == ["sensor"]
 
 
+# --- averaged handshake states (RunConfig.handshake_states = "averaged") ------------------------
+
+AVERAGED = RunConfig(handshake_states="averaged")
+
+
+def test_averaged_a_state_is_the_mean_of_ten_handshakes():
+    """One failed handshake in ten steps is a state of 0.1, above the sensing array's 0: a
+    neighbour that fails to confirm now and then counts where one peer tick's check can miss."""
+    pf = Pfddr(1, AVERAGED)
+    good, bad = {2: peer(2, heard=[1])}, {2: peer(2, heard=[])}
+    rb = [[2, 1.0, 0.0]]
+    for k in range(9):
+        pf.handshake(frame(k, rb=rb), good)
+    assert len(pf.arrays["sensor"]) == 0  # nine steps are no state yet
+    pf.handshake(frame(9, rb=rb), bad)
+    assert list(pf.arrays["sensor"].states) == [pytest.approx(0.1)]
+    assert pf.flags == ["sensor"]  # the median of one state 0.1 > 0
+    pf.handshake(frame(10, rb=rb), good)
+    assert len(pf.arrays["sensor"]) == 1
+
+
+def test_averaged_a_step_with_no_neighbour_near_begins_a_state_afresh():
+    pf = Pfddr(1, AVERAGED)
+    bad = {2: peer(2, heard=[])}
+    for k in range(9):
+        pf.handshake(frame(k, rb=[[2, 1.0, 0.0]]), bad)
+    pf.handshake(frame(9, rb=[[2, 2.3, 0.0]]), bad)  # beyond 2 m: no handshake this step
+    for k in range(10, 19):
+        pf.handshake(frame(k, rb=[[2, 1.0, 0.0]]), bad)
+    assert len(pf.arrays["sensor"]) == 0  # 9 + 9 steps, neither run ten long
+    pf.handshake(frame(19, rb=[[2, 1.0, 0.0]]), bad)
+    assert list(pf.arrays["sensor"].states) == [1.0]
+
+
+def test_averaged_a_service_begins_a_state_afresh_and_the_default_is_one_per_peer_tick():
+    pf = Pfddr(1, AVERAGED)
+    bad = {2: peer(2, heard=[], tick=0)}
+    for k in range(5):
+        pf.handshake(frame(k, rb=[[2, 1.0, 0.0]]), bad)
+    pf.serviced(["sensor"], tick=5)
+    fresh = {2: peer(2, heard=[], tick=10)}  # sent after the service: it counts
+    for k in range(10, 19):
+        pf.handshake(frame(k, rb=[[2, 1.0, 0.0]]), fresh)
+    assert len(pf.arrays["sensor"]) == 0  # the 5 steps before the service did not carry over
+    pf.handshake(frame(19, rb=[[2, 1.0, 0.0]]), fresh)
+    assert list(pf.arrays["sensor"].states) == [1.0]
+    one = Pfddr(1, RunConfig())
+    one.handshake(frame(10, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[])})
+    assert not one.averaged_handshakes and list(one.arrays["sensor"].states) == [1.0]
+
+
 def test_serviced_clears_flags_and_arrays():
     rng = np.random.default_rng(8)
     pf = Pfddr(1, RunConfig())
@@ -244,3 +295,21 @@ def test_dead_peers_are_not_asked():
     pf = Pfddr(1, RunConfig())
     pf.handshake(frame(0, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[], state="dead")})
     assert len(pf.arrays["sensor"]) == 0
+
+
+def test_an_agent_with_averaged_handshake_states_handshakes_every_step():
+    """Wired through the agent: ten steps beside a neighbour that does not hear this robot make
+    one state (the default: one per peer tick); other detectors keep their own handshakes."""
+    from tests.helpers import agent_at, run_at
+
+    deaf = {2: peer(2, heard=[])}
+    a = agent_at((0.6, 0.0), config=AVERAGED)
+    run_at(a, (0.6, 0.0), 10, peers=deaf, others={2: (1.2, 0.0)})
+    assert list(a.pfddr.arrays["sensor"].states) == [1.0]
+    b = agent_at((0.6, 0.0))
+    run_at(b, (0.6, 0.0), 10, peers=deaf, others={2: (1.2, 0.0)})
+    assert list(b.pfddr.arrays["sensor"].states) == [1.0]  # tick 0's, a peer tick
+    run_at(b, (0.6, 0.0), 10, tick0=10, peers=deaf, others={2: (1.2, 0.0)})
+    assert len(b.pfddr.arrays["sensor"]) == 2
+    c = agent_at((0.6, 0.0), config=RunConfig(handshake_states="averaged", detector="trend"))
+    run_at(c, (0.6, 0.0), 10, peers=deaf, others={2: (1.2, 0.0)})  # its own handshake: no error

@@ -45,7 +45,8 @@ def _run(job: tuple[float, dict[str, Any]]) -> tuple[float, dict[str, Any], dict
 
 def summarise(result: dict[str, Any]) -> dict[str, float]:
     """The figures the trial compares: blocks, recharges per robot, deepest point, robots
-    that lost their fix, robots depleted, detections and the mean sensor dc at detection."""
+    that lost their fix, robots depleted, detections, the mean sensor dc at detection and the
+    number of sensor detections it is the mean of."""
     robots = result["robots"]
     sensor = [d["dc"] for d in result["detections"] if d["subsystem"] == "sensor"]
     return {
@@ -57,6 +58,7 @@ def summarise(result: dict[str, Any]) -> dict[str, float]:
         "depleted": result["robots_depleted"],
         "detections": len(result["detections"]),
         "sensor_dc": statistics.fmean(sensor) if sensor else float("nan"),
+        "sensor_detections": len(sensor),
     }
 
 

@@ -23,68 +23,17 @@ model version of its own, with the campaign rerun).
 from __future__ import annotations
 
 import argparse
-import multiprocessing
-import statistics
-from pathlib import Path
-from typing import Any
 
-from twin.experiments.beyond.read import read_runs
-from twin.experiments.cruise_trial import DEFAULT_RUNS, _experiment, stored_configs, summarise
-from twin.experiments.lockstep import run_direct
-from twin.protocol.config import RunConfig
-
-
-def _run(config: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    return config, run_direct(RunConfig(**config))
-
-
-def _key(config: dict[str, Any]) -> tuple:
-    """A run of the campaign: its experiment and seed (what pairs a rerun with its stored run)."""
-    return config["scenario"], config["faulty"], config["pfddr"], config["seed"]
-
-
-def _line(label: str, s: dict[str, float]) -> str:
-    return f"{label} " + " ".join(f"{k} {v:.3g}" for k, v in s.items())
+from twin.experiments import option_trial
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m twin.experiments.fix_links_trial", description=__doc__.split("\n\n")[0]
-    )
-    ap.add_argument(
-        "--experiments",
-        type=_experiment,
-        nargs="+",
-        default=[("ideal", 0, False), ("sensor", 5, False), ("sensor", 5, True)],
-        help="SCENARIO:FAULTY:PFDDR, e.g. sensor:5:1 (combined runs are stored with faulty 0)",
-    )
-    ap.add_argument("--seeds", type=int, default=10, help="stored seeds per experiment")
+    """``option_trial`` with ``--set fix_links=VALUE`` (``--fix-links``, default two_way)."""
+    ap = argparse.ArgumentParser(add_help=False)
     ap.add_argument("--fix-links", default="two_way", choices=["one_way", "two_way"])
-    ap.add_argument("--runs", type=Path, default=DEFAULT_RUNS, help="a campaign's runs/ folder")
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args(argv)
-    stored = {_key(run["config"]): summarise(run) for run in read_runs(args.runs)[0]}
-    configs = [
-        dict(c, fix_links=args.fix_links)
-        for c in stored_configs(args.runs, args.experiments, args.seeds)
-    ]
-    rows: dict[str, list[tuple[dict[str, float], dict[str, float]]]] = {}
-    with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
-        for config, result in pool.imap(_run, configs):
-            name = f"{config['scenario']}:{config['faulty']}:{int(config['pfddr'])}"
-            new = summarise(result)
-            old = stored[_key(config)]
-            rows.setdefault(name, []).append((new, old))
-            seed = str(config["seed"])[:8]
-            print(_line(f"{name:14s} seed {seed:8s} {args.fix_links}", new), flush=True)
-            print(_line(f"{name:14s} seed {seed:8s} stored ", old), flush=True)
-    print(f"\nmeans per experiment: {args.fix_links} against the stored runs of the same seeds")
-    for name, pairs in sorted(rows.items()):
-        for label, k in ((args.fix_links, 0), ("stored", 1)):
-            group = [p[k] for p in pairs]
-            means = {key: statistics.fmean(g[key] for g in group) for key in group[0]}
-            print(_line(f"{name:14s} runs {len(group)} {label:8s}", means))
-    return 0
+    args, rest = ap.parse_known_args(argv)
+    prog = "python -m twin.experiments.fix_links_trial"
+    return option_trial.main([*rest, "--set", f"fix_links={args.fix_links}"], prog=prog)
 
 
 if __name__ == "__main__":

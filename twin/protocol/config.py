@@ -53,6 +53,7 @@ _RULES: dict[str, tuple[str, Any]] = {
     "spacing_patience_s": ("float", (0.0, 3600.0)),
     "chain_links": ("choice", ("any", "staying")),
     "fix_links": ("choice", ("one_way", "two_way")),
+    "handshake_states": ("choice", ("peer_tick", "averaged")),
 }
 
 #: each field's rule, for the wire's description of a config (twin.protocol.wire_records)
@@ -100,6 +101,10 @@ FIELD_HELP: dict[str, str] = {
     "reply), so a robot whose own emitter has faded loses its fix; or one_way, any reference "
     "it hears (the beacon, or a localised neighbour nearer it; model version 8 and before; "
     "docs/model.md section 6)",
+    "handshake_states": "what one state of the sensing array is: peer_tick, one handshake at "
+    "each peer tick (10 Hz; the model up to version 9), or averaged, a handshake every "
+    "control step and a state the mean of 10 of them, as the paper has every state recorded "
+    "into an array (docs/model.md section 6)",
     "spacing_patience_s": "no longer has any effect (kept for scripts): robots heading home "
     "never hold an outgoing one, by rule (docs/model.md, Traffic)",
 }
@@ -198,6 +203,11 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             the paper calls "an unbroken communication link" read as one that works both ways;
             or ``one_way``, any reference heard (the beacon, or a localised neighbour nearer
             it; model version 8 and before).
+        handshake_states: one state of the sensing array: ``peer_tick``, the handshake of
+            one peer tick (10 Hz, no averaging; the model up to version 9), or ``averaged``, a
+            handshake every control step (100 Hz, against the neighbours' latest ``heard``
+            lists) and a state the mean of 10 consecutive ones, as "Every state recorded into
+            the array is averaged over 10" reads for every array.
         spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
             still load): since model version 2 robots heading home never hold an outgoing robot
             by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
@@ -226,6 +236,7 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     spacing_patience_s: float = 0.0
     chain_links: str = "any"
     fix_links: str = "two_way"
+    handshake_states: str = "peer_tick"
 
     def __post_init__(self) -> None:
         for name in self.__struct_fields__:
