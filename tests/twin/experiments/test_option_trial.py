@@ -1,5 +1,5 @@
-"""The option trial's own parts: ``--set FIELD=VALUE`` typed and checked by the field's rules, and
-the sensor dc pooled over detections (the trial's runs themselves: tests/system/test_fix_links.py)."""
+"""The option trial's own parts: ``--set FIELD=VALUE`` typed and checked by the field's rules,
+and the sensor dc pooled over detections (its runs: tests/system/test_fix_links.py)."""
 
 from __future__ import annotations
 
