@@ -10,10 +10,9 @@ same order give the same outputs, bit for bit. The agent imports only the publis
 
 Per step: PFDDR records the draws of the previous act, the localiser predicts and corrects, the
 handshake runs at peer ticks (every step with averaged handshake states), completed maintenance
-clears flags, the drive watch reads the
-encoders (``robot_agent.drive_watch``), then the controller acts. At
-peer ticks (``tick % PEER_EVERY == 0``) the agent also emits its peer message (self-estimated
-state, 10 Hz) and its telemetry.
+clears flags, the drive watch reads the encoders (``robot_agent.drive_watch``), then the
+controller acts. At peer ticks (``tick % PEER_EVERY == 0``) the agent also emits its peer
+message (self-estimated state, 10 Hz) and its telemetry.
 """
 
 from __future__ import annotations
