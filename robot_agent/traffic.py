@@ -42,6 +42,8 @@ CLOSE_AHEAD_M = 0.45
 REAR_CLEAR_M = 0.35
 #: An outgoing robot this near ahead in one's line that must give way makes this one give way too.
 QUEUE_M = REAR_CLEAR_M + 0.1
+#: A way back to the slot this near another robot's centre runs into it: two bodies.
+RETREAT_BODY_M = 2.0 * P.ROBOT_RADIUS
 #: A dead robot this far ahead (or nearer) and nearer a line than two bodies (plus 2 cm) bars it.
 DEAD_AHEAD_M = 1.0
 PASS_CLEAR_M = 2.0 * P.ROBOT_RADIUS + 0.02
@@ -129,6 +131,27 @@ def outgoing_close_ahead(
         if 0.0 < dx <= within_m and abs(p.y - y) < YIELD_DY_M:
             return p
     return None
+
+
+def retreat_clear(path, p: Peer, bodies) -> bool:
+    """Does the way back to the slot (``path``, from where this robot stands) lead away from
+    ``p``, coming home (never nearer it than this robot is now), and past none of ``bodies``
+    (other robots' centres)? A way back past ``p`` would only meet it again; one through another
+    robot's body waits for that robot, which may wait for this one: the wait-for cycle of model
+    version 9's one deadlock (docs/model.md, "Traffic")."""
+    x0, y0 = path[0]
+    near = math.hypot(p.x - x0, p.y - y0) - 0.02
+    clear2 = RETREAT_BODY_M * RETREAT_BODY_M
+    for (ax, ay), (bx, by) in zip(path, path[1:], strict=False):
+        n = max(1, int(math.hypot(bx - ax, by - ay) / 0.05))
+        for k in range(1, n + 1):
+            px, py = ax + (bx - ax) * k / n, ay + (by - ay) * k / n
+            if math.hypot(px - p.x, py - p.y) < near:
+                return False
+            for qx, qy in bodies:
+                if (px - qx) ** 2 + (py - qy) ** 2 < clear2:
+                    return False
+    return True
 
 
 def rear_clear(loc, peers: Mapping[int, Peer]) -> bool:

@@ -175,9 +175,10 @@ class Trips(ZoneTraffic):
             # set off as one coming home entered the aisle (each before seeing the other's
             # message), or stepped aside into it: the one coming home has the right of way;
             # back to the slot, out of the aisle, and leave again from there, unless the way
-            # back runs past it (then on out: it waits at its slot's turn-in for this one)
+            # back runs past it or through another robot's body (then on out: the one coming
+            # home waits at its slot's turn-in for this one)
             wps = self._route_in(x, y, peers)
-            if wps and self._retreat_clear([(x, y), *wps], met):
+            if wps and self._retreat_clear([(x, y), *wps], met, peers):
                 if task == LEAVE_ZONE:  # (it keeps its place in the queue to leave)
                     self._departed, self._waited = False, 0
                 else:

@@ -15,7 +15,13 @@ import math
 from robot_agent import zone_route
 from robot_agent.motion import TRAP_TRIES, ZONE_STOP_GAP, Motion
 from robot_agent.states import AISLE_USERS, HOMEWARD, LEAVE_ZONE, STANDING, TO_FACE, ZONE_PARKED
-from robot_agent.traffic import OBSTACLES, PASSAGE_PAD_M, PASSAGE_WAIT_M, passage_wait
+from robot_agent.traffic import (
+    OBSTACLES,
+    PASSAGE_PAD_M,
+    PASSAGE_WAIT_M,
+    passage_wait,
+    retreat_clear,
+)
 from twin.protocol import params as P
 from twin.protocol.site import Layout
 from twin.protocol.wire import Peer
@@ -227,17 +233,10 @@ class ZoneTraffic(Motion):
                 return True
         return False
 
-    def _retreat_clear(self, path, p) -> bool:
-        """Does the way back to the slot lead away from ``p``, coming home (never nearer it
-        than this robot is now)? A way back past it would only meet it again."""
-        x0, y0 = path[0]
-        near = math.hypot(p.x - x0, p.y - y0) - 0.02
-        for (ax, ay), (bx, by) in zip(path, path[1:], strict=False):
-            n = max(1, int(math.hypot(bx - ax, by - ay) / 0.05))
-            for k in range(1, n + 1):
-                if math.hypot(ax + (bx - ax) * k / n - p.x, ay + (by - ay) * k / n - p.y) < near:
-                    return False
-        return True
+    def _retreat_clear(self, path, p, peers) -> bool:
+        """:func:`robot_agent.traffic.retreat_clear` past the robots standing off their slots."""
+        bodies = [(q.x, q.y) for j, q in peers.items() if j != p.robot and q.x > PARKED_X]
+        return retreat_clear(path, p, bodies)
 
     def _homeward_in_aisle(self, x: float, y: float, peers):
         """A robot coming home in the zone's aisle or mouth, off its slot, near this one and

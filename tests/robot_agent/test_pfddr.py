@@ -171,8 +171,12 @@ def test_power_just_below_threshold_dc_does_not_flag():
     assert dig(pf, rng, 3000, dc=0.1) == -1
 
 
+#: one handshake per peer tick, the sensing array of model version 9 and before
+PEER_TICK = RunConfig(handshake_states="peer_tick")
+
+
 def test_handshake_unconfirmed_neighbour_within_2m_flags_sensor():
-    pf = Pfddr(1, RunConfig())
+    pf = Pfddr(1, PEER_TICK)
     peers = {2: peer(2, heard=[3]), 3: peer(3, heard=[1, 2])}
     rb = [[0, 1.0, 0.0], [2, 1.5, 0.3], [3, 0.8, -0.2]]
     pf.handshake(frame(10, rb=rb), peers)
@@ -181,7 +185,7 @@ def test_handshake_unconfirmed_neighbour_within_2m_flags_sensor():
 
 
 def test_handshake_confirmed_or_far_neighbours_never_flag():
-    pf = Pfddr(1, RunConfig())
+    pf = Pfddr(1, PEER_TICK)
     peers = {2: peer(2, heard=[1]), 3: peer(3, heard=[])}
     for k in range(200):
         # 2 confirms; 3 does not, but is beyond 2 m; 4 has no peer message; 0 is the beacon
@@ -195,7 +199,7 @@ def test_handshake_confirmed_or_far_neighbours_never_flag():
 
 
 def test_handshake_needs_a_majority_of_failures():
-    pf = Pfddr(1, RunConfig())
+    pf = Pfddr(1, PEER_TICK)
     good, bad = {2: peer(2, heard=[1])}, {2: peer(2, heard=[])}
     rb = [[2, 1.0, 0.0]]
     for k in range(50):
@@ -209,7 +213,7 @@ def test_handshake_needs_a_majority_of_failures():
 
 # --- averaged handshake states (RunConfig.handshake_states = "averaged") ------------------------
 
-AVERAGED = RunConfig(handshake_states="averaged")
+AVERAGED = RunConfig(handshake_states="averaged")  # the default since model version 10
 
 
 def test_averaged_a_state_is_the_mean_of_ten_handshakes():
@@ -241,7 +245,7 @@ def test_averaged_a_step_with_no_neighbour_near_begins_a_state_afresh():
     assert list(pf.arrays["sensor"].states) == [1.0]
 
 
-def test_averaged_a_service_begins_a_state_afresh_and_the_default_is_one_per_peer_tick():
+def test_averaged_a_service_begins_a_state_afresh_and_peer_tick_is_one_per_peer_tick():
     pf = Pfddr(1, AVERAGED)
     bad = {2: peer(2, heard=[], tick=0)}
     for k in range(5):
@@ -253,14 +257,15 @@ def test_averaged_a_service_begins_a_state_afresh_and_the_default_is_one_per_pee
     assert len(pf.arrays["sensor"]) == 0  # the 5 steps before the service did not carry over
     pf.handshake(frame(19, rb=[[2, 1.0, 0.0]]), fresh)
     assert list(pf.arrays["sensor"].states) == [1.0]
-    one = Pfddr(1, RunConfig())
+    one = Pfddr(1, PEER_TICK)
     one.handshake(frame(10, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[])})
+    assert RunConfig().handshake_states == "averaged"  # the default since model version 10
     assert not one.averaged_handshakes and list(one.arrays["sensor"].states) == [1.0]
 
 
 def test_serviced_clears_flags_and_arrays():
     rng = np.random.default_rng(8)
-    pf = Pfddr(1, RunConfig())
+    pf = Pfddr(1, PEER_TICK)
     drive(pf, rng, 100, (VMAX, VMAX), dc=(0.5, 0.5), stop=False)
     dig(pf, rng, 100, dc=0.6, stop=False)
     pf.handshake(frame(0, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[])})
@@ -280,7 +285,7 @@ def test_serviced_clears_flags_and_arrays():
 
 def test_pfddr_off_records_but_never_flags():
     rng = np.random.default_rng(9)
-    pf = Pfddr(1, RunConfig(pfddr=False))
+    pf = Pfddr(1, RunConfig(pfddr=False, handshake_states="peer_tick"))
     drive(pf, rng, 2000, (VMAX, VMAX), dc=(0.8, 0.8), stop=False)
     dig(pf, rng, 2000, dc=0.8, stop=False)
     for k in range(60):
@@ -292,21 +297,21 @@ def test_pfddr_off_records_but_never_flags():
 
 
 def test_dead_peers_are_not_asked():
-    pf = Pfddr(1, RunConfig())
+    pf = Pfddr(1, PEER_TICK)
     pf.handshake(frame(0, rb=[[2, 1.0, 0.0]]), {2: peer(2, heard=[], state="dead")})
     assert len(pf.arrays["sensor"]) == 0
 
 
 def test_an_agent_with_averaged_handshake_states_handshakes_every_step():
     """Wired through the agent: ten steps beside a neighbour that does not hear this robot make
-    one state (the default: one per peer tick); other detectors keep their own handshakes."""
+    one state (``peer_tick``: one per peer tick); other detectors keep their own handshakes."""
     from tests.helpers import agent_at, run_at
 
     deaf = {2: peer(2, heard=[])}
     a = agent_at((0.6, 0.0), config=AVERAGED)
     run_at(a, (0.6, 0.0), 10, peers=deaf, others={2: (1.2, 0.0)})
     assert list(a.pfddr.arrays["sensor"].states) == [1.0]
-    b = agent_at((0.6, 0.0))
+    b = agent_at((0.6, 0.0), config=PEER_TICK)
     run_at(b, (0.6, 0.0), 10, peers=deaf, others={2: (1.2, 0.0)})
     assert list(b.pfddr.arrays["sensor"].states) == [1.0]  # tick 0's, a peer tick
     run_at(b, (0.6, 0.0), 10, tick0=10, peers=deaf, others={2: (1.2, 0.0)})

@@ -393,6 +393,31 @@ def test_a_robot_held_by_the_chain_with_no_robot_left_to_extend_it_gives_up_its_
     assert b.controller.hold == "chain" and not b.controller.barred
 
 
+def test_a_robot_turns_back_to_its_slot_only_on_a_way_clear_of_other_robots_bodies():
+    # the deadlock of model version 9 (sensor, 3 faulty, no PFDDR): robot 2 turned back to its
+    # slot for one coming home, on a way through robot 1, which stood in front of that slot
+    # and stepped aside for robot 2 into robot 2's way: each waited for the other. Here robot 1
+    # is the one turning back, robot 3 the one in front of its slot, robot 4 coming home.
+    slot = site.layout().home_slot(1)
+    xy = (-0.08, slot[1] + 0.28)  # set off from its slot, in the aisle
+    home = {4: peer(4, (0.02, slot[1] + 0.61), state="return")}
+    in_front = {3: peer(3, (slot[0] + 0.19, slot[1]), state="to_face")}
+
+    def met(peers):
+        a = agent_at(xy, heading=1.57)
+        run(a, slot, 1)
+        a.controller._departed = True
+        a.controller.task = "leave_zone"
+        run(a, xy, 3, tick0=1, heading=1.57, peers=peers)
+        return a.controller
+
+    assert met(home)._retreat  # the way back is clear: it turns back
+    c = met(home | in_front)  # the way back runs through robot 3: it goes on out
+    assert not c._retreat and c._departed
+    # one standing at its own slot is out of the way
+    assert met(home | {3: peer(3, site.layout().home_slot(3), state="leave_zone")})._retreat
+
+
 def test_a_robot_that_stepped_aside_into_the_aisle_goes_back_to_its_slot_for_one_coming_home():
     slot = site.layout().home_slot(1)
     xy = (-0.13, -0.51)

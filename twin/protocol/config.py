@@ -102,9 +102,9 @@ FIELD_HELP: dict[str, str] = {
     "it hears (the beacon, or a localised neighbour nearer it; model version 8 and before; "
     "docs/model.md section 6)",
     "handshake_states": "what one state of the sensing array is: peer_tick, one handshake at "
-    "each peer tick (10 Hz; the model up to version 9), or averaged, a handshake every "
-    "control step and a state the mean of 10 of them, as the paper has every state recorded "
-    "into an array (docs/model.md section 6)",
+    "each peer tick (10 Hz; the model up to version 9), or averaged (the default since "
+    "model version 10), a handshake every control step and a state the mean of 10 of them, "
+    "as the paper has every state recorded into an array (docs/model.md section 6)",
     "spacing_patience_s": "no longer has any effect (kept for scripts): robots heading home "
     "never hold an outgoing one, by rule (docs/model.md, Traffic)",
 }
@@ -204,10 +204,11 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             or ``one_way``, any reference heard (the beacon, or a localised neighbour nearer
             it; model version 8 and before).
         handshake_states: one state of the sensing array: ``peer_tick``, the handshake of
-            one peer tick (10 Hz, no averaging; the model up to version 9), or ``averaged``, a
-            handshake every control step (100 Hz, against the neighbours' latest ``heard``
-            lists) and a state the mean of 10 consecutive ones, as "Every state recorded into
-            the array is averaged over 10" reads for every array.
+            one peer tick (10 Hz, no averaging; the model up to version 9), or ``averaged``
+            (the default since model version 10), a handshake every control step (100 Hz,
+            against the neighbours' latest ``heard`` lists) and a state the mean of 10
+            consecutive ones, as "Every state recorded into the array is averaged over 10"
+            reads for every array.
         spacing_patience_s: no longer has any effect (kept so that stored configs and scripts
             still load): since model version 2 robots heading home never hold an outgoing robot
             by the spacing rule, by rule rather than after a patience (docs/model.md, "Traffic").
@@ -236,7 +237,7 @@ class RunConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     spacing_patience_s: float = 0.0
     chain_links: str = "any"
     fix_links: str = "two_way"
-    handshake_states: str = "peer_tick"
+    handshake_states: str = "averaged"
 
     def __post_init__(self) -> None:
         for name in self.__struct_fields__:

@@ -26,7 +26,11 @@ import math
 #:    task begins a new row of them (a robot home on failing wheels was held as trapped at once).
 #: 9: issue 11: a fix only over a link that works both ways (``RunConfig.fix_links = "two_way"``
 #:    the default): a robot whose emitter has faded loses its fix, as in the paper.
-MODEL_VERSION = 9
+#: 10: issue 11: a state of the sensing array is the mean of 10 handshakes, one per control step
+#:    (``RunConfig.handshake_states = "averaged"`` the default), and a robot turns back to its
+#:    slot for one coming home only on a way clear of other robots' bodies (a way through one
+#:    made a wait-for cycle in the zone's aisle: the deadlock of model version 9).
+MODEL_VERSION = 10
 
 # --- clocks -----------------------------------------------------------------------------------
 #: "Each robot controller updates at a rate of 100Hz." One world step is one control step.

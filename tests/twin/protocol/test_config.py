@@ -411,9 +411,9 @@ def test_digests_and_derived_seeds_are_pinned():
     from twin.experiments.plan import derive_seed
 
     c = RunConfig()
-    assert (c.digest(), derive_seed(0, c, 0)) == ("3fbf567d8e5f894d", 292458246946133436)
+    assert (c.digest(), derive_seed(0, c, 0)) == ("e726ea9d887e7dc7", 292458246946133436)
     c = RunConfig(scenario="motor", faulty=3, pfddr=False, seed=7)
-    assert (c.digest(), derive_seed(1, c, 2)) == ("ca2de9b4a358aa12", 75999302670107103)
+    assert (c.digest(), derive_seed(1, c, 2)) == ("f834c84d44bd5738", 75999302670107103)
 
 
 # --- RunConfig as a msgspec Struct (issue 16) ----------------------------------------------------
