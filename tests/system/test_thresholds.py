@@ -35,8 +35,11 @@ def test_sensor_faults_are_caught_by_the_handshake():
     result = run_direct(RunConfig(scenario="sensor", faulty=5, seed=3, duration=250.0))
     sensor = [d for d in result["detections"] if d["subsystem"] == "sensor"]
     assert sensor, "the handshake never flagged a degrading emitter"
-    assert all(d["dc"] >= 0.1 for d in sensor)  # d < 2 m only from dc ~0.144
-    assert sum(d["dc"] for d in sensor) / len(sensor) < 0.35
+    # every one on a degraded emitter: its range is below 2.5 m, and a neighbour beyond that
+    # range is judged within 2 m on a distance measured with 10 % error (at dc 0.09: 2.17 m)
+    assert not any(d["false_alarm"] for d in sensor) and all(d["dc"] > 0.0 for d in sensor)
+    # about where the paper finds them ("an average dc_s of around 0.16")
+    assert 0.1 < sum(d["dc"] for d in sensor) / len(sensor) < 0.25
 
 
 def test_without_pfddr_motor_faults_kill_robots():
