@@ -291,7 +291,8 @@ class Replay(ReplayQueries):
                     seek = self._end(linger_s)
                 if seek is None:
                     break
-                self._jump(seek)
+                with self._cv:  # (as _pass's messages: a command is wholly before it or after)
+                    self._jump(seek)
                 start = seek
             return self.status()
         finally:

@@ -76,3 +76,42 @@ def test_no_message_goes_out_after_a_pause_that_came_while_one_was_on_its_way():
             thread.join(10.0)
             recording.close()
     assert not thread.is_alive()
+
+
+def test_a_command_after_a_seek_answers_once_the_seek_has_made_the_bus_as_it_was_there():
+    """What a seek sends (the state there) goes out from the loop's thread: a command that
+    comes while it is still being gathered (held up here 0.3 s, as on a loaded machine) answers
+    only once it is out. A seek test once paused, found the bus quiet, and seeked again, and got
+    the first seek's state after the second's command."""
+    events: list[str] = []
+    with zenoh.open(in_memory_config()) as session:
+        recording = Recording(RECORDING)
+        replay = Replay(session, recording, speed=0.0, paused=True)
+        publish, jump = replay._publish, replay._jump
+        jumping = threading.Event()
+
+        def _publish(channel, data):
+            events.append("message")
+            publish(channel, data)
+
+        def _jump(at_ns):
+            jumping.set()
+            time.sleep(0.3)
+            jump(at_ns)
+            events.append("jumped")
+
+        replay._publish, replay._jump = _publish, _jump
+        thread = threading.Thread(target=replay.run, daemon=True)
+        thread.start()
+        try:
+            replay.seek(0.5 * recording.duration_s)
+            assert jumping.wait(10.0), "the seek never reached the loop"
+            replay.command(wire.ReplayCommand(action="status"))
+            events.append("answered")
+            assert "jumped" in events and events.index("jumped") < events.index("answered")
+            assert events.count("message") > 0
+        finally:
+            replay.stop()
+            thread.join(10.0)
+            recording.close()
+    assert not thread.is_alive()
