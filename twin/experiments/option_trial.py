@@ -6,8 +6,11 @@ its stored run) with ``--set FIELD=VALUE`` applied (any ``RunConfig`` field, che
 rules), and prints each run's figures beside the stored run's, the means of both per experiment,
 and the sensor dc at detection pooled over every detection (as the report judges it).
 
-    python -m twin.experiments.option_trial --set handshake_states=averaged \
+    python -m twin.experiments.option_trial --set handshake_states=peer_tick \
         --experiments combined:0:1 sensor:0:1 sensor:5:1 --seeds 10
+
+(model version 9's sensing array against the stored runs of model version 10, whose default
+is ``averaged``.)
 
 Nothing is stored; the campaign's results are untouched (a reading taken into the model is a
 model version of its own, with the campaign rerun). ``python -m twin.experiments.fix_links_trial``
@@ -81,7 +84,7 @@ def main(
         action="append",
         required=True,
         metavar="FIELD=VALUE",
-        help="a run option to set in every rerun (repeatable), e.g. handshake_states=averaged",
+        help="a run option to set in every rerun (repeatable), e.g. handshake_states=peer_tick",
     )
     ap.add_argument(
         "--experiments",
